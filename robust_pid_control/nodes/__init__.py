@@ -1,0 +1,1 @@
+"""Thin rclpy adapters between topics/parameters and ``robust_pid_control.core``."""

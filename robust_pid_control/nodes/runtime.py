@@ -1,0 +1,82 @@
+"""Process life cycle shared by every node: init, spin, clean stop on SIGINT/SIGTERM.
+
+A node under ``ros2 launch`` (or Ctrl-C in a terminal) may get SIGINT twice: once from the
+terminal's process group and once from launch. The first signal stops the spin loop; any later
+signal is ignored, so shutdown never raises. Startup parameter errors become one readable line
+and exit status 2.
+"""
+
+import signal
+import sys
+
+from robust_pid_control.ros_env import apply_ros_defaults
+
+EXIT_OK = 0
+EXIT_RUNTIME_ERROR = 1
+EXIT_PARAMETER_ERROR = 2
+
+
+class ParameterError(ValueError):
+    """A parameter value is invalid; the message names the parameter, the value and the rule."""
+
+
+class NodeFailure(RuntimeError):
+    """The node hit a condition it cannot continue from (e.g. the simulated state diverged)."""
+
+
+class _StopRequest:
+    """Signal handler target: the first SIGINT/SIGTERM requests a stop, later ones are ignored."""
+
+    def __init__(self):
+        self.requested = False
+        self.signal_name = None
+
+    def __call__(self, signum, _frame):
+        if not self.requested:
+            self.requested = True
+            self.signal_name = signal.Signals(signum).name
+
+
+def run_node(name, node_factory, args=None, spin_timeout_s=0.1):
+    """Create the node with ``node_factory()`` and spin it until stopped.
+
+    The node may define ``finished`` (bool attribute; True ends the spin loop with status 0),
+    ``exit_code`` (int, default 0) and ``close()`` (called once, always, before the node is
+    destroyed — the recorder finalizes its bag there). Returns the process exit status.
+    """
+    apply_ros_defaults()
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = _StopRequest()
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    argv = sys.argv if args is None else args
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    status = EXIT_OK
+    try:
+        try:
+            node = node_factory()
+        except ParameterError as error:
+            print(f"{name}: error: {error}", file=sys.stderr)
+            return EXIT_PARAMETER_ERROR
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not stop.requested and not getattr(node, "finished", False):
+            executor.spin_once(timeout_sec=spin_timeout_s)
+        status = getattr(node, "exit_code", EXIT_OK)
+    except (ExternalShutdownException, KeyboardInterrupt):
+        status = EXIT_OK
+    except NodeFailure as error:
+        print(f"{name}: error: {error}", file=sys.stderr)
+        status = EXIT_RUNTIME_ERROR
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

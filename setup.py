@@ -1,0 +1,43 @@
+"""ament_python build of robust_pid_control (colcon on ROS 2 Jazzy, or pip standalone)."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "robust_pid_control"
+
+# Executable name -> entry point; `ros2 run robust_pid_control <name>` on a ROS install.
+EXECUTABLES = {
+    "arm_sim": "robust_pid_control.nodes.arm_sim:main",
+    "controller": "robust_pid_control.nodes.controller:main",
+    "trajectory": "robust_pid_control.nodes.trajectory:main",
+    "recorder": "robust_pid_control.nodes.recorder:main",
+    "simulate": "robust_pid_control.cli.simulate:main",
+    "analyze": "robust_pid_control.cli.analyze:main",
+    "experiment": "robust_pid_control.cli.experiment:main",
+}
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "bench"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
+    ],
+    # The ROS 2 wheels (rclpy, message packages) are deliberately absent: a ROS install
+    # provides them, and the standalone set-up installs them from requirements-ros.txt.
+    install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
+                      "zstandard"],
+    extras_require={"test": ["pytest", "hypothesis", "rosbags", "pin", "catkin_pkg",
+                             "colcon-common-extensions", "ruff"]},
+    zip_safe=True,
+    maintainer="robust_pid_control maintainers",
+    maintainer_email="maintainers@robust-pid-control.invalid",
+    description="Robust adaptive PID control of robot manipulators (Xu & Qiao 2013) for ROS 2",
+    license="Apache-2.0",
+    tests_require=["pytest"],
+    entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
+)
