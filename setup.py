@@ -38,6 +38,5 @@ setup(
     maintainer_email="maintainers@robust-pid-control.invalid",
     description="Robust adaptive PID control of robot manipulators (Xu & Qiao 2013) for ROS 2",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={"console_scripts": [f"{name} = {target}" for name, target in EXECUTABLES.items()]},
 )

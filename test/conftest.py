@@ -26,7 +26,7 @@ def reserve_domain_id():
     start = os.getpid() % len(_DOMAIN_IDS)
     for offset in range(len(_DOMAIN_IDS)):
         domain_id = _DOMAIN_IDS[(start + offset) % len(_DOMAIN_IDS)]
-        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # noqa: SIM115 (held open on purpose)
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # held open: the lock lives as long as the handle
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

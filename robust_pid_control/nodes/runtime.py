@@ -37,13 +37,23 @@ class _StopRequest:
             self.signal_name = signal.Signals(signum).name
 
 
-def run_node(name, node_factory, args=None, spin_timeout_s=0.1):
+def wants_help(argv):
+    """True when ``-h``/``--help`` appears before ``--ros-args`` (ROS arguments are not ours)."""
+    ours = argv[1: argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    return "-h" in ours or "--help" in ours
+
+
+def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text=""):
     """Create the node with ``node_factory()`` and spin it until stopped.
 
     The node may define ``finished`` (bool attribute; True ends the spin loop with status 0),
     ``exit_code`` (int, default 0) and ``close()`` (called once, always, before the node is
     destroyed — the recorder finalizes its bag there). Returns the process exit status.
     """
+    argv = sys.argv if args is None else args
+    if wants_help(argv):
+        print(help_text or f"usage: {name} [--ros-args -p NAME:=VALUE ... --params-file FILE]")
+        return EXIT_OK
     apply_ros_defaults()
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -52,7 +62,6 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1):
     stop = _StopRequest()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    argv = sys.argv if args is None else args
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     status = EXIT_OK

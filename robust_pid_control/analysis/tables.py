@@ -1,0 +1,65 @@
+"""Plain-text tables of run summaries (the JSON objects of ``simulate --json`` / ``analyze --json``)."""
+
+import math
+
+from robust_pid_control.core.metrics import METRIC_NAMES
+
+METRIC_LABELS = {
+    "rms_error": ("RMS e", "rad"),
+    "rms_error_after_transient": ("RMS e after transient", "rad"),
+    "max_error_after_transient": ("max |e| after transient", "rad"),
+    "iae": ("IAE", "rad·s"),
+    "rms_velocity_error": ("RMS ė", "rad/s"),
+    "rms_torque": ("RMS τ", "N·m"),
+    "max_torque": ("max |τ|", "N·m"),
+    "torque_variation_per_s": ("τ variation per s", "N·m/s"),
+}
+
+
+def _number(value):
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return f"{value:.4g}"
+
+
+def _render(rows, header):
+    widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(len(header))]
+    line = lambda row: "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w)  # noqa: E731
+                                 for i, (c, w) in enumerate(zip(row, widths, strict=True)))
+    return "\n".join([line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)])
+
+
+def format_summary(summary):
+    """One run: a header line, the per-joint metrics table, final estimates."""
+    joints = summary["joints"]
+    metrics = summary["metrics"]
+    lines = [f"law {summary['law']}: {summary['duration_s']:.3f} s, transient {summary['transient_s']:g} s"]
+    rows = [[f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", *map(_number, metrics[name])]
+            for name in METRIC_NAMES]
+    lines.append(_render(rows, ["metric", *joints]))
+    if metrics.get("parameter_estimate_final") is not None:
+        estimate, true = metrics["parameter_estimate_final"], metrics["parameter_true"]
+        pairs = ", ".join(f"p{i + 1} {_number(e)} (true {_number(t)})" for i, (e, t) in
+                          enumerate(zip(estimate, true, strict=True)))
+        lines.append(f"final P̂: {pairs}")
+    for label, value in summary.get("final_estimates", {}).items():
+        lines.append(f"final {label}: {_number(value)}")
+    return "\n".join(lines)
+
+
+def format_comparison(summaries):
+    """Several runs side by side per metric and joint, with each run's ratio to the first."""
+    base = summaries[0]
+    header = ["metric", "joint", *(s["law"] for s in summaries[:1]),
+              *(f"{s['law']} (ratio)" for s in summaries[1:])]
+    rows = []
+    for name in METRIC_NAMES:
+        for j, joint in enumerate(base["joints"]):
+            reference = base["metrics"][name][j]
+            row = [f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", joint, _number(reference)]
+            for other in summaries[1:]:
+                value = other["metrics"][name][j]
+                ratio = value / reference if reference not in (0, None) and value is not None else math.nan
+                row.append(f"{_number(value)} ({_number(ratio)}x)")
+            rows.append(row)
+    return _render(rows, header)

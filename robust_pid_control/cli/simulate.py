@@ -1,0 +1,74 @@
+"""``simulate``: the closed loop offline, without ROS — the paper's experiment or a config's.
+
+    simulate --law robust_adaptive_pid_known --duration 10 --control-rate 2000
+    simulate --law adaptive_pd_unknown --config my_params.yaml --json
+    simulate --law robust_adaptive_pid_known --output runs/offline   # a rosbag2 MCAP bag
+
+``--config`` takes ``--params-file`` YAML (sections ``arm_sim:``, ``controller:``,
+``trajectory:`` with ``ros__parameters:``); the nodes read the same files.
+"""
+
+import argparse
+import json
+import sys
+import warnings
+
+from robust_pid_control.analysis.tables import format_summary
+from robust_pid_control.cli.common import CliError, run_cli
+from robust_pid_control.core.laws import LAWS
+from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
+from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
+from robust_pid_control.core.simulation import DivergenceError
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n")[0].strip("`"),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--law", choices=list(LAWS), help="control law (default: the config's, else "
+                   "robust_adaptive_pid_known)")
+    p.add_argument("--duration", type=float, help="simulated time, s (default: the config's, 10)")
+    p.add_argument("--control-rate", type=float, help="control rate, Hz (default 2000)")
+    p.add_argument("--config", action="append", default=[], metavar="YAML",
+                   help="parameter file(s) in --params-file layout, applied in order")
+    p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
+                   help="seconds excluded by the 'after transient' metrics (default 1)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.add_argument("--output", metavar="DIR", help="also write the run as a rosbag2 MCAP bag under DIR")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing bag in --output")
+    return p
+
+
+def simulate(argv):
+    args = parser().parse_args(argv)
+    if args.duration is not None and not args.duration > 0:
+        raise CliError(f"--duration {args.duration}: must be > 0 s")
+    if not args.transient >= 0:
+        raise CliError(f"--transient {args.transient}: must be >= 0 s")
+    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate)
+    try:
+        log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
+                                                                  file=sys.stderr, flush=True))
+    except DivergenceError as error:
+        raise CliError(str(error), status=1) from None
+    summary = summarize(log, args.transient)
+    if args.output:
+        from robust_pid_control.bag.export import write_simulation_bag
+
+        path = write_simulation_bag(log, parameters, args.output, overwrite=args.overwrite)
+        summary["bag"] = str(path)
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(format_summary(summary))
+        if args.output:
+            print(f"bag: {summary['bag']}")
+    return 0
+
+
+def main(argv=None):
+    warnings.simplefilter("default")
+    sys.exit(run_cli("simulate", simulate, argv))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,325 @@
+"""Every node's parameters in one place: names, defaults, descriptions, and the builders that
+turn a parameter dict into core objects (raising ``ValueError`` that names the parameter).
+
+The nodes declare exactly these parameters (with these defaults and descriptions) and build
+their core objects with these functions; the offline simulator reads the same ``--params-file``
+YAML files into the same dicts. The defaults are the paper's experiment (NOTES.md).
+"""
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
+from robust_pid_control.core.laws import DEFAULT_SETTINGS, GainError, law_class
+from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
+from robust_pid_control.core.simulation import period_ns_from_seconds
+from robust_pid_control.interface import DEFAULT_JOINT_NAMES
+
+
+@dataclass(frozen=True)
+class Param:
+    """One ROS parameter: its name, default (which also fixes its type) and description."""
+
+    name: str
+    default: object
+    description: str
+    choices: tuple = ()
+
+
+JOINTS = Param("joint_names", list(DEFAULT_JOINT_NAMES), "joint names, in model order")
+CONTROL_PERIOD = Param("control_period", 0.0005, "control period T, s (0.5 ms = 2 kHz; the paper's "
+                       "gains need >= 1.5 kHz)")
+EFFORT_LIMIT = Param("effort_limit", [2000.0, 2000.0], "torque saturation per joint, N·m (> 0)")
+
+
+def _model_params(prefix, role):
+    return (
+        Param(f"{prefix}.r1", 1.0, f"{role}: link 1 length r1, m"),
+        Param(f"{prefix}.r2", 0.8, f"{role}: link 2 length r2, m"),
+        Param(f"{prefix}.m1", 0.5, f"{role}: tip mass m1, kg"),
+        Param(f"{prefix}.m2", 0.5, f"{role}: tip mass m2, kg"),
+        Param(f"{prefix}.g", 9.81, f"{role}: gravity g, m/s² (not printed in the paper)"),
+    )
+
+
+ARM_SIM = (
+    JOINTS,
+    *_model_params("plant", "simulated arm"),
+    Param("initial_position", [0.6, 0.3], "q(0), rad (the paper's [q1 q2] = [0.6 0.3])"),
+    Param("initial_velocity", [0.0, 0.0], "q̇(0), rad/s"),
+    Param("disturbance.type", "paper", "disturbance model u", tuple(DISTURBANCE_TYPES)),
+    Param("disturbance.constant", [1.0, 1.0], "paper/affine/constant: constant part c, N·m"),
+    Param("disturbance.error_gain", 2.0, "paper/affine: k_e in u = c + k_e e + k_ė ė, N·m/rad"),
+    Param("disturbance.velocity_error_gain", 5.0, "paper/affine: k_ė, N·m·s/rad"),
+    Param("disturbance.amplitude", [1.0, 1.0], "sinusoidal/random: amplitude per joint, N·m"),
+    Param("disturbance.omega", 2 * math.pi, "sinusoidal: angular frequency, rad/s"),
+    Param("disturbance.hold", 0.0005, "random: hold time of each random draw, s"),
+    Param("disturbance.seed", 0, "random: seed"),
+    CONTROL_PERIOD,
+    Param("rk4_substeps", 1, "RK4 sub-steps per control period (>= 1; 1 is within 4e-10 rad of 8 "
+          "on the paper's run)"),
+    EFFORT_LIMIT,
+    Param("mode", "lockstep", "lockstep: step on each command (deterministic, sim time); "
+          "realtime: step on a wall-clock timer", ("lockstep", "realtime")),
+    Param("command_timeout", 0.01, "realtime: a command older than this (s) means zero torque"),
+    Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
+    Param("min_subscribers", 1, "node only: publish state 0 once /joint_states has this many "
+          "subscribers (controller + recorder = 2)"),
+)
+
+_LAW_DESCRIPTIONS = {
+    "kp": "K_P diagonal, one per joint (> 0)", "kd": "K_D diagonal (> 0)",
+    "ki": "K_I diagonal (> 0; the PID laws need K_I = K_D, condition (28))",
+    "gamma": "γ in x = ė + γe + ∫e (> 0)", "phi": "Φ adaptation gain: m diagonal entries or m×m row-major",
+    "bound": "b1..b4 of the known bound (C2), used by the *_known laws",
+    "lambda1": "λ1, adaptation rate of b̂ (eq. 33)", "lambda2": "λ2, decay rate of ε (eq. 34)",
+    "p_hat0": "P̂(0) (not printed in the paper: 0)", "b_hat0": "b̂(0) (eq. 33: 0)",
+    "epsilon0": "ε(0) ≠ 0 (not printed in the paper: 1)",
+    "allow_kd_ne_ki": "run a PID law with K_D ≠ K_I anyway (violates (28); logs a warning)",
+    "boundary_layer": "known bound: replace sgn(x) by sat(x/φ) with this φ (0 = paper's sgn)",
+    "epsilon_floor": "unknown bound: keep ε >= this floor (0 = paper)",
+    "bound_leakage": "unknown bound: σ-leakage on b̂, db̂/dt = λ1ξ‖x‖ − σb̂ (0 = paper)",
+}
+
+CONTROLLER = (
+    Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)"),
+    JOINTS,
+    *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
+    *_model_params("nominal", "controller's nominal model"),
+    CONTROL_PERIOD,
+    EFFORT_LIMIT,
+    Param("internals_decimation", 1, "publish the internals every N-th step (>= 1)"),
+    Param("report_lyapunov", True, "publish the Lyapunov value (12)/(35), computed with the nominal "
+          "model and sum(bound) as the truth"),
+    Param("min_command_subscribers", 1, "node only: answer states once /joint_command has this many "
+          "subscribers (arm_sim + recorder = 2)"),
+)
+
+TRAJECTORY = (
+    JOINTS,
+    Param("reference.type", "cosine", "reference", tuple(REFERENCE_TYPES)),
+    Param("cosine.amplitude", [1.0, 1.0], "cosine: amplitude, rad"),
+    Param("cosine.omega", [math.pi, math.pi], "cosine: angular frequency, rad/s (paper: π)"),
+    Param("cosine.offset", [0.0, 0.0], "cosine: offset, rad"),
+    Param("cosine.phase", [0.0, 0.0], "cosine: phase, rad"),
+    Param("multisine.offset", [0.0, 0.0], "multisine: offset per joint, rad"),
+    Param("multisine.amplitudes", [0.5, 0.3, 0.2], "multisine: component amplitudes, rad"),
+    Param("multisine.omegas", [1.0, 2.5, 4.0], "multisine: component angular frequencies, rad/s"),
+    Param("multisine.phases", [0.0, 0.0, 0.0], "multisine: component phases, rad"),
+    Param("multisine.joint_phase", math.pi / 2, "multisine: extra phase per joint index, rad"),
+    Param("point_to_point.start", [0.6, 0.3], "point_to_point: start, rad"),
+    Param("point_to_point.goal", [1.2, -0.4], "point_to_point: goal, rad"),
+    Param("point_to_point.move_duration", 2.0, "point_to_point: duration of the move, s"),
+    Param("point_to_point.start_time", 0.5, "point_to_point: start of the move, s"),
+    Param("duration", 10.0, "length of the published reference, s (held at its end afterwards)"),
+    Param("sample_period", 0.001, "spacing of the trajectory points, s"),
+)
+
+NODE_PARAMETERS = {"arm_sim": ARM_SIM, "controller": CONTROLLER, "trajectory": TRAJECTORY}
+
+
+def defaults(specs):
+    """{name: default} for a node's parameter specs."""
+    return {p.name: p.default for p in specs}
+
+
+def check_choices(specs, parameters):
+    for p in specs:
+        if p.choices and parameters.get(p.name, p.default) not in p.choices:
+            raise ValueError(f"{p.name} = {parameters[p.name]!r}: must be one of {', '.join(p.choices)}")
+
+
+def _joint_vector(parameters, name, n, positive=False):
+    value = [float(v) for v in parameters[name]]
+    if len(value) != n:
+        raise ValueError(f"{name} = {value}: must have {n} entries, one per joint in joint_names")
+    if not all(math.isfinite(v) for v in value) or (positive and not all(v > 0 for v in value)):
+        raise ValueError(f"{name} = {value}: entries must be finite{' and > 0' if positive else ''}")
+    return value
+
+
+def joint_names(parameters):
+    names = list(parameters["joint_names"])
+    if not names or len(set(names)) != len(names) or not all(names):
+        raise ValueError(f"joint_names = {names}: must be non-empty, unique, non-empty strings")
+    if len(names) != TwoLinkPlanarArm.n_joints:
+        raise ValueError(f"joint_names = {names}: the model is a {TwoLinkPlanarArm.n_joints}-joint arm")
+    return names
+
+
+def model_from(parameters, prefix):
+    try:
+        return TwoLinkPlanarArm(**{k: float(parameters[f"{prefix}.{k}"]) for k in ("r1", "r2", "m1", "m2", "g")})
+    except ValueError as error:
+        raise ValueError(f"{prefix}.{error}") from None
+
+
+def disturbance_from(parameters):
+    kind = parameters["disturbance.type"]
+    n = len(joint_names(parameters))
+    if kind == "none":
+        return DISTURBANCE_TYPES[kind](n)
+    if kind in ("paper", "affine"):
+        return DISTURBANCE_TYPES[kind](_joint_vector(parameters, "disturbance.constant", n),
+                                      float(parameters["disturbance.error_gain"]),
+                                      float(parameters["disturbance.velocity_error_gain"]))
+    if kind == "constant":
+        return DISTURBANCE_TYPES[kind](_joint_vector(parameters, "disturbance.constant", n))
+    amplitude = _joint_vector(parameters, "disturbance.amplitude", n)
+    if kind == "sinusoidal":
+        return DISTURBANCE_TYPES[kind](amplitude, float(parameters["disturbance.omega"]))
+    if kind == "random":
+        hold = float(parameters["disturbance.hold"])
+        if not hold > 0:
+            raise ValueError(f"disturbance.hold = {hold!r}: must be > 0 s")
+        return DISTURBANCE_TYPES[kind](amplitude, hold, int(parameters["disturbance.seed"]))
+    raise ValueError(f"disturbance.type = {kind!r}: must be one of {', '.join(DISTURBANCE_TYPES)}")
+
+
+def control_period_ns(parameters):
+    return period_ns_from_seconds(float(parameters["control_period"]))
+
+
+def effort_limit(parameters):
+    return _joint_vector(parameters, "effort_limit", len(joint_names(parameters)), positive=True)
+
+
+@dataclass
+class ArmSetup:
+    model: TwoLinkPlanarArm
+    disturbance: object
+    joint_names: list
+    initial_position: list
+    initial_velocity: list
+    period_ns: int
+    substeps: int
+    effort_limit: list
+    mode: str
+    command_timeout_s: float
+    duration_ns: int
+
+
+def arm_setup(parameters):
+    """Validated arm_sim configuration from its parameters."""
+    check_choices(ARM_SIM, parameters)
+    names = joint_names(parameters)
+    substeps = int(parameters["rk4_substeps"])
+    if substeps < 1:
+        raise ValueError(f"rk4_substeps = {substeps}: must be an integer >= 1")
+    timeout, duration = float(parameters["command_timeout"]), float(parameters["duration"])
+    if not timeout > 0:
+        raise ValueError(f"command_timeout = {timeout!r}: must be > 0 s")
+    if not (math.isfinite(duration) and duration >= 0):
+        raise ValueError(f"duration = {duration!r}: must be >= 0 s (0 = run until stopped)")
+    return ArmSetup(model_from(parameters, "plant"), disturbance_from(parameters), names,
+                    _joint_vector(parameters, "initial_position", len(names)),
+                    _joint_vector(parameters, "initial_velocity", len(names)),
+                    control_period_ns(parameters), substeps, effort_limit(parameters),
+                    parameters["mode"], timeout, round(duration * 1e9))
+
+
+def law_settings(parameters):
+    return {key: parameters[key] for key in DEFAULT_SETTINGS}
+
+
+def law_from(parameters, warn=None):
+    """The controller's law from its parameters (``GainError``, a ValueError, on bad values)."""
+    names = joint_names(parameters)
+    nominal = model_from(parameters, "nominal")
+    truth = (nominal, float(sum(parameters["bound"]))) if parameters.get("report_lyapunov", True) else None
+    cls = law_class(parameters["law"])
+    return cls(nominal, law_settings(parameters), truth=truth, warn=warn, joint_names=names)
+
+
+def controller_checks(parameters):
+    """Validate the controller's non-law parameters; returns (period_ns, effort_limit, decimation)."""
+    decimation = int(parameters["internals_decimation"])
+    if decimation < 1:
+        raise ValueError(f"internals_decimation = {decimation}: must be an integer >= 1")
+    return control_period_ns(parameters), effort_limit(parameters), decimation
+
+
+def reference_from(parameters):
+    check_choices(TRAJECTORY, parameters)
+    kind = parameters["reference.type"]
+    n = len(joint_names(parameters))
+    if kind == "cosine":
+        return REFERENCE_TYPES[kind](*(_joint_vector(parameters, f"cosine.{k}", n)
+                                       for k in ("amplitude", "omega", "offset", "phase")))
+    if kind == "multisine":
+        return REFERENCE_TYPES[kind](_joint_vector(parameters, "multisine.offset", n),
+                                     *(list(parameters[f"multisine.{k}"]) for k in ("amplitudes", "omegas", "phases")),
+                                     float(parameters["multisine.joint_phase"]))
+    return REFERENCE_TYPES[kind](_joint_vector(parameters, "point_to_point.start", n),
+                                 _joint_vector(parameters, "point_to_point.goal", n),
+                                 float(parameters["point_to_point.move_duration"]),
+                                 float(parameters["point_to_point.start_time"]))
+
+
+def trajectory_from(parameters):
+    """The sampled reference the trajectory node publishes (and the offline run uses)."""
+    duration, spacing = float(parameters["duration"]), float(parameters["sample_period"])
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration = {duration!r}: must be > 0 s")
+    if not (math.isfinite(spacing) and 0 < spacing <= duration):
+        raise ValueError(f"sample_period = {spacing!r}: must be > 0 s and <= duration")
+    return SampledTrajectory.from_reference(reference_from(parameters), duration, spacing)
+
+
+# -- parameter files ----------------------------------------------------------------------
+
+def _flatten(tree, prefix=""):
+    flat = {}
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            flat.update(_flatten(value, name + "."))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameter_file(path):
+    """{node_name: {dotted.parameter: value}} from a ``--params-file`` YAML (``node: ros__parameters:``).
+
+    ``/**`` (all nodes) sections apply to every node; a leading ``/`` in a node name is dropped."""
+    path = Path(path)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise ValueError(f"cannot read parameter file {path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise ValueError(f"parameter file {path} is not valid YAML: {error}") from None
+    if not isinstance(document, dict):
+        raise ValueError(f"parameter file {path}: expected 'node_name: ros__parameters: ...' mappings")
+    result = {}
+    for node, body in document.items():
+        if not isinstance(body, dict) or "ros__parameters" not in body:
+            raise ValueError(f"parameter file {path}: section {node!r} has no 'ros__parameters' mapping")
+        result[str(node).lstrip("/")] = _flatten(body["ros__parameters"] or {})
+    return result
+
+
+def node_parameters(node, files=(), overrides=None):
+    """Defaults of ``node`` updated by the files (in order) and ``overrides``; unknown names rejected."""
+    specs = NODE_PARAMETERS[node]
+    parameters = defaults(specs)
+    for file in files:
+        sections = load_parameter_file(file)
+        for section in ("**", node):
+            for name, value in sections.get(section, {}).items():
+                if name not in parameters:
+                    if section == "**" or name == "use_sim_time":
+                        continue
+                    raise ValueError(f"parameter file {file}: {node} has no parameter {name!r}; "
+                                     f"valid: {', '.join(sorted(parameters))}")
+                parameters[name] = value
+    parameters.update(overrides or {})
+    return parameters
+
+
+__all__ = ["ARM_SIM", "CONTROLLER", "NODE_PARAMETERS", "TRAJECTORY", "GainError", "Param"]

@@ -1,0 +1,399 @@
+"""The control laws: the paper's two robust adaptive PID laws, the two adaptive PD baselines,
+and two classic references, behind a registry keyed by the controller's ``law`` parameter.
+
+Every law is sampled: ``update(q, qd, reference, dt)`` returns τ_k from the state at sample k
+and then advances the law's internal state (∫e, P̂, b̂, ε) by one control period with forward
+Euler (ε exactly, ε_{k+1} = ε_k e^{−λ₂ dt}). The snapshot holds the values τ_k was computed from.
+"""
+
+import math
+import warnings
+
+import numpy as np
+
+# Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
+PER_JOINT = ("e", "de", "ie", "x", "tau")
+
+
+class GainError(ValueError):
+    """A gain or setting is invalid; the message names it, the value and the rule."""
+
+
+def _vector(settings, key, length, positive=True):
+    value = np.asarray(settings[key], dtype=float).reshape(-1)
+    if value.shape != (length,):
+        raise GainError(f"{key} = {list(value)}: must have {length} entries (one per "
+                        f"{'joint' if key != 'phi' else 'parameter'}), got {value.size}")
+    if not np.all(np.isfinite(value)) or (positive and not np.all(value > 0)):
+        raise GainError(f"{key} = {list(value)}: every entry must be a finite number > 0")
+    return value
+
+
+def _positive(settings, key):
+    value = float(settings[key])
+    if not (math.isfinite(value) and value > 0):
+        raise GainError(f"{key} = {settings[key]!r}: must be a finite number > 0")
+    return value
+
+
+def _non_negative(settings, key):
+    value = float(settings[key])
+    if not (math.isfinite(value) and value >= 0):
+        raise GainError(f"{key} = {settings[key]!r}: must be a finite number >= 0")
+    return value
+
+
+def _gain_matrix(settings, key, size):
+    """Φ: a diagonal (``size`` entries) or a full ``size``×``size`` matrix, symmetric p.d."""
+    raw = np.asarray(settings[key], dtype=float)
+    if raw.size == size:
+        matrix = np.diag(raw.reshape(-1))
+    elif raw.size == size * size:
+        matrix = raw.reshape(size, size)
+    else:
+        raise GainError(f"{key} has {raw.size} entries: give {size} (diagonal) or {size * size} "
+                        f"(row-major {size}x{size} matrix)")
+    if not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12):
+        raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite (not symmetric)")
+    if np.linalg.eigvalsh(matrix).min() <= 0:
+        raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite "
+                        f"(smallest eigenvalue {np.linalg.eigvalsh(matrix).min():.3g} <= 0)")
+    return matrix
+
+
+DEFAULT_SETTINGS = {
+    # The paper's gains, eq. (45), and Sec. 4.2.
+    "kp": [1000.0, 400.0], "kd": [180.0, 150.0], "ki": [180.0, 150.0], "gamma": 5.0,
+    "phi": [5.0, 5.0, 5.0], "bound": [2.0, 3.0, 6.0, 1.0],
+    "lambda1": 40.0, "lambda2": 40.0,
+    # Not printed in the paper (NOTES.md): P̂(0) = 0, b̂(0) = 0 (eq. 33), ε(0) = 1.
+    "p_hat0": [0.0, 0.0, 0.0], "b_hat0": 0.0, "epsilon0": 1.0,
+    # Off by default (paper behaviour); see docs/paper.md.
+    "allow_kd_ne_ki": False, "boundary_layer": 0.0, "epsilon_floor": 0.0, "bound_leakage": 0.0,
+}
+
+
+class ControlLaw:
+    """Common state handling. Subclasses set ``name``, ``equations`` and implement ``_torque``."""
+
+    name = ""
+    equations = ""
+    adaptive = False      # owns P̂ (eq. 10)
+    integral = False      # owns ∫e
+    bound_adaptive = False  # owns b̂, ε (eqs. 33, 34)
+
+    def __init__(self, model, settings=None, *, truth=None, warn=None, joint_names=None):
+        """``model``: the nominal model (its regressor structure for the adaptive laws, all of
+        M, C, G for the classic references). ``settings``: overrides of ``DEFAULT_SETTINGS``.
+        ``truth``: optional ``(true_model, true_bound_sum)`` for the Lyapunov value.
+        ``warn``: callable for warnings (default ``warnings.warn``). ``joint_names`` label the
+        snapshot (default joint1..n)."""
+        merged = {**DEFAULT_SETTINGS, **(settings or {})}
+        unknown = sorted(set(merged) - set(DEFAULT_SETTINGS))
+        if unknown:
+            raise GainError(f"unknown law settings {unknown}; valid: {sorted(DEFAULT_SETTINGS)}")
+        self.model = model
+        self.n = model.n_joints
+        self.m = model.n_parameters
+        self._warn = warn or (lambda message: warnings.warn(message, stacklevel=3))
+        self.truth = truth
+        self.joint_names = list(joint_names or [f"joint{i + 1}" for i in range(self.n)])
+        self.settings = merged
+        self._validate(merged)
+        self.labels = self._labels()
+        self.reset()
+
+    # -- configuration -------------------------------------------------------------------
+    def _validate(self, s):
+        self.kp = _vector(s, "kp", self.n)
+        self.kd = _vector(s, "kd", self.n)
+        self.gamma = _positive(s, "gamma")
+
+    def _labels(self):
+        labels = [f"{kind}/{joint}" for kind in PER_JOINT for joint in self.joint_names]
+        if self.adaptive:
+            labels += [f"p_hat/p{i + 1}" for i in range(self.m)]
+        if self.bound_adaptive:
+            labels += ["b_hat", "epsilon"]
+        if self.truth is not None and self.has_lyapunov:
+            labels.append("lyapunov")
+        return labels
+
+    has_lyapunov = False
+
+    def velocity_gain(self, mass_matrix):
+        """Matrix A with v̇ ≈ −A v for the velocity error under this law (sampling estimate)."""
+        return np.linalg.solve(mass_matrix, np.diag(self.kd)) + self.gamma * np.eye(self.n)
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self):
+        """Back to the initial internal state (∫e = 0, P̂ = P̂(0), b̂ = b̂(0), ε = ε(0))."""
+        self.integral_error = np.zeros(self.n)
+        self._snapshot = np.zeros(len(self.labels))
+
+    def carry_over_from(self, other):
+        """Take what a run-time switch keeps from the previous law: P̂ when both adapt it.
+
+        ∫e, b̂ and ε restart (they belong to one law's proof and would jolt the new law)."""
+
+    def update(self, q, qd, reference, dt):
+        """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d); then advance by ``dt`` s."""
+        q_d, qd_d, qdd_d = reference
+        e = q - q_d
+        de = qd - qd_d
+        tau, x, rates = self._torque(q, qd, e, de, qd_d, qdd_d)
+        self._record(e, de, x, tau)
+        self._advance(e, rates, dt)
+        return tau
+
+    def snapshot(self):
+        """The law's internals at the last update, a vector ordered like ``labels``."""
+        return self._snapshot.copy()
+
+    def snapshot_dict(self):
+        return dict(zip(self.labels, self._snapshot.tolist(), strict=True))
+
+    def _record(self, e, de, x, tau):
+        parts = [e, de, self.integral_error, x, tau]
+        if self.adaptive:
+            parts.append(self.parameter_estimate)
+        if self.bound_adaptive:
+            parts.append((self.bound_estimate, self.epsilon))
+        if self.truth is not None and self.has_lyapunov:
+            parts.append((self.lyapunov(x, e),))
+        self._snapshot = np.concatenate(parts)
+
+    def _advance(self, e, rates, dt):
+        pass
+
+
+class PDGravity(ControlLaw):
+    """PD plus gravity compensation with the nominal model: τ = −K_P e − K_D ė + Ĝ(q)."""
+
+    name = "pd_gravity"
+    equations = "classic reference (not in the paper)"
+
+    def velocity_gain(self, mass_matrix):
+        return np.linalg.solve(mass_matrix, np.diag(self.kd))
+
+    def _torque(self, q, qd, e, de, qd_d, qdd_d):
+        tau = -self.kp * e - self.kd * de + self.model.gravity_vector(q)
+        return tau, de + self.gamma * e, None
+
+
+class ComputedTorque(ControlLaw):
+    """Computed torque with the nominal model: τ = M̂(q)(q̈_d − K_D ė − K_P e) + Ĉ q̇ + Ĝ.
+
+    Here K_P (1/s²) and K_D (1/s) are acceleration gains: the error obeys ë + K_D ė + K_P e = 0
+    when the nominal model is exact and there is no disturbance."""
+
+    name = "computed_torque"
+    equations = "classic reference (not in the paper)"
+
+    def velocity_gain(self, mass_matrix):
+        return np.diag(self.kd)
+
+    def _torque(self, q, qd, e, de, qd_d, qdd_d):
+        model = self.model
+        acceleration = qdd_d - self.kd * de - self.kp * e
+        tau = model.mass_matrix(q) @ acceleration + model.coriolis_matrix(q, qd) @ qd + model.gravity_vector(q)
+        return tau, de + self.gamma * e, None
+
+
+class _AdaptiveLaw(ControlLaw):
+    """Shared structure of eqs. (3)–(10), (31)–(34) and their PD analogues ([25], [26])."""
+
+    adaptive = True
+    has_lyapunov = True
+
+    def _validate(self, s):
+        super()._validate(s)
+        self.phi = _gain_matrix(s, "phi", self.m)
+        self._phi_inverse = np.linalg.inv(self.phi)
+        self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False)
+        if self.integral:
+            self.ki = _vector(s, "ki", self.n)
+            if not np.array_equal(self.ki, self.kd):
+                message = (f"kd = {self.kd.tolist()} and ki = {self.ki.tolist()} differ: the stability "
+                           f"proof of {self.name} needs K_D = K_I (condition (28))")
+                if not bool(s["allow_kd_ne_ki"]):
+                    raise GainError(message + "; set allow_kd_ne_ki: true to run anyway")
+                self._warn(message + "; running anyway because allow_kd_ne_ki is set")
+        bound = np.asarray(s["bound"], dtype=float).reshape(-1)
+        if bound.shape != (4,) or not np.all(np.isfinite(bound)) or np.any(bound < 0):
+            raise GainError(f"bound = {list(bound)}: must be 4 finite numbers b1..b4 >= 0 (C2)")
+        self.bound = bound if self.integral else np.append(bound[:3], 0.0)
+        if self.bound_adaptive:
+            self.lambda1 = _positive(s, "lambda1")
+            self.lambda2 = _positive(s, "lambda2")
+            epsilon0 = float(s["epsilon0"])
+            if not math.isfinite(epsilon0) or epsilon0 == 0:
+                raise GainError(f"epsilon0 = {s['epsilon0']!r}: must be finite and != 0 (eq. 34: ε(0) ≠ 0)")
+            self.epsilon0 = epsilon0
+            self.b_hat0 = _non_negative(s, "b_hat0")
+            self.epsilon_floor = _non_negative(s, "epsilon_floor")
+            self.bound_leakage = _non_negative(s, "bound_leakage")
+        else:
+            self.boundary_layer = _non_negative(s, "boundary_layer")
+
+    def reset(self):
+        super().reset()
+        self.parameter_estimate = self.p_hat0.copy()
+        if self.bound_adaptive:
+            self.bound_estimate = self.b_hat0
+            self.epsilon = self.epsilon0
+
+    def carry_over_from(self, other):
+        if getattr(other, "adaptive", False) and other.m == self.m:
+            self.parameter_estimate = other.parameter_estimate.copy()
+
+    def _norms(self, e, de):
+        ie = self.integral_error
+        return math.sqrt(e @ e), math.sqrt(de @ de), math.sqrt(ie @ ie) if self.integral else 0.0
+
+    def _torque(self, q, qd, e, de, qd_d, qdd_d):
+        ie = self.integral_error
+        if self.integral:
+            x = de + self.gamma * e + ie                      # (3)
+            qd_k = qd_d - self.gamma * e - ie                 # (3)
+            qdd_k = qdd_d - self.gamma * de - e               # d/dt of (3)
+            feedback = -self.kp * e - self.kd * de - self.ki * ie
+        else:
+            x = de + self.gamma * e                           # [25], [26]
+            qd_k = qd_d - self.gamma * e
+            qdd_k = qdd_d - self.gamma * de
+            feedback = -self.kp * e - self.kd * de
+        psi = self.model.regressor(q, qd, qd_k, qdd_k)
+        norms = self._norms(e, de)
+        robust = self._robust_term(x, norms)
+        tau = feedback + psi @ self.parameter_estimate + robust   # (7) / (31)
+        return tau, x, (psi, norms)
+
+    def _advance(self, e, rates, dt):
+        psi, norms = rates
+        x = self._snapshot[3 * self.n:4 * self.n]
+        # (10), forward Euler over the control period.
+        self.parameter_estimate = self.parameter_estimate - dt * (self.phi @ (psi.T @ x))   # (10)
+        if self.integral:
+            self.integral_error = self.integral_error + dt * e
+        if self.bound_adaptive:
+            xi = max(1.0, *norms)
+            rate = self.lambda1 * xi * math.sqrt(x @ x) - self.bound_leakage * self.bound_estimate  # (33)
+            self.bound_estimate = self.bound_estimate + dt * rate
+            self.epsilon = max(self.epsilon * math.exp(-self.lambda2 * dt), self.epsilon_floor)   # (34)
+
+    def lyapunov(self, x, e):
+        """(12) / (35) with the true model and bound; the PD analogue drops the ∫e terms."""
+        true_model, true_bound = self.truth
+        p_tilde = self.parameter_estimate - true_model.parameters()
+        ie = self.integral_error
+        value = x @ true_model.mass_matrix(self._q) @ x + e @ ((self.kp + self.gamma * self.kd) * e)
+        value += p_tilde @ self._phi_inverse @ p_tilde
+        if self.integral:
+            value += ie @ ((self.kp + self.gamma * self.ki) * ie)
+        if self.bound_adaptive:
+            value += (true_bound - self.bound_estimate) ** 2 / self.lambda1 + self.epsilon**2 / self.lambda2
+        return 0.5 * value
+
+    def update(self, q, qd, reference, dt):
+        self._q = q
+        return super().update(q, qd, reference, dt)
+
+
+class _KnownBound(_AdaptiveLaw):
+    def _robust_term(self, x, norms):
+        """(9): v_i = −(b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖) sgn(x_i); sat(x_i/φ) with a boundary layer φ."""
+        gain = self.bound[0] + self.bound[1] * norms[0] + self.bound[2] * norms[1] + self.bound[3] * norms[2]
+        if self.boundary_layer > 0:
+            return -gain * np.clip(x / self.boundary_layer, -1.0, 1.0)
+        return -gain * np.sign(x)
+
+
+class _UnknownBound(_AdaptiveLaw):
+    bound_adaptive = True
+
+    def _robust_term(self, x, norms):
+        """(32): V = −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) · x, ξ = max(1, ‖e‖, ‖ė‖, ‖∫e‖)."""
+        bxi = self.bound_estimate * max(1.0, *norms)
+        denominator = bxi * math.sqrt(x @ x) + self.epsilon**2
+        if denominator == 0.0:
+            return np.zeros(self.n)
+        return -(bxi * bxi / denominator) * x
+
+
+class RobustAdaptivePIDKnown(_KnownBound):
+    """Robust adaptive PID, known disturbance bound: eqs. (3), (7)–(10); V of (12)."""
+
+    name = "robust_adaptive_pid_known"
+    equations = "(3), (7)-(10); Lyapunov (12)"
+    integral = True
+
+
+class RobustAdaptivePIDUnknown(_UnknownBound):
+    """Robust adaptive PID, unknown bound: eqs. (3), (10), (31)–(34) (misprints corrected:
+    Ψ(q, q̇, q̇k, q̈k) P̂ in (31), (33) is the rate of b̂); V of (35)."""
+
+    name = "robust_adaptive_pid_unknown"
+    equations = "(3), (10), (31)-(34); Lyapunov (35)"
+    integral = True
+
+
+class AdaptivePDKnown(_KnownBound):
+    """Adaptive PD baseline [25], known bound: x = ė + γe, τ = −K_P e − K_D ė + ΨP̂ + V,
+    v_i = −(b1 + b2‖e‖ + b3‖ė‖) sgn(x_i), dP̂/dt = −ΦΨᵀx (not printed in the paper; NOTES.md)."""
+
+    name = "adaptive_pd_known"
+    equations = "[25] as in NOTES.md (PD analogue of (7)-(10))"
+
+
+class AdaptivePDUnknown(_UnknownBound):
+    """Adaptive PD baseline [26], unknown bound: (32)–(34) with ξ = max(1, ‖e‖, ‖ė‖)."""
+
+    name = "adaptive_pd_unknown"
+    equations = "[26] as in NOTES.md (PD analogue of (31)-(34))"
+
+
+LAWS = {cls.name: cls for cls in (RobustAdaptivePIDKnown, RobustAdaptivePIDUnknown, AdaptivePDKnown,
+                                  AdaptivePDUnknown, PDGravity, ComputedTorque)}
+PAPER_LAWS = ("robust_adaptive_pid_known", "robust_adaptive_pid_unknown",
+              "adaptive_pd_known", "adaptive_pd_unknown")
+
+
+def law_class(name):
+    """The class registered under ``name``; a clear error listing the valid names otherwise."""
+    try:
+        return LAWS[name]
+    except KeyError:
+        raise GainError(f"law = {name!r}: unknown law; valid: {', '.join(LAWS)}") from None
+
+
+def make_law(name, model, settings=None, **kwargs):
+    """Build the law registered under ``name`` (see ``ControlLaw.__init__`` for the arguments)."""
+    return law_class(name)(model, settings, **kwargs)
+
+
+def sampling_margin(law, model, period_s, configurations=None):
+    """2 / (T · max eig(A)) for the law's velocity-loop matrix A over joint configurations.
+
+    A zero-order-hold loop v_{k+1} = (I − T A) v_k is stable only if every eigenvalue of T·A is
+    below 2: a margin below 1 predicts divergence (the paper's gains at 1 kHz, NOTES.md)."""
+    if configurations is None:
+        rng = np.random.default_rng(0)
+        configurations = rng.uniform(-np.pi, np.pi, size=(64, model.n_joints))
+    worst = max(np.max(np.real(np.linalg.eigvals(law.velocity_gain(model.mass_matrix(q)))))
+                for q in configurations)
+    return 2.0 / (period_s * worst)
+
+
+SAMPLING_MARGIN_WARNING = 1.25
+
+
+def sampling_warning(law, model, period_s):
+    """A warning message when the control period is too long for the gains, else None."""
+    margin = sampling_margin(law, model, period_s)
+    if margin >= SAMPLING_MARGIN_WARNING:
+        return None
+    fastest = SAMPLING_MARGIN_WARNING / margin / period_s
+    verdict = "the sampled loop is predicted to diverge" if margin < 1 else "the stability margin is thin"
+    return (f"control rate {1 / period_s:.0f} Hz is too low for law {law.name} with these gains: "
+            f"{verdict} (margin {margin:.2f}; use >= {fastest:.0f} Hz or lower kd)")

@@ -1,0 +1,71 @@
+"""The offline closed loop wired from node parameters: what a lockstep ROS run of arm_sim +
+trajectory + controller computes, without ROS."""
+
+import warnings
+
+import numpy as np
+
+from robust_pid_control.core import config
+from robust_pid_control.core.laws import sampling_warning
+from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
+
+
+def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None):
+    """{node: parameters} for arm_sim, controller and trajectory: defaults, then ``files``,
+    then the explicit options (law, duration — applied to the sim and the reference —, rate)."""
+    parameters = {node: config.node_parameters(node, files) for node in config.NODE_PARAMETERS}
+    if law is not None:
+        parameters["controller"]["law"] = law
+    if duration_s is not None:
+        parameters["arm_sim"]["duration"] = float(duration_s)
+        parameters["trajectory"]["duration"] = float(duration_s)
+    if control_rate_hz is not None:
+        if not control_rate_hz > 0:
+            raise ValueError(f"control rate = {control_rate_hz!r}: must be > 0 Hz")
+        for node in ("arm_sim", "controller"):
+            parameters[node]["control_period"] = 1.0 / float(control_rate_hz)
+    return parameters
+
+
+def build_loop(parameters, warn=None):
+    """(plant, controller step, arm setup) from {node: parameters}; ValueError on bad values."""
+    warn = warn or (lambda message: warnings.warn(message, stacklevel=2))
+    arm = config.arm_setup(parameters["arm_sim"])
+    trajectory = config.trajectory_from(parameters["trajectory"])
+    controller_parameters = parameters["controller"]
+    period_ns, effort_limit, _ = config.controller_checks(controller_parameters)
+    law = config.law_from(controller_parameters, warn=warn)
+    message = sampling_warning(law, law.model, period_ns * 1e-9)
+    if message:
+        warn(message)
+    plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit)
+    controller = ControllerStep(law, trajectory, effort_limit, period_ns)
+    return plant, controller, arm
+
+
+def run_offline(parameters, warn=None):
+    """Simulate the configured experiment; returns a ``SimulationLog``.
+
+    Runs for arm_sim's ``duration`` (or the reference's when that is 0)."""
+    plant, controller, arm = build_loop(parameters, warn)
+    duration_ns = arm.duration_ns or controller.trajectory.duration_ns
+    return simulate_loop(plant, controller, np.array(arm.initial_position), np.array(arm.initial_velocity),
+                         arm.period_ns, duration_ns, arm.joint_names)
+
+
+def final_estimates(labels, internals_last):
+    """{label: value} of b̂ and ε at the end of the run, for the laws that have them."""
+    return {label: float(value) for label, value in zip(labels, internals_last, strict=True)
+            if label in ("b_hat", "epsilon")}
+
+
+def summarize(log, transient_s=DEFAULT_TRANSIENT_S):
+    """The ``simulate --json`` object for a log (errors from q and the sampled reference)."""
+    labels = log.labels
+    p_hat = [i for i, label in enumerate(labels) if label.startswith("p_hat/")]
+    last = log.internals[-1]
+    estimates = final_estimates(labels, last)
+    return run_summary(log.law, log.joint_names, log.t, log.q - log.q_d, log.qd - log.qd_d, log.tau,
+                       last[p_hat] if p_hat else None, log.parameter_true, transient_s,
+                       extra={"final_estimates": estimates} if estimates else None)
