@@ -59,7 +59,9 @@ def run_summary(law, joint_names, t, error, velocity_error, torque, parameter_es
     metrics["parameter_estimate_final"] = (None if parameter_estimate_final is None
                                            else [float(v) for v in parameter_estimate_final])
     metrics["parameter_true"] = [float(v) for v in parameter_true]
-    summary = {"law": law, "joints": list(joint_names), "duration_s": float(t[-1] - t[0] + (t[1] - t[0] if len(t) > 1 else 0.0)),
+    # N samples cover N periods: the duration runs to one spacing past the last sample.
+    duration = float(t[-1] - t[0] + _weights(t)[-1]) if len(t) > 1 else 0.0
+    summary = {"law": law, "joints": list(joint_names), "duration_s": duration,
                "transient_s": float(transient_s), "metrics": metrics}
     if extra:
         summary.update(extra)

@@ -112,7 +112,7 @@ class SampledTrajectory:
         if not sample_period_s > 0:
             raise ValueError(f"sample_period = {sample_period_s!r}: must be > 0 s")
         period_ns = round(sample_period_s * NS_PER_S)
-        count = int(math.floor(duration_s * NS_PER_S / period_ns + 1e-9)) + 1
+        count = math.floor(duration_s * NS_PER_S / period_ns + 1e-9) + 1
         times_ns = np.arange(count, dtype=np.int64) * period_ns
         samples = [reference.sample(t * 1e-9) for t in times_ns.tolist()]
         return cls(times_ns, *(np.array([s[i] for s in samples]) for i in range(3)))
