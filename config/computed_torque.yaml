@@ -1,0 +1,17 @@
+# controller: classic reference: computed torque with the nominal model (kp, kd act as 1/s², 1/s).
+# The paper's gains, eq. (45), and λ1 = λ2 = 40 (Sec. 4.2); P̂(0) = 0, b̂(0) = 0, ε(0) = 1 (not printed).
+# Use: ros2 run robust_pid_control controller --ros-args --params-file config/computed_torque.yaml
+controller:
+  ros__parameters:
+    law: computed_torque
+    kp: [1000.0, 400.0]
+    kd: [180.0, 150.0]
+    ki: [180.0, 150.0]
+    gamma: 5.0
+    phi: [5.0, 5.0, 5.0]
+    bound: [2.0, 3.0, 6.0, 1.0]
+    lambda1: 40.0
+    lambda2: 40.0
+    p_hat0: [0.0, 0.0, 0.0]
+    b_hat0: 0.0
+    epsilon0: 1.0
