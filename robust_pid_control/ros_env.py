@@ -3,8 +3,10 @@
 Kept free of rclpy so that it can run before ``rclpy.init`` reads the environment.
 """
 
+import fcntl
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 # Variables through which a user chooses how DDS discovery behaves; if any is set we obey it.
@@ -29,3 +31,27 @@ def apply_ros_defaults(environ=None):
         if prefix not in paths:
             environ["AMENT_PREFIX_PATH"] = os.pathsep.join([*paths, prefix])
     return environ
+
+
+# Domain ids safe for Fast DDS's port mapping on Linux.
+DOMAIN_IDS = range(1, 101)
+_LOCK_DIR = Path(tempfile.gettempdir()) / "robust_pid_control_domain_locks"
+
+
+def reserve_domain_id():
+    """Reserve a ROS_DOMAIN_ID no other process of this project holds; ``(domain_id, lock)``.
+
+    The reservation is an ``flock`` on a file per id, so concurrent experiments and test runs
+    on one machine never share a domain; it lasts until ``lock`` is closed (or the process ends)."""
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = os.getpid() % len(DOMAIN_IDS)
+    for offset in range(len(DOMAIN_IDS)):
+        domain_id = DOMAIN_IDS[(start + offset) % len(DOMAIN_IDS)]
+        handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # the open handle is the lock
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.close()
+            continue
+        return domain_id, handle
+    raise RuntimeError(f"all ROS domain ids {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are in use")

@@ -1,0 +1,232 @@
+"""``experiment``: the closed loop on real ROS 2 processes, recorded, analyzed, reported.
+
+    experiment --law robust_adaptive_pid_known --duration 10
+    experiment --law all --output runs            # the paper's comparison (make demo)
+    experiment --law adaptive_pd_known --config my_gains.yaml --mode realtime
+
+For each law it starts recorder, trajectory, controller and arm_sim as separate processes on
+an isolated ROS_DOMAIN_ID (loopback discovery unless you chose otherwise), shows progress,
+stops every process cleanly at the end (or on Ctrl-C: the bag is finalized either way), then
+analyzes the bags. Under --output DIR: one rosbag2 bag per law named after the law, figures/,
+report.md, report.json, params/ (the exact parameter files each run used) and logs/.
+
+Exit status: 0 success; 1 a node failed (the others are stopped; which one and why is printed);
+2 bad arguments; 130 interrupted (SIGINT/SIGTERM; bags are finalized and analyzed as far as run).
+"""
+
+import argparse
+import math
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, run_cli
+from robust_pid_control.cli.processes import NodeProcess
+from robust_pid_control.core.laws import LAWS, PAPER_LAWS
+from robust_pid_control.core.offline import experiment_parameters
+from robust_pid_control.ros_env import apply_ros_defaults, reserve_domain_id
+
+ALL_LAWS = (*PAPER_LAWS, "pd_gravity", "computed_torque")
+PROGRESS = r"sim time ([0-9.]+) s in ([0-9.]+) s wall: real-time factor ([0-9.]+)"
+RECORDER_READY = r"recording \d+ topics"
+START_TIMEOUT_S = 60.0
+
+
+class Interrupted(Exception):
+    """SIGINT/SIGTERM reached the experiment."""
+
+
+class NodeFailed(Exception):
+    """A node exited unexpectedly; the message says which and why."""
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="experiment", description="Run the closed loop on ROS 2 nodes, "
+                                "record, analyze and report.", epilog=__doc__.split("Exit status:")[1].join(
+                                    ["Exit status:", ""]), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--law", required=True, help=f"a law ({', '.join(LAWS)}) or 'all' for the paper's comparison")
+    p.add_argument("--config", action="append", default=[], metavar="YAML",
+                   help="parameter file(s) (--params-file layout) applied after the defaults")
+    p.add_argument("--duration", type=float, default=10.0, help="sim time per law, s (default 10)")
+    p.add_argument("--control-rate", type=float, help="control rate, Hz (default 2000)")
+    p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--output", default="runs", metavar="DIR", help="output directory (default runs)")
+    p.add_argument("--overwrite", action="store_true", help="replace bags of the same law in DIR")
+    p.add_argument("--transient", type=float, default=1.0, help="transient excluded by late metrics, s")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    return p
+
+
+def _nested(flat):
+    tree = {}
+    for name, value in flat.items():
+        node = tree
+        *parents, leaf = name.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
+def write_params_file(path, parameters, law, output):
+    """The run's --params-file: every node's full parameter set, plus the experiment's wiring."""
+    sections = {node: dict(values) for node, values in parameters.items()}
+    sections["arm_sim"]["min_subscribers"] = 2            # controller + recorder, so nothing of t = 0 is lost
+    sections["controller"]["min_command_subscribers"] = 2  # arm_sim + recorder
+    for node in ("controller", "trajectory"):
+        sections[node]["use_sim_time"] = True
+    sections["recorder"] = {"use_sim_time": True, "output_directory": str(output), "bag_name": law}
+    document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+class Progress:
+    """One status line: law, sim time, real-time factor, ETA (rewritten in place on a terminal)."""
+
+    def __init__(self, law, duration_s, stream=sys.stdout):
+        self.law, self.duration_s, self.stream = law, duration_s, stream
+        self.tty = stream.isatty()
+        self._last_print = 0.0
+
+    def update(self, match):
+        sim, _wall, factor = (float(v) for v in match.groups())
+        now = time.monotonic()
+        if not self.tty and now - self._last_print < 2.0:
+            return
+        self._last_print = now
+        eta = (self.duration_s - sim) / factor if factor > 0 else math.inf
+        line = (f"{self.law}: sim time {sim:6.2f} / {self.duration_s:g} s, real-time factor {factor:5.2f}, "
+                f"ETA {eta:5.1f} s")
+        self.stream.write(("\r" + line) if self.tty else line + "\n")
+        self.stream.flush()
+
+    def done(self):
+        if self.tty and self._last_print:
+            self.stream.write("\n")
+            self._last_print = 0.0
+
+
+def run_law(law, parameters, output, env, interrupted, overwrite=False):
+    """Run one law's experiment; returns the bag path. Raises NodeFailed or Interrupted."""
+    bag = output / law
+    if bag.exists() and not overwrite:
+        raise CliError(f"bag {bag} exists; pass --overwrite to replace it or choose another --output")
+    params_file = write_params_file(output / "params" / f"{law}.yaml", parameters, law, output)
+    logs = output / "logs" / law
+    duration_s = parameters["arm_sim"]["duration"]
+    nodes = {}
+
+    def start(name, extra=()):
+        nodes[name] = NodeProcess(name, name, ["--params-file", str(params_file), *extra], env,
+                                  logs / f"{name}.log")
+        return nodes[name]
+
+    def check_alive(names):
+        for name in names:
+            code = nodes[name].returncode
+            if code is not None:
+                lines = "\n    ".join(nodes[name].last_lines(6)) or "(no output)"
+                raise NodeFailed(f"node {name} exited with status {code} during the {law} run; "
+                                 f"its last output (full log {nodes[name].log_path}):\n    {lines}")
+
+    progress = Progress(law, duration_s)
+    try:
+        recorder = start("recorder", ["-p", "overwrite:=true"] if overwrite else [])
+        if not recorder.wait_for_line(RECORDER_READY, START_TIMEOUT_S, alive=lambda: not interrupted()):
+            if interrupted():
+                raise Interrupted()
+            check_alive(["recorder"])
+            raise NodeFailed(f"node recorder did not become ready within {START_TIMEOUT_S:g} s")
+        for name in ("trajectory", "controller", "arm_sim"):
+            start(name)
+        nodes["arm_sim"].watch(PROGRESS, progress.update)
+        while nodes["arm_sim"].returncode is None and not interrupted():
+            check_alive(["recorder", "trajectory", "controller"])
+            time.sleep(0.05)
+        if interrupted():
+            raise Interrupted()
+        if nodes["arm_sim"].returncode != 0:
+            check_alive(["arm_sim"])
+    finally:
+        progress.done()
+        # Stop along the data flow, the recorder last so that it finalizes a complete bag.
+        codes = {name: nodes[name].stop() for name in ("arm_sim", "controller", "trajectory", "recorder")
+                 if name in nodes}
+    failed = {name: code for name, code in codes.items() if code != 0}
+    if failed:
+        name, code = next(iter(failed.items()))
+        lines = "\n    ".join(nodes[name].last_lines(6))
+        raise NodeFailed(f"node {name} exited with status {code} at shutdown of the {law} run:\n    {lines}")
+    return bag
+
+
+def experiment(argv):
+    args = parser().parse_args(argv)
+    laws = ALL_LAWS if args.law == "all" else (args.law,)
+    if args.law != "all" and args.law not in LAWS:
+        raise CliError(f"--law {args.law!r}: unknown; valid: all, {', '.join(LAWS)}")
+    if not args.duration > 0:
+        raise CliError(f"--duration {args.duration}: must be > 0 s")
+    output = Path(args.output).resolve()
+    output.mkdir(parents=True, exist_ok=True)
+    if not os.access(output, os.W_OK):
+        raise CliError(f"--output {output}: directory is not writable")
+    runs = {}
+    for law in laws:
+        parameters = experiment_parameters(law, args.config, args.duration, args.control_rate)
+        parameters["arm_sim"]["mode"] = args.mode
+        runs[law] = parameters
+
+    env = dict(apply_ros_defaults(dict(os.environ)))
+    domain_id, domain_lock = reserve_domain_id()
+    env["ROS_DOMAIN_ID"] = str(domain_id)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+    print(f"experiment: ROS_DOMAIN_ID={domain_id}, discovery {env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'as set')}, "
+          f"output {output}", flush=True)
+
+    stop = {"requested": False}
+
+    def on_signal(signum, _frame):
+        stop["requested"] = True
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    bags, status = {}, 0
+    try:
+        for law, parameters in runs.items():
+            try:
+                bags[law] = run_law(law, parameters, output, env, lambda: stop["requested"], args.overwrite)
+            except Interrupted:
+                bags[law] = output / law
+                status = EXIT_INTERRUPTED
+                print(f"\nexperiment: interrupted during {law}; nodes stopped, bag finalized", file=sys.stderr)
+                break
+            except NodeFailed as failure:
+                print(f"experiment: error: {failure}", file=sys.stderr)
+                return 1
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        domain_lock.close()
+    from robust_pid_control.analysis.report import write_report
+
+    existing = {law: bag for law, bag in bags.items() if (bag / "metadata.yaml").exists()}
+    if existing:
+        report = write_report(existing, output, transient_s=args.transient, plots=not args.no_plots)
+        print(report.table)
+        print(f"\nreport: {report.markdown_path}")
+    return status
+
+
+def main(argv=None):
+    sys.exit(run_cli("experiment", experiment, argv))
+
+
+if __name__ == "__main__":
+    main()
