@@ -1,0 +1,313 @@
+"""The recorder node as a real process: lossless recording, latched config, clean shutdown, errors."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+
+from robust_pid_control.bag.recovery import recover_messages
+
+RECORDER = [sys.executable, "-c", "from robust_pid_control.nodes.recorder import main; main()"]
+READY = "recording "
+
+# A test publisher: latches a config JSON on /robust_pid_control/config (before the recorder
+# exists), waits for a /joint_states subscriber, publishes COUNT JointStates at RATE Hz with
+# header.stamp = step index (ns) and position = [i, -i], waits until all are acknowledged,
+# prints "done <count>" and stays alive (keeping the latched sample) until SIGINT.
+PUBLISHER = r"""
+import json, signal, sys, time
+import rclpy
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+count, rate = int(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node("test_publisher")
+latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+config = node.create_publisher(String, "/robust_pid_control/config", latched)
+config.publish(String(data=json.dumps({"node": "test_publisher", "stamp_ns": 0,
+                                       "parameters": {"count": count}})))
+print("config published", flush=True)
+# Keep every sample until acknowledged: a fast burst must not overwrite the writer history.
+states = node.create_publisher(JointState, "/joint_states",
+                               QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                          reliability=ReliabilityPolicy.RELIABLE))
+while states.get_subscription_count() == 0:
+    rclpy.spin_once(node, timeout_sec=0.01)
+time.sleep(0.3)  # let the reliable match complete on both sides
+period = 1.0 / rate if rate > 0 else 0.0
+start = time.perf_counter()
+for i in range(count):
+    msg = JointState()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(i, 1_000_000_000)
+    msg.name = ["joint1", "joint2"]
+    msg.position = [float(i), -float(i)]
+    msg.velocity = [0.5 * i, 0.0]
+    msg.effort = []
+    states.publish(msg)
+    if period:
+        delay = start + (i + 1) * period - time.perf_counter()
+        if delay > 0:
+            time.sleep(delay)
+elapsed = time.perf_counter() - start
+acked = states.wait_for_all_acked(Duration(seconds=10))
+print(f"done {count} {elapsed:.6f} {acked}", flush=True)
+signal.signal(signal.SIGINT, lambda *_: sys.exit(0))
+while True:
+    time.sleep(0.1)
+"""
+
+
+class LineReader:
+    """Collects a process's output lines on a thread so the test can wait for one."""
+
+    def __init__(self, stream):
+        self.lines = []
+        self._condition = threading.Condition()
+        self._thread = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._thread.start()
+
+    def _read(self, stream):
+        for line in stream:
+            with self._condition:
+                self.lines.append(line.rstrip("\n"))
+                self._condition.notify_all()
+
+    def wait_for(self, text, timeout_s):
+        """The first line containing ``text``; fails the test after ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        with self._condition:
+            while True:
+                for line in self.lines:
+                    if text in line:
+                        return line
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    raise AssertionError(f"no line with {text!r} within {timeout_s} s; got {self.lines}")
+                self._condition.wait(remaining)
+
+    def text(self):
+        self._thread.join(timeout=5)
+        return "\n".join(self.lines)
+
+
+def start(command, *extra):
+    """Start a process with the test's environment (its ROS_DOMAIN_ID); stdout and stderr piped."""
+    process = subprocess.Popen([*command, *extra], env=os.environ.copy(), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    process.out = LineReader(process.stdout)
+    process.err = LineReader(process.stderr)
+    return process
+
+
+def start_recorder(directory, *parameters):
+    args = ["--ros-args", "-p", f"output_directory:={directory}", "-p", "bag_name:=bag"]
+    for parameter in parameters:
+        args += ["-p", parameter]
+    return start(RECORDER, *args)
+
+
+def start_publisher(count, rate_hz):
+    return start([sys.executable, "-c", PUBLISHER], str(count), str(rate_hz))
+
+
+def stop(process, timeout_s=15):
+    """SIGINT, then wait; returns the exit status (kills and fails if it hangs)."""
+    if process.poll() is None:
+        process.send_signal(signal.SIGINT)
+    try:
+        return process.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        raise AssertionError("process did not exit after SIGINT") from None
+
+
+def read_bag(bag_dir):
+    """``{topic: [(log_time, publish_time, decoded), ...]}`` from the bag's MCAP file (summary required)."""
+    topics = {}
+    with open(bag_dir / "bag_0.mcap", "rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        assert reader.get_summary() is not None, "bag has no summary: it was not finalized"
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
+            topics.setdefault(channel.topic, []).append((message.log_time, message.publish_time, decoded))
+        metadata = {record.name: dict(record.metadata) for record in reader.iter_metadata()}
+    return topics, metadata
+
+
+@pytest.mark.parametrize("count, rate_hz", [(3000, 2000.0)])
+def test_records_every_message_and_the_latched_config(tmp_path, ros_domain, count, rate_hz):
+    publisher = start_publisher(count, rate_hz)
+    recorder = None
+    try:
+        publisher.out.wait_for("config published", 15)
+        recorder = start_recorder(tmp_path, "topics:=[/joint_states,/robust_pid_control/config]")
+        ready = recorder.err.wait_for(READY, 15)
+        assert f"recording 2 topics to {tmp_path / 'bag'}" in ready
+        done = publisher.out.wait_for("done", 20).split()
+        assert done[3] == "True", "publisher's messages were not all acknowledged"
+        assert stop(recorder) == 0, recorder.err.text()
+    finally:
+        stop(publisher)
+        if recorder is not None and recorder.poll() is None:
+            recorder.kill()
+
+    bag_dir = tmp_path / "bag"
+    topics, metadata = read_bag(bag_dir)
+    states = topics["/joint_states"]
+    assert len(states) == count
+    assert [publish for _log, publish, _msg in states] == list(range(count))
+    for index, (_log, _publish, msg) in enumerate(states):
+        assert msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec == index
+        assert list(msg.name) == ["joint1", "joint2"]
+        assert list(msg.position) == [float(index), -float(index)]
+        assert list(msg.velocity) == [0.5 * index, 0.0]
+    logs = [log for log, _publish, _msg in states]
+    assert logs == sorted(logs) and logs[0] > 0  # node clock (wall time here)
+
+    [(_log, _publish, config)] = topics["/robust_pid_control/config"]
+    assert json.loads(config.data)["node"] == "test_publisher"
+    assert json.loads(metadata["robust_pid_control"]["test_publisher"])["parameters"] == {"count": count}
+
+    info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts == {"/joint_states": count, "/robust_pid_control/config": 1}
+    offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
+               for t in info["topics_with_message_count"]}
+    assert offered["/robust_pid_control/config"][0]["durability"] == "transient_local"
+    # DDS discovery does not carry history; rosbag2 records it as "unknown" as well.
+    assert offered["/joint_states"][0]["reliability"] == "reliable"
+    assert offered["/joint_states"][0]["history"] == "unknown"
+
+
+def test_sigkill_leaves_a_bag_readable_up_to_the_last_chunk(tmp_path, ros_domain):
+    count = 4000
+    publisher = start_publisher(count, 0)
+    recorder = None
+    try:
+        publisher.out.wait_for("config published", 15)
+        # Small chunks: many complete chunks are on disk when the recorder dies.
+        recorder = start_recorder(tmp_path, "topics:=[/joint_states]", "chunk_size:=4096")
+        recorder.err.wait_for(READY, 15)
+        publisher.out.wait_for("done", 20)
+        time.sleep(0.5)
+        recorder.kill()
+        recorder.wait(timeout=10)
+    finally:
+        stop(publisher)
+    mcap_path = tmp_path / "bag" / "bag_0.mcap"
+    assert not (tmp_path / "bag" / "metadata.yaml").exists()
+    recovered = recover_messages(mcap_path)
+    assert not recovered.closed
+    assert "was not closed" in recovered.problem
+    stamps = [message.publish_time_ns for message in recovered.messages]
+    # Every complete chunk is there, in order and without gaps; at most one chunk's worth is lost.
+    assert len(stamps) > count // 2
+    assert stamps == list(range(len(stamps)))
+    for message, decoded in recovered.decoded_messages():
+        assert list(decoded.position) == [float(message.publish_time_ns), -float(message.publish_time_ns)]
+
+
+def test_existing_bag_is_an_error_naming_the_path(tmp_path, ros_domain):
+    (tmp_path / "bag").mkdir()
+    recorder = start_recorder(tmp_path)
+    assert recorder.wait(timeout=15) == 2
+    error = recorder.err.text()
+    assert error.count("\n") == 0, error  # one line, no traceback
+    assert "recorder: error: bag_name=" in error and str(tmp_path / "bag") in error
+
+
+def unusable_directory(tmp_path, kind):
+    """An output directory the recorder cannot create its bag in."""
+    if kind == "read-only":
+        if os.geteuid() == 0:
+            pytest.skip("root may write into read-only directories")
+        locked = tmp_path / "locked"
+        locked.mkdir(mode=0o500)
+        return locked
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    return blocker / "runs"  # its parent is a regular file
+
+
+@pytest.mark.parametrize("kind", ["read-only", "under-a-file"])
+def test_unwritable_output_directory_is_an_error_naming_the_path(tmp_path, ros_domain, kind):
+    directory = unusable_directory(tmp_path, kind)
+    recorder = start_recorder(directory)
+    assert recorder.wait(timeout=15) == 2
+    error = recorder.err.text()
+    assert error.count("\n") == 0, error  # one line, no traceback
+    assert error.startswith("recorder: error: output_directory=") and str(directory / "bag") in error
+
+
+def test_bad_parameter_names_parameter_value_and_rule(tmp_path, ros_domain):
+    recorder = start_recorder(tmp_path, "compression:=brotli")
+    assert recorder.wait(timeout=15) == 2
+    error = recorder.err.text()
+    assert "compression='brotli'" in error and "none, zstd, lz4" in error
+    assert not (tmp_path / "bag").exists()
+
+
+def test_second_sigint_during_shutdown_is_harmless(tmp_path, ros_domain):
+    recorder = start_recorder(tmp_path)
+    recorder.err.wait_for(READY, 15)
+    # Keep signalling while it shuts down (close, rclpy shutdown), as ros2 launch + a terminal do.
+    for signum in [signal.SIGINT] * 20 + [signal.SIGTERM] * 5:
+        if recorder.poll() is not None:
+            break
+        recorder.send_signal(signum)
+        time.sleep(0.002)
+    assert recorder.wait(timeout=15) == 0
+    error = recorder.err.text()
+    assert "Traceback" not in error and "KeyboardInterrupt" not in error, error
+    assert (Path(tmp_path) / "bag" / "metadata.yaml").is_file()
+
+
+LATE_PUBLISHER = r"""
+import signal, sys, time
+import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+
+rclpy.init()
+node = rclpy.create_node("late_publisher")
+qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+node.create_publisher(String, "/late/topic", qos).publish(String(data="arrived late"))
+print("published", flush=True)
+signal.signal(signal.SIGINT, lambda *_: sys.exit(0))
+while True:
+    time.sleep(0.1)
+"""
+
+
+def test_topic_of_unknown_type_is_recorded_once_it_appears(tmp_path, ros_domain):
+    recorder = start_recorder(tmp_path, "topics:=[/joint_states,/late/topic]")
+    publisher = None
+    try:
+        # Only /joint_states has a known type before any publisher exists.
+        assert "recording 1 topics to" in recorder.err.wait_for(READY, 15)
+        publisher = start([sys.executable, "-c", LATE_PUBLISHER])
+        publisher.out.wait_for("published", 15)
+        recorder.err.wait_for("recording /late/topic (std_msgs/msg/String)", 15)
+        time.sleep(1.0)  # the latched sample reaches the new transient-local subscription
+        assert stop(recorder) == 0
+    finally:
+        if publisher is not None:
+            stop(publisher)
+        if recorder.poll() is None:
+            recorder.kill()
+    topics, _metadata = read_bag(tmp_path / "bag")
+    assert [msg.data for _log, _publish, msg in topics["/late/topic"]] == ["arrived late"]
+    assert "/joint_states" not in topics  # subscribed, but nothing was published
