@@ -38,7 +38,8 @@ def format_summary(summary):
             for name in METRIC_NAMES]
     lines.append(_render(rows, ["metric", *joints]))
     if metrics.get("parameter_estimate_final") is not None:
-        estimate, true = metrics["parameter_estimate_final"], metrics["parameter_true"]
+        estimate, true = metrics["parameter_estimate_final"], metrics.get("parameter_true")
+        true = true if true else [None] * len(estimate)
         pairs = ", ".join(f"p{i + 1} {_number(e)} (true {_number(t)})" for i, (e, t) in
                           enumerate(zip(estimate, true, strict=True)))
         lines.append(f"final P̂: {pairs}")
@@ -47,19 +48,23 @@ def format_summary(summary):
     return "\n".join(lines)
 
 
-def format_comparison(summaries):
-    """Several runs side by side per metric and joint, with each run's ratio to the first."""
+def format_comparison(summaries, labels=None):
+    """Several runs side by side per metric and joint, with each run's ratio to the first.
+
+    ``labels``: one column title per run (default: the laws)."""
     base = summaries[0]
-    header = ["metric", "joint", *(s["law"] for s in summaries[:1]),
-              *(f"{s['law']} (ratio)" for s in summaries[1:])]
+    labels = list(labels) if labels is not None else [s["law"] for s in summaries]
+    header = ["metric", "joint", labels[0], *(f"{label} (ratio)" for label in labels[1:])]
     rows = []
     for name in METRIC_NAMES:
         for j, joint in enumerate(base["joints"]):
             reference = base["metrics"][name][j]
             row = [f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", joint, _number(reference)]
             for other in summaries[1:]:
-                value = other["metrics"][name][j]
-                ratio = value / reference if reference not in (0, None) and value is not None else math.nan
+                k = other["joints"].index(joint) if joint in other["joints"] else None
+                value = None if k is None else other["metrics"][name][k]
+                ratio = (value / reference if reference not in (0, None) and value is not None
+                         and not math.isnan(reference) else math.nan)
                 row.append(f"{_number(value)} ({_number(ratio)}x)")
             rows.append(row)
     return _render(rows, header)

@@ -1,0 +1,387 @@
+"""A recorded run: bag -> ``RunSignals`` (time series in model order) -> summary (``core.metrics``).
+
+Errors are recomputed here, not taken from the controller: e = q − q_d and ė = q̇ − q̇_d with q,
+q̇ from ``/joint_states`` and the reference from ``/joint_trajectory`` (a ``SampledTrajectory``)
+sampled at each state's stamp minus the trajectory's header stamp — the quintic Hermite
+interpolation the controller evaluates, vectorized with the same floating-point operations.
+The torque is the one applied: the ``/joint_command`` effort answering each state (same stamp),
+clipped to arm_sim's ``effort_limit`` (the plant saturates), or ``/joint_states`` effort when
+the bag has no commands. The controller's own ``e/<joint>`` internals are compared with the
+recomputed error and a difference above ``INTERNALS_TOLERANCE`` is reported.
+"""
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from robust_pid_control import interface
+from robust_pid_control.bag.reader import BagReadError, decode_joint_trajectory, read_bag
+from robust_pid_control.core import config
+from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
+from robust_pid_control.core.reference import SampledTrajectory
+
+INTERNALS_TOLERANCE = 1e-9
+CONFIG_METADATA_NAME = "robust_pid_control"
+TOPICS = (interface.JOINT_STATES_TOPIC, interface.JOINT_COMMAND_TOPIC, interface.TRAJECTORY_TOPIC,
+          interface.INTERNALS_TOPIC, interface.CONFIG_TOPIC)
+
+
+class RunError(BagReadError):
+    """The bag cannot be analyzed (missing topic, no reference, ...); one line naming the problem."""
+
+
+@dataclass
+class RunSignals:
+    """One run's signals, samples k = 0..N−1 at the states that have an applied torque.
+
+    t_ns (N,) state stamps; q, qd, q_d, qd_d, tau (N, n) rad, rad/s, N·m in ``joint_names``
+    order; internals {label: (M,)} at ``internals_t_ns`` (M,); parameter_true (m,) or None."""
+
+    bag: str
+    law: str
+    joint_names: list
+    t_ns: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    q_d: np.ndarray
+    qd_d: np.ndarray
+    tau: np.ndarray
+    internals_t_ns: np.ndarray
+    internals: dict
+    labels: list
+    parameter_true: np.ndarray
+    parameters: dict
+    warnings: list = field(default_factory=list)
+    internals_difference: float = None  # max |e_internals − e| over matched samples (rad)
+    message_count: int = 0
+
+    @property
+    def t(self):
+        return self.t_ns * 1e-9
+
+    @property
+    def error(self):
+        return self.q - self.q_d
+
+    @property
+    def velocity_error(self):
+        return self.qd - self.qd_d
+
+    @property
+    def internals_t(self):
+        return self.internals_t_ns * 1e-9
+
+    def internal(self, label):
+        """(M,) values of one internals label (NaN where the law did not publish it), or None."""
+        return self.internals.get(label)
+
+    def estimate_labels(self):
+        """The p̂ labels in order (``p_hat/p1`` ...)."""
+        return [label for label in self.labels if label.startswith("p_hat/")]
+
+    @property
+    def unknown_bound(self):
+        return "b_hat" in self.internals
+
+
+# -- configuration -----------------------------------------------------------------------------
+
+def bag_parameters(contents):
+    """{node: parameters} from the last config message per node, then the metadata record."""
+    documents = {}
+    for _, text in contents.strings(interface.CONFIG_TOPIC):
+        _add_document(documents, text)
+    for text in contents.metadata.get(CONFIG_METADATA_NAME, {}).values():
+        _add_document(documents, text, only_new=True)
+    return documents
+
+
+def _add_document(documents, text, only_new=False):
+    try:
+        document = json.loads(text)
+        node, parameters = str(document["node"]).lstrip("/"), dict(document["parameters"])
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return
+    if not (only_new and node in documents):
+        documents[node] = parameters
+
+
+def true_parameters(parameters):
+    """P of the simulated arm (arm_sim's plant.*), or None when the bag lacks arm_sim's config."""
+    if "arm_sim" not in parameters:
+        return None
+    merged = {**config.defaults(config.ARM_SIM), **parameters["arm_sim"]}
+    try:
+        return config.model_from(merged, "plant").parameters()
+    except (ValueError, KeyError, TypeError):
+        return None
+
+
+# -- reference -------------------------------------------------------------------------------
+
+def sample_trajectory(trajectory, t_ns):
+    """(q_d, q̇_d, q̈_d) (N, n) at integer times ``t_ns`` (N,): ``SampledTrajectory.sample_ns``
+    vectorized, with the same operations in the same order (bit-identical results)."""
+    t_ns = np.asarray(t_ns, dtype=np.int64)
+    times = trajectory.times_ns
+    n, count = trajectory.n_joints, t_ns.size
+    out = [np.empty((count, n)) for _ in range(3)]
+    before, after = t_ns <= times[0], t_ns >= times[-1]
+    for array, source in zip(out, (trajectory.positions, trajectory.velocities, trajectory.accelerations),
+                             strict=True):
+        array[before] = source[0]
+    out[0][after & ~before] = trajectory.positions[-1]
+    out[1][after & ~before] = 0.0
+    out[2][after & ~before] = 0.0
+    inside = ~(before | after)
+    t = t_ns[inside]
+    if t.size:
+        if trajectory._uniform_ns:
+            k = (t - times[0]) // trajectory._uniform_ns
+        else:
+            k = np.searchsorted(times, t, side="right") - 1
+        s = ((t - times[k]).astype(float) * 1e-9)[:, None]
+        s2 = s * s
+        s3 = s2 * s
+        c = trajectory._coefficients[k]  # (N, 6, n)
+        # basis @ c summed term by term, left to right, as the 3x6 @ 6xn product in sample_ns;
+        # the terms with basis entries 0 and 1 are exact.
+        out[0][inside] = c[:, 0] + s * c[:, 1] + s2 * c[:, 2] + s3 * c[:, 3] + (s3 * s) * c[:, 4] + (s3 * s2) * c[:, 5]
+        out[1][inside] = (c[:, 1] + (2.0 * s) * c[:, 2] + (3.0 * s2) * c[:, 3] + (4.0 * s3) * c[:, 4]
+                          + (5.0 * s3 * s) * c[:, 5])
+        out[2][inside] = 2.0 * c[:, 2] + (6.0 * s) * c[:, 3] + (12.0 * s2) * c[:, 4] + (20.0 * s3) * c[:, 5]
+    return tuple(out)
+
+
+def _trajectories(contents, joint_names, path):
+    """[(log time, anchor stamp ns, SampledTrajectory in ``joint_names`` order)] by log time."""
+    messages = contents.messages.get(interface.TRAJECTORY_TOPIC)
+    if messages is None or messages.count == 0:
+        raise RunError(f"{path}: no reference — the bag has no {interface.TRAJECTORY_TOPIC} message")
+    result = []
+    for log_time, payload in zip(messages.log_time_ns().tolist(), messages.payloads(), strict=True):
+        try:
+            stamp, names, times, positions, velocities, accelerations = decode_joint_trajectory(payload)
+            missing = [name for name in joint_names if name not in names]
+            if missing:
+                raise ValueError(f"joints {missing} are not in the trajectory's joint names {names}")
+            columns = [names.index(name) for name in joint_names]
+            trajectory = SampledTrajectory(times, positions[:, columns], velocities[:, columns],
+                                           accelerations[:, columns])
+        except (ValueError, IndexError) as error:
+            raise RunError(f"{path}: unusable {interface.TRAJECTORY_TOPIC} message: {error}") from None
+        result.append((log_time, stamp, trajectory))
+    result.sort(key=lambda item: item[0])
+    return result
+
+
+def reference_at(trajectories, t_ns, receive_ns):
+    """(q_d, q̇_d) at state stamps ``t_ns``, each from the last trajectory received by ``receive_ns``."""
+    q_d = qd_d = None
+    for index, (log_time, anchor, trajectory) in enumerate(trajectories):
+        mask = receive_ns >= log_time if index else np.ones(t_ns.size, dtype=bool)
+        if index + 1 < len(trajectories):
+            mask &= receive_ns < trajectories[index + 1][0]
+        position, velocity, _ = sample_trajectory(trajectory, t_ns[mask] - anchor)
+        if q_d is None:
+            q_d, qd_d = np.empty((t_ns.size, position.shape[1])), np.empty((t_ns.size, position.shape[1]))
+        q_d[mask], qd_d[mask] = position, velocity
+    return q_d, qd_d
+
+
+# -- loading -----------------------------------------------------------------------------------
+
+def _series(contents, topic, path, required):
+    type_name = contents.topics.get(topic)
+    if type_name is None or contents.count(topic) == 0:
+        if required:
+            listed = ", ".join(sorted(contents.topics)) or "none"
+            raise RunError(f"{path}: no {topic} messages (topics in the bag: {listed})")
+        return None
+    expected = interface.TOPIC_TYPES[topic]
+    if type_name != expected:
+        raise RunError(f"{path}: topic {topic} has type {type_name}; expected {expected}")
+    return contents.joint_states(topic)
+
+
+def _sorted_unique(series):
+    """Indices of ``series`` sorted by header stamp, the last message of each stamp kept."""
+    if series.count < 2 or np.all(series.stamp_ns[1:] > series.stamp_ns[:-1]):
+        return np.arange(series.count)
+    order = np.argsort(series.stamp_ns, kind="stable")
+    stamps = series.stamp_ns[order]
+    keep = np.append(stamps[1:] != stamps[:-1], True)
+    return order[keep]
+
+
+def _joint_names(parameters, states):
+    for node in ("controller", "arm_sim"):
+        names = parameters.get(node, {}).get("joint_names")
+        if names:
+            return [str(name) for name in names]
+    default = list(interface.DEFAULT_JOINT_NAMES)
+    for group in states.groups:
+        if group.names:
+            # the nodes' default order when the names are those, else the message's order
+            return default if sorted(group.names) == sorted(default) else list(group.names)
+    return default
+
+
+def _applied_torque(contents, path, names, states, rows, parameters, warnings):
+    """(N,) mask of the states with a torque, and the torque (N_kept, n)."""
+    stamps = states.stamp_ns[rows]
+    commands = _series(contents, interface.JOINT_COMMAND_TOPIC, path, required=False)
+    if commands is not None:
+        order = _sorted_unique(commands)
+        command_stamps = commands.stamp_ns[order]
+        effort = commands.field("effort", names)[order]
+        position = np.clip(np.searchsorted(command_stamps, stamps), 0, command_stamps.size - 1)
+        matched = command_stamps[position] == stamps
+        tau = effort[position[matched]]
+        if not np.isfinite(tau).all():
+            raise RunError(f"{path}: {interface.JOINT_COMMAND_TOPIC} effort does not name every joint of {names}")
+        unmatched = int((~matched).sum())
+        if unmatched and not (unmatched == 1 and not matched[-1]):
+            warnings.append(f"{unmatched} of {stamps.size} states have no {interface.JOINT_COMMAND_TOPIC} "
+                            "with their stamp and were left out")
+        limit = parameters.get("arm_sim", {}).get("effort_limit")
+        if limit is not None and len(limit) == len(names):
+            limit = np.asarray(limit, dtype=float)
+            tau = np.minimum(np.maximum(tau, -limit), limit)
+        return matched, tau
+    tau = states.field("effort", names)[rows]
+    if not np.isfinite(tau).all():
+        raise RunError(f"{path}: no applied torque — no {interface.JOINT_COMMAND_TOPIC} messages and "
+                       f"{interface.JOINT_STATES_TOPIC} has no effort for every joint")
+    warnings.append(f"no {interface.JOINT_COMMAND_TOPIC}: torque taken from {interface.JOINT_STATES_TOPIC} effort")
+    return np.ones(stamps.size, dtype=bool), tau
+
+
+def load_run(path):
+    """Read the bag at ``path`` into ``RunSignals``; ``RunError``/``BagReadError`` if it cannot be."""
+    contents = read_bag(path, topics=TOPICS)
+    warnings = list(contents.warnings)
+    states = _series(contents, interface.JOINT_STATES_TOPIC, path, required=True)
+    parameters = bag_parameters(contents)
+    if not parameters:
+        warnings.append(f"no {interface.CONFIG_TOPIC} configuration in the bag: law from the internals, "
+                        "true parameters unknown")
+    names = _joint_names(parameters, states)
+    rows = _sorted_unique(states)
+    q, qd = states.field("position", names)[rows], states.field("velocity", names)[rows]
+    valid = np.isfinite(q).all(axis=1) & np.isfinite(qd).all(axis=1)
+    if not valid.any():
+        raise RunError(f"{path}: no {interface.JOINT_STATES_TOPIC} message has position and velocity for "
+                       f"every joint of {names}")
+    if not valid.all():
+        warnings.append(f"{int((~valid).sum())} {interface.JOINT_STATES_TOPIC} messages lack some joint of "
+                        f"{names} and were left out")
+        rows, q, qd = rows[valid], q[valid], qd[valid]
+    matched, tau = _applied_torque(contents, path, names, states, rows, parameters, warnings)
+    rows, q, qd = rows[matched], q[matched], qd[matched]
+    if rows.size == 0:
+        raise RunError(f"{path}: no {interface.JOINT_STATES_TOPIC} message has a matching "
+                       f"{interface.JOINT_COMMAND_TOPIC} (same stamp)")
+    t_ns = states.stamp_ns[rows]
+    trajectories = _trajectories(contents, names, path)
+    q_d, qd_d = reference_at(trajectories, t_ns, states.log_time_ns[rows])
+    internals_t, internals, labels, law = _internals(contents, path, warnings)
+    law = law or str(parameters.get("controller", {}).get("law", "unknown"))
+    run = RunSignals(str(path), law, names, t_ns, q, qd, q_d, qd_d, tau, internals_t, internals, labels,
+                     true_parameters(parameters), parameters, warnings, message_count=contents.message_count)
+    if run.parameter_true is None:
+        warnings.append("true parameters unknown: the bag has no arm_sim configuration")
+    _check_internals(run)
+    return run
+
+
+def _internals(contents, path, warnings):
+    """(stamps (M,), {label: (M,)}, labels in the law's order, active law at the end) or empties."""
+    series = _series(contents, interface.INTERNALS_TOPIC, path, required=False)
+    if series is None:
+        warnings.append(f"no {interface.INTERNALS_TOPIC}: estimates and the controller cross-check unavailable")
+        return np.empty(0, np.int64), {}, [], ""
+    order = _sorted_unique(series)
+    in_order = order.size == series.count
+    columns = {label: values if in_order else values[order] for label, values in series.columns("position").items()}
+    frame_ids = series.frame_ids()[order]
+    law = str(frame_ids[-1]) if frame_ids.size else ""
+    switches = np.flatnonzero(frame_ids[1:] != frame_ids[:-1])
+    for index in switches.tolist():
+        warnings.append(f"law switched from {frame_ids[index]} to {frame_ids[index + 1]} at "
+                        f"t = {series.stamp_ns[order][index + 1] * 1e-9:.4f} s")
+    last_row = order[-1]
+    last_group = next(g for g in series.groups if np.any(g.rows == last_row))
+    return series.stamp_ns[order], columns, list(last_group.names), law
+
+
+def _check_internals(run):
+    """Compare e/<joint> of the internals with the recomputed error at matching stamps."""
+    if run.internals_t_ns.size == 0:
+        return
+    position = np.searchsorted(run.t_ns, run.internals_t_ns)
+    position = np.clip(position, 0, run.t_ns.size - 1)
+    matched = run.t_ns[position] == run.internals_t_ns
+    differences = []
+    for j, joint in enumerate(run.joint_names):
+        values = run.internals.get(f"e/{joint}")
+        if values is None:
+            continue
+        ok = matched & np.isfinite(values)
+        if ok.any():
+            differences.append(np.abs(values[ok] - run.error[position[ok], j]).max())
+    if differences:
+        run.internals_difference = float(max(differences))
+        if run.internals_difference > INTERNALS_TOLERANCE:
+            run.warnings.append(f"the controller's internals disagree with the recomputed tracking error: "
+                                f"max |Δe| = {run.internals_difference:.3g} rad > {INTERNALS_TOLERANCE:g}")
+
+
+# -- summary -----------------------------------------------------------------------------------
+
+def final_internals(run):
+    """{label: last published value} at or before the last analyzed sample."""
+    if run.internals_t_ns.size == 0:
+        return {}
+    index = int(np.searchsorted(run.internals_t_ns, run.t_ns[-1], side="right")) - 1
+    index = max(index, 0)
+    return {label: float(run.internals[label][index]) for label in run.labels}
+
+
+def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
+    """The ``analyze --json`` object: ``simulate --json``'s shape, plus "bag" (and, when there is
+    something to say, "warnings" and "internals_disagreement")."""
+    last = final_internals(run)
+    estimate_labels = run.estimate_labels()
+    estimate = [last[label] for label in estimate_labels] if estimate_labels else None
+    estimates = {label: last[label] for label in run.labels if label in ("b_hat", "epsilon")}
+    true = run.parameter_true if run.parameter_true is not None else []
+    summary = run_summary(run.law, run.joint_names, run.t, run.error, run.velocity_error, run.tau, estimate,
+                          true, transient_s, extra={"final_estimates": estimates} if estimates else None)
+    if run.parameter_true is None:
+        summary["metrics"]["parameter_true"] = None
+    summary["bag"] = run.bag
+    if run.internals_difference is not None and run.internals_difference > INTERNALS_TOLERANCE:
+        summary["internals_disagreement"] = {"max_abs_error_difference": run.internals_difference,
+                                             "tolerance": INTERNALS_TOLERANCE}
+    if run.warnings:
+        summary["warnings"] = list(run.warnings)
+    return summary
+
+
+KEY_SETTINGS = {
+    "controller": ("law", "control_period", "kp", "kd", "ki", "gamma", "phi", "bound", "lambda1", "lambda2",
+                   "boundary_layer", "epsilon_floor", "bound_leakage"),
+    "arm_sim": ("mode", "disturbance.type", "rk4_substeps", "duration"),
+    "trajectory": ("reference.type", "duration"),
+}
+
+
+def key_settings(run):
+    """[(node.name, value)] of the settings worth printing above the metrics table."""
+    result = []
+    for node, names in KEY_SETTINGS.items():
+        parameters = run.parameters.get(node, {})
+        result.extend((f"{node}.{name}", parameters[name]) for name in names if name in parameters)
+    return result

@@ -1,0 +1,109 @@
+"""``analyze``: metrics, estimates and figures of recorded runs (rosbag2 MCAP bags), without ROS.
+
+    analyze runs/robust_adaptive_pid_known                       # table of one run
+    analyze runs/pid runs/pd --plots figures/                    # side by side, ratios to the first
+    analyze runs/pid/pid_0.mcap --json                           # simulate --json's shape
+
+BAG is a rosbag2 directory (metadata.yaml + .mcap files, from the recorder, ``simulate --output``
+or ``ros2 bag record -s mcap``) or a single .mcap file. Errors are recomputed from
+/joint_states and /joint_trajectory; the torque is the applied /joint_command effort.
+"""
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from robust_pid_control.analysis.tables import format_comparison, format_summary
+from robust_pid_control.cli.common import CliError, run_cli
+from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
+
+NAME = "analyze"
+
+
+def parser():
+    p = argparse.ArgumentParser(prog=NAME, description=__doc__.split("\n")[0].strip("`"),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory or .mcap file; the first is the "
+                   "baseline of a comparison")
+    p.add_argument("--json", action="store_true", help="print JSON (one object per bag, a list for several)")
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures to DIR")
+    p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
+                   help="seconds excluded by the 'after transient' metrics (default 1)")
+    return p
+
+
+def _load(path):
+    from robust_pid_control.analysis.run import load_run
+    from robust_pid_control.bag.reader import BagReadError
+
+    try:
+        return load_run(path)
+    except BagReadError as error:
+        raise CliError(str(error)) from None
+    except (MemoryError, KeyboardInterrupt):
+        raise
+    except Exception as error:  # a bag this reader did not foresee: still one line, no traceback
+        raise CliError(f"{path}: cannot analyze: {type(error).__name__}: {error}") from None
+
+
+def _prefixes(runs):
+    names = [Path(run.bag).name.removesuffix(".mcap") or "bag" for run in runs]
+    return [name if names.count(name) == 1 else f"{index + 1}_{name}" for index, name in enumerate(names)]
+
+
+def _plots(runs, directory):
+    from robust_pid_control.analysis import figures
+
+    paths = []
+    for run, prefix in zip(runs, _prefixes(runs), strict=True):
+        paths += figures.save_figures(figures.run_figures(run), directory, prefix)
+    if len(runs) > 1:
+        paths += figures.save_figures(figures.comparison_figures(runs), directory, "comparison")
+    return paths
+
+
+def _settings_line(run):
+    from robust_pid_control.analysis.run import key_settings
+
+    settings = key_settings(run)
+    return "settings: " + (", ".join(f"{name}={value}" for name, value in settings) if settings else "none recorded")
+
+
+def analyze(argv):
+    args = parser().parse_args(argv)
+    if not args.transient >= 0:
+        raise CliError(f"--transient {args.transient}: must be >= 0 s")
+    from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
+    from robust_pid_control.analysis.run import summarize_run
+
+    runs = [_load(path) for path in args.bags]
+    for run in runs:
+        for warning in run.warnings:
+            print(f"{NAME}: warning: {run.bag}: {warning}", file=sys.stderr, flush=True)
+    summaries = [summarize_run(run, args.transient) for run in runs]
+    paths = _plots(runs, args.plots) if args.plots else []
+    if args.json:
+        print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2))
+    else:
+        blocks = []
+        for run, summary in zip(runs, summaries, strict=True):
+            blocks.append("\n".join([f"bag {run.bag} ({run.message_count} messages, {run.t_ns.size} samples)",
+                                     _settings_line(run), format_summary(summary)]))
+        if len(summaries) > 1:
+            comparison = compare(summaries)
+            blocks.append(f"comparison (ratios to {comparison.labels[0]}):\n"
+                          + format_comparison(summaries, run_labels(summaries)) + "\n"
+                          + "\n".join(verdict_lines(comparison)))
+        print("\n\n".join(blocks))
+    if paths:
+        print(f"{NAME}: wrote {len(paths)} figures to {args.plots}", file=sys.stderr)
+    return 0
+
+
+def main(argv=None):
+    sys.exit(run_cli(NAME, analyze, argv))
+
+
+if __name__ == "__main__":
+    main()
