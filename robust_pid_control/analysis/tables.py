@@ -16,13 +16,13 @@ METRIC_LABELS = {
 }
 
 
-def _number(value):
+def format_number(value):
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
     return f"{value:.4g}"
 
 
-def _render(rows, header):
+def render_table(rows, header):
     widths = [max(len(str(row[i])) for row in [header, *rows]) for i in range(len(header))]
     line = lambda row: "  ".join(str(c).ljust(w) if i == 0 else str(c).rjust(w)  # noqa: E731
                                  for i, (c, w) in enumerate(zip(row, widths, strict=True)))
@@ -34,17 +34,17 @@ def format_summary(summary):
     joints = summary["joints"]
     metrics = summary["metrics"]
     lines = [f"law {summary['law']}: {summary['duration_s']:.3f} s, transient {summary['transient_s']:g} s"]
-    rows = [[f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", *map(_number, metrics[name])]
+    rows = [[f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", *map(format_number, metrics[name])]
             for name in METRIC_NAMES]
-    lines.append(_render(rows, ["metric", *joints]))
+    lines.append(render_table(rows, ["metric", *joints]))
     if metrics.get("parameter_estimate_final") is not None:
         estimate, true = metrics["parameter_estimate_final"], metrics.get("parameter_true")
         true = true if true else [None] * len(estimate)
-        pairs = ", ".join(f"p{i + 1} {_number(e)} (true {_number(t)})" for i, (e, t) in
+        pairs = ", ".join(f"p{i + 1} {format_number(e)} (true {format_number(t)})" for i, (e, t) in
                           enumerate(zip(estimate, true, strict=True)))
         lines.append(f"final P̂: {pairs}")
     for label, value in summary.get("final_estimates", {}).items():
-        lines.append(f"final {label}: {_number(value)}")
+        lines.append(f"final {label}: {format_number(value)}")
     return "\n".join(lines)
 
 
@@ -59,12 +59,12 @@ def format_comparison(summaries, labels=None):
     for name in METRIC_NAMES:
         for j, joint in enumerate(base["joints"]):
             reference = base["metrics"][name][j]
-            row = [f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", joint, _number(reference)]
+            row = [f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", joint, format_number(reference)]
             for other in summaries[1:]:
                 k = other["joints"].index(joint) if joint in other["joints"] else None
                 value = None if k is None else other["metrics"][name][k]
                 ratio = (value / reference if reference not in (0, None) and value is not None
                          and not math.isnan(reference) else math.nan)
-                row.append(f"{_number(value)} ({_number(ratio)}x)")
+                row.append(f"{format_number(value)} ({format_number(ratio)}x)")
             rows.append(row)
-    return _render(rows, header)
+    return render_table(rows, header)

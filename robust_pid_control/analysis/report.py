@@ -1,0 +1,125 @@
+"""The experiment's report: per-law summaries, the paper's PID-vs-PD comparison, figures,
+``report.md`` and ``report.json`` — computed from the recorded bags only."""
+
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from robust_pid_control.analysis import figures
+from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
+from robust_pid_control.analysis.run import key_settings, load_run, summarize_run
+from robust_pid_control.analysis.tables import (
+    METRIC_LABELS,
+    format_comparison,
+    format_number,
+    format_summary,
+    render_table,
+)
+from robust_pid_control.core.metrics import METRIC_NAMES
+
+# The paper's two comparisons (Sec. 4.1, 4.2): proposed PID law against the adaptive PD baseline.
+PAPER_PAIRS = (("known bound", "robust_adaptive_pid_known", "adaptive_pd_known"),
+               ("unknown bound", "robust_adaptive_pid_unknown", "adaptive_pd_unknown"))
+
+
+@dataclass
+class Report:
+    table: str
+    summaries: dict
+    paper_comparison: dict
+    markdown_path: Path
+    json_path: Path
+    figure_paths: list
+
+
+def paper_comparison(summaries):
+    """{pair: {metric: {"pid": [..], "pd": [..], "ratio": [..]}}} for the pairs present (PID/PD ratio)."""
+    result = {}
+    for title, pid, pd in PAPER_PAIRS:
+        if pid not in summaries or pd not in summaries:
+            continue
+        pair = {}
+        for name in METRIC_NAMES:
+            a, b = summaries[pid]["metrics"][name], summaries[pd]["metrics"][name]
+            pair[name] = {"pid": a, "pd": b,
+                          "ratio": [x / y if y and not math.isnan(y) else math.nan for x, y in zip(a, b, strict=True)]}
+        result[title] = {"pid": pid, "pd": pd, "metrics": pair}
+    return result
+
+
+def format_paper_comparison(comparison, joints):
+    """The PID/PD table: rows metric × joint, columns per bound: PID, PD, PID/PD."""
+    if not comparison:
+        return ""
+    header = ["metric", "joint"]
+    for title in comparison:
+        header += [f"PID ({title})", f"PD ({title})", "PID/PD"]
+    rows = []
+    for name in METRIC_NAMES:
+        for j, joint in enumerate(joints):
+            row = [f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", joint]
+            for pair in comparison.values():
+                values = pair["metrics"][name]
+                row += [format_number(values[key][j]) for key in ("pid", "pd", "ratio")]
+            rows.append(row)
+    return render_table(rows, header)
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def write_report(bags, output, transient_s=1.0, plots=True, command=None):
+    """Analyze ``bags`` ({law: bag path}); write figures/, report.md, report.json under ``output``."""
+    output = Path(output)
+    runs = {law: load_run(path) for law, path in bags.items()}
+    summaries = {law: summarize_run(run, transient_s) for law, run in runs.items()}
+    figure_paths = []
+    if plots:
+        directory = output / "figures"
+        for law, run in runs.items():
+            figure_paths += figures.save_figures(figures.run_figures(run), directory, law)
+        if len(runs) > 1:
+            figure_paths += figures.save_figures(figures.comparison_figures(list(runs.values())), directory,
+                                                 "comparison")
+        import matplotlib.pyplot as plt
+
+        plt.close("all")
+    ordered = list(summaries.values())
+    first_joints = ordered[0]["joints"]
+    paper = paper_comparison(summaries)
+    blocks = [format_summary(s) for s in ordered]
+    if len(ordered) > 1:
+        comparison = compare(ordered)
+        blocks.append(f"all laws (ratio to {comparison.labels[0]}):\n"
+                      + format_comparison(ordered, run_labels(ordered)) + "\n" + "\n".join(verdict_lines(comparison)))
+    if paper:
+        blocks.append("the paper's comparison, PID law / adaptive PD law (< 1: the PID law is smaller):\n"
+                      + format_paper_comparison(paper, first_joints))
+    table = "\n\n".join(blocks)
+
+    warnings = {law: s["warnings"] for law, s in summaries.items() if s.get("warnings")}
+    lines = [f"# Experiment report ({time.strftime('%Y-%m-%d %H:%M:%S %Z')})", ""]
+    if command:
+        lines += ["Command:", "", f"    {command}", ""]
+    for law, run in runs.items():
+        settings = ", ".join(f"{name}={value}" for name, value in key_settings(run))
+        lines += [f"- `{law}`: bag `{bags[law]}`; {settings}"]
+    lines += ["", "```", table, "```", ""]
+    if warnings:
+        lines += ["## Warnings", ""] + [f"- {law}: {w}" for law, ws in warnings.items() for w in ws] + [""]
+    if figure_paths:
+        lines += ["## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figure_paths] + [""]
+    markdown_path, json_path = output / "report.md", output / "report.json"
+    markdown_path.write_text("\n".join(lines))
+    json_path.write_text(json.dumps(_json_safe({"transient_s": transient_s, "runs": summaries,
+                                                "paper_comparison": paper}), indent=2))
+    return Report(table, summaries, paper, markdown_path, json_path, figure_paths)
