@@ -31,7 +31,10 @@ LAW = "robust_adaptive_pid_unknown"
 
 def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, reference=True,
                         states_type=None, commands=True, config=True, law=LAW):
-    """A bag with q_d ≡ 0 (so e = q), e = A sin ωt, ė = B cos ωt, τ = C sin ωt at 1 kHz for 2 s."""
+    """A bag with q_d ≡ 0 (so e = q), e = A sin ωt, ė = B cos ωt, τ = C sin ωt at 1 kHz for 2 s.
+
+    Like arm_sim: states k = 0..N (the last, at t = 2 s, is never answered) whose effort is the
+    torque applied over the period before them; commands and internals for k = 0..N−1."""
     steps = round(DURATION_S * 1e9 / PERIOD_NS)
     with BagWriter(directory, name, chunk_size=16384) as bag:
         for topic, type_name in interface.TOPIC_TYPES.items():
@@ -47,15 +50,19 @@ def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, 
             zeros = np.zeros((3, 2))
             bag.write(interface.TRAJECTORY_TOPIC, messages.joint_trajectory_cdr(
                 0, JOINTS, [0, 10**9, 3 * 10**9], zeros, zeros, zeros), 0, 0)
-        for k in range(steps):
+        previous_tau = np.zeros(2)
+        for k in range(steps + 1):
             t_ns = k * PERIOD_NS
             phase = OMEGA * t_ns * 1e-9
             e, de, tau = A * math.sin(phase), B * math.cos(phase), C * math.sin(phase)
             if states_type:
                 bag.write(interface.JOINT_STATES_TOPIC, messages.string_cdr("not a state"), t_ns, t_ns)
             else:
-                state = messages.joint_state_cdr(t_ns, JOINTS, e, de, () if commands else tau)
+                state = messages.joint_state_cdr(t_ns, JOINTS, e, de, () if commands else previous_tau)
                 bag.write(interface.JOINT_STATES_TOPIC, state, t_ns, t_ns)
+            previous_tau = tau
+            if k == steps:
+                break
             if commands:
                 bag.write(interface.JOINT_COMMAND_TOPIC, messages.joint_state_cdr(t_ns, JOINTS, (), (), tau),
                           t_ns, t_ns)
@@ -106,7 +113,8 @@ def test_without_commands_the_state_effort_is_the_torque(tmp_path):
     path = write_synthetic_bag(tmp_path, commands=False)
     summary = summarize_run(load_run(path))
     np.testing.assert_allclose(summary["metrics"]["max_torque"], C, rtol=1e-12)
-    assert any("torque taken from /joint_states effort" in warning for warning in summary["warnings"])
+    expected = "torque taken from the effort of the following /joint_states"
+    assert any(expected in warning for warning in summary["warnings"])
 
 
 def _run(*command):
@@ -158,12 +166,15 @@ def _rosbags_bag(path):
                         effort=np.zeros(0), time_from_start=Duration(sec=s, nanosec=0)) for s in (0, 1, 3)]
         write(interface.TRAJECTORY_TOPIC, Trajectory(header=Header(stamp=stamp(0), frame_id=""),
                                                      joint_names=JOINTS, points=points), 0)
-        for k in range(round(DURATION_S * 1e9 / PERIOD_NS)):
+        steps = round(DURATION_S * 1e9 / PERIOD_NS)
+        for k in range(steps + 1):  # with arm_sim's final, unanswered state at t = 2 s
             t_ns = k * PERIOD_NS
             phase = OMEGA * t_ns * 1e-9
             e, de, tau = A * math.sin(phase), B * math.cos(phase), C * math.sin(phase)
             # joints listed in reverse order: the analysis matches them by name
             write(interface.JOINT_STATES_TOPIC, state(t_ns, JOINTS[::-1], e[::-1], de[::-1]), t_ns)
+            if k == steps:
+                break
             write(interface.JOINT_COMMAND_TOPIC, state(t_ns, JOINTS, effort=tau), t_ns)
             write(interface.INTERNALS_TOPIC, state(t_ns, LABELS, [*e, 1.0, 2.0, 3.0, 0.5, 0.25], frame_id=LAW), t_ns)
     return path

@@ -250,11 +250,16 @@ def _applied_torque(contents, path, names, states, rows, parameters, warnings):
             limit = np.asarray(limit, dtype=float)
             tau = np.minimum(np.maximum(tau, -limit), limit)
         return matched, tau
-    tau = states.field("effort", names)[rows]
+    # arm_sim's rule: a state's effort is the torque applied over the period before it, so the
+    # torque applied from state k on is the effort of the state after it.
+    order = _sorted_unique(states)
+    following = np.minimum(np.searchsorted(states.stamp_ns[order], stamps) + 1, order.size - 1)
+    tau = states.field("effort", names)[order[following]]
     if not np.isfinite(tau).all():
         raise RunError(f"{path}: no applied torque — no {interface.JOINT_COMMAND_TOPIC} messages and "
                        f"{interface.JOINT_STATES_TOPIC} has no effort for every joint")
-    warnings.append(f"no {interface.JOINT_COMMAND_TOPIC}: torque taken from {interface.JOINT_STATES_TOPIC} effort")
+    warnings.append(f"no {interface.JOINT_COMMAND_TOPIC}: torque taken from the effort of the following "
+                    f"{interface.JOINT_STATES_TOPIC} (the torque applied over the period before it)")
     return np.ones(stamps.size, dtype=bool), tau
 
 
@@ -278,6 +283,11 @@ def load_run(path):
         warnings.append(f"{int((~valid).sum())} {interface.JOINT_STATES_TOPIC} messages lack some joint of "
                         f"{names} and were left out")
         rows, q, qd = rows[valid], q[valid], qd[valid]
+    # A sample counts once the arm has stepped from it: the last state (arm_sim's final state, or
+    # the state a stopped run ended on) has no successor, so its command was never applied.
+    if rows.size > 1:
+        stepped = states.stamp_ns[rows] < states.stamp_ns[rows].max()
+        rows, q, qd = rows[stepped], q[stepped], qd[stepped]
     matched, tau = _applied_torque(contents, path, names, states, rows, parameters, warnings)
     rows, q, qd = rows[matched], q[matched], qd[matched]
     if rows.size == 0:

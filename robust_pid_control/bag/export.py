@@ -1,9 +1,11 @@
 """An offline run (``SimulationLog``) as a rosbag2 MCAP bag with the topics of a ROS run.
 
 Per control period k (stamp t_k = k·T, log time = publish time = t_k), in this order:
-``/clock`` (t_k), ``/joint_states`` (position q_k, velocity q̇_k, effort = the applied torque τ_k),
-``/joint_command`` (effort τ_k, the torque applied over [t_k, t_k+1)) and
-``/controller/internals`` (name = the law's labels, position = its snapshot, frame_id = the law).
+``/clock`` (t_k), ``/joint_states`` (position q_k, velocity q̇_k, effort = the torque applied over
+[t_{k−1}, t_k], zero for k = 0 — arm_sim's rule), ``/joint_command`` (effort τ_k, the torque
+applied over [t_k, t_{k+1}]) and ``/controller/internals`` (name = the law's labels, position =
+its snapshot, frame_id = the law). Then, as arm_sim does when its duration is reached, the final
+state at t_N (/clock and /joint_states only: no command answers it).
 Before them, at stamp 0: one ``/robust_pid_control/config`` JSON per node
 (``{"node", "stamp_ns", "parameters"}``, as the nodes publish it) and the reference on
 ``/joint_trajectory`` (header stamp 0). The configs also go into the MCAP metadata record
@@ -63,9 +65,16 @@ def write_simulation_bag(log, parameters, directory, name=None, overwrite=False,
 def _write_steps(bag, log, names):
     labels, law = list(log.labels), log.law
     write = bag.write
+    previous = [0.0] * len(names)
     for k, t in enumerate(log.t_ns.tolist()):
         tau = log.tau[k]
         write(interface.CLOCK_TOPIC, messages.clock_cdr(t), t, t)
-        write(interface.JOINT_STATES_TOPIC, messages.joint_state_cdr(t, names, log.q[k], log.qd[k], tau), t, t)
+        write(interface.JOINT_STATES_TOPIC, messages.joint_state_cdr(t, names, log.q[k], log.qd[k], previous), t, t)
         write(interface.JOINT_COMMAND_TOPIC, messages.joint_state_cdr(t, names, (), (), tau), t, t)
         write(interface.INTERNALS_TOPIC, messages.joint_state_cdr(t, labels, log.internals[k], frame_id=law), t, t)
+        previous = tau
+    if log.final_q is not None and log.t_ns.size:
+        t = int(log.t_ns[-1]) + (int(log.t_ns[1] - log.t_ns[0]) if log.t_ns.size > 1 else 0)
+        write(interface.CLOCK_TOPIC, messages.clock_cdr(t), t, t)
+        write(interface.JOINT_STATES_TOPIC, messages.joint_state_cdr(t, names, log.final_q, log.final_qd, previous),
+              t, t)

@@ -72,6 +72,13 @@ def _nested(flat):
     return tree
 
 
+class _NoAliasDumper(yaml.SafeDumper):
+    """rcl's parameter-file parser rejects YAML anchors/aliases: write every value out."""
+
+    def ignore_aliases(self, data):
+        return True
+
+
 def write_params_file(path, parameters, law, output):
     """The run's --params-file: every node's full parameter set, plus the experiment's wiring."""
     sections = {node: dict(values) for node, values in parameters.items()}
@@ -82,7 +89,7 @@ def write_params_file(path, parameters, law, output):
     sections["recorder"] = {"use_sim_time": True, "output_directory": str(output), "bag_name": law}
     document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    path.write_text(yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False))
     return path
 
 
