@@ -1,0 +1,96 @@
+"""experiment: one command runs the loop on real node processes, records, analyzes and reports;
+its numbers are the offline simulator's; Ctrl-C leaves no process behind and a readable bag."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+from robust_pid_control.bag.reader import read_bag
+
+BIN = Path(sys.executable).parent
+LAW = "robust_adaptive_pid_known"
+
+
+def run(command, **kwargs):
+    return subprocess.run(command, capture_output=True, text=True, timeout=240, **kwargs)
+
+
+def children_of(pid):
+    """PIDs whose parent is ``pid`` (from /proc)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == pid:
+                found.append(int(entry.name))
+    return found
+
+
+def alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_experiment_records_reports_and_agrees_with_simulate(tmp_path):
+    output = tmp_path / "runs"
+    result = run([str(BIN / "experiment"), "--law", LAW, "--duration", "2", "--output", str(output)])
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "Traceback" not in result.stderr
+    bag = output / LAW
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in metadata["topics_with_message_count"]}
+    # 2 s at 2 kHz: states 0..4000 (the last one final), one command per answered state.
+    assert counts["/joint_states"] >= 4001 and counts["/joint_command"] >= 4000
+    report = json.loads((output / "report.json").read_text())
+    assert (output / "report.md").read_text().count("![") == len(list((output / "figures").glob(f"{LAW}_*.png")))
+    assert {p.name for p in (output / "figures").glob("*.png")} >= {
+        f"{LAW}_{name}.png" for name in ("tracking", "errors", "torques", "estimates", "lyapunov")}
+    offline = run([str(BIN / "simulate"), "--law", LAW, "--duration", "2", "--json"])
+    assert offline.returncode == 0, offline.stderr
+    expected = json.loads(offline.stdout)
+    measured = report["runs"][LAW]
+    # The lockstep ROS run is the offline run, to the bit.
+    assert measured["metrics"] == expected["metrics"]
+    assert measured.get("final_estimates") == expected.get("final_estimates")
+    assert "RMS e after transient" in result.stdout and "report:" in result.stdout
+
+
+def test_sigint_stops_every_node_finalizes_the_bag_and_exits_130(tmp_path):
+    output = tmp_path / "runs"
+    process = subprocess.Popen([str(BIN / "experiment"), "--law", LAW, "--duration", "60", "--output",
+                                str(output), "--no-plots"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    try:
+        deadline = time.monotonic() + 90
+        nodes = []
+        while time.monotonic() < deadline and len(nodes) < 4:
+            nodes = children_of(process.pid)
+            time.sleep(0.2)
+        assert len(nodes) == 4, f"expected recorder, trajectory, controller, arm_sim; got {nodes}"
+        line = ""
+        while time.monotonic() < deadline and "sim time" not in line:
+            line = process.stdout.readline()
+        assert "sim time" in line, "no progress line before the deadline"
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 130, stdout + stderr
+    assert "Traceback" not in stderr
+    assert not [pid for pid in nodes if alive(pid)]
+    contents = read_bag(output / LAW)
+    assert contents.closed
+    assert contents.count("/joint_states") > 0
