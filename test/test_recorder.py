@@ -16,7 +16,7 @@ from mcap_ros2.decoder import DecoderFactory
 
 from robust_pid_control.bag.recovery import recover_messages
 
-RECORDER = [sys.executable, "-c", "from robust_pid_control.nodes.recorder import main; main()"]
+RECORDER = [sys.executable, "-m", "robust_pid_control.nodes.recorder"]
 READY = "recording "
 
 # A test publisher: latches a config JSON on /robust_pid_control/config (before the recorder

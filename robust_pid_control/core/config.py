@@ -323,3 +323,22 @@ def node_parameters(node, files=(), overrides=None):
 
 
 __all__ = ["ARM_SIM", "CONTROLLER", "NODE_PARAMETERS", "TRAJECTORY", "GainError", "Param"]
+
+
+def markdown_reference():
+    """The parameter reference of every node as Markdown tables (docs/parameters.md)."""
+    lines = ["# Parameters", "",
+             "Generated from `robust_pid_control/core/config.py` (the nodes declare exactly these):",
+             "`python -m robust_pid_control.core.config > docs/parameters.md`. "
+             "The recorder's parameters are in its `--help`.", ""]
+    for node, specs in NODE_PARAMETERS.items():
+        lines += [f"## {node}", "", "| parameter | default | description |", "|---|---|---|"]
+        for p in specs:
+            choices = f" One of: {', '.join(p.choices)}." if p.choices else ""
+            lines.append(f"| `{p.name}` | `{p.default!r}` | {p.description}.{choices} |".replace(".. |", ". |"))
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown_reference(), end="")

@@ -12,7 +12,7 @@ named ``robust_pid_control`` when the bag is closed (SIGINT/SIGTERM -> ``close()
 
 import importlib
 import json
-import signal
+import sys
 import time
 from dataclasses import dataclass
 
@@ -371,13 +371,8 @@ def make_recorder():
 
 def main(args=None):
     """Console entry point ``recorder``."""
-    status = run_node(NODE_NAME, make_recorder, args=args, help_text=HELP)
-    # At exit Python resets the handlers it installed to SIG_DFL, so one more SIGINT (launch and
-    # the terminal both send one) would kill the finished process with -2; ignored ones stay ignored.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    raise SystemExit(status)
+    return run_node(NODE_NAME, make_recorder, args=args, help_text=HELP)
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

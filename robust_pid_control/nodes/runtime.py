@@ -43,12 +43,27 @@ def wants_help(argv):
     return "-h" in ours or "--help" in ours
 
 
-def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text=""):
+def _ignore_late_signals():
+    """SIGINT/SIGTERM ignored from now on: the process is about to exit.
+
+    While the interpreter finalizes after ``run_node`` it restores the default handlers, so a
+    second signal landing then (launch's, after the terminal's) would kill the process with
+    -SIGINT instead of a clean exit; an ignored signal stays ignored through finalization."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text="", fast_executor=False):
     """Create the node with ``node_factory()`` and spin it until stopped.
 
     The node may define ``finished`` (bool attribute; True ends the spin loop with status 0),
     ``exit_code`` (int, default 0) and ``close()`` (called once, always, before the node is
-    destroyed — the recorder finalizes its bag there). Returns the process exit status.
+    destroyed — the recorder finalizes its bag there). Returns the process exit status; from then
+    on SIGINT/SIGTERM are ignored, so a late second signal cannot turn a clean exit into -2.
+
+    ``fast_executor``: spin with rclpy's C++ ``EventsExecutor`` (rclpy.experimental) instead of
+    the SingleThreadedExecutor — about 1.5x the message round trips per second, which the
+    lockstep loop nodes need to run faster than real time at 2 kHz.
     """
     argv = sys.argv if args is None else args
     if wants_help(argv):
@@ -62,7 +77,12 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text=""):
     stop = _StopRequest()
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as error:  # rcl rejects the arguments (bad --params-file, bad remap, ...)
+        _ignore_late_signals()
+        print(f"{name}: error: {str(error).splitlines()[0]}", file=sys.stderr)
+        return EXIT_PARAMETER_ERROR
     node = None
     status = EXIT_OK
     try:
@@ -71,7 +91,11 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text=""):
         except ParameterError as error:
             print(f"{name}: error: {error}", file=sys.stderr)
             return EXIT_PARAMETER_ERROR
-        executor = SingleThreadedExecutor()
+        if fast_executor:
+            from rclpy.experimental import EventsExecutor
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.requested and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=spin_timeout_s)
@@ -88,4 +112,5 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text=""):
                 close()
             node.destroy_node()
         rclpy.try_shutdown()
+        _ignore_late_signals()
     return status

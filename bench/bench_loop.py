@@ -1,0 +1,126 @@
+"""Lockstep loop speed: steps per wall second of arm_sim + trajectory + controller, measured in
+the same run as a naive two-process rclpy ping-pong of JointState (SingleThreadedExecutor,
+spin_once per message) — the floor any rclpy request/answer loop pays for DDS and the executor.
+
+    .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--law NAME]
+
+Prints both rates and their ratio. Uses ROS_DOMAIN_ID from the environment (default 47) and
+loopback-only discovery.
+"""
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from robust_pid_control.ros_env import apply_ros_defaults
+
+PING_PONG = textwrap.dedent('''
+    import sys, time
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    role, seconds = sys.argv[1], float(sys.argv[2])
+    rclpy.init()
+    node = rclpy.create_node(f"bench_{role}")
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    out_topic, in_topic = ("/bench_ping", "/bench_pong") if role == "ping" else ("/bench_pong", "/bench_ping")
+    publisher = node.create_publisher(JointState, out_topic, qos)
+    reply = JointState(name=["joint1", "joint2"], position=[0.0, 0.0], velocity=[0.0, 0.0], effort=[0.0, 0.0])
+    count = [0]
+
+    def on_message(msg):
+        count[0] += 1
+        reply.header.stamp = msg.header.stamp
+        reply.position = [float(count[0]), 0.0]
+        publisher.publish(reply)
+
+    node.create_subscription(JointState, in_topic, on_message, qos)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    if role == "pong":
+        deadline = time.monotonic() + seconds + 30
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
+        sys.exit(0)
+    while publisher.get_subscription_count() == 0 or node.count_publishers(in_topic) == 0:
+        executor.spin_once(timeout_sec=0.05)
+    time.sleep(0.5)
+    publisher.publish(reply)
+    start = time.monotonic()
+    while time.monotonic() - start < seconds:
+        executor.spin_once(timeout_sec=0.1)
+    print(f"round trips/s {count[0] / (time.monotonic() - start):.1f}", flush=True)
+''')
+
+
+def node_command(module, *parameters):
+    command = [sys.executable, "-m", f"robust_pid_control.nodes.{module}"]
+    if parameters:
+        command += ["--ros-args", *[arg for p in parameters for arg in ("-p", p)]]
+    return command
+
+
+def ping_pong(seconds, env):
+    pong = subprocess.Popen([sys.executable, "-c", PING_PONG, "pong", str(seconds)], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        result = subprocess.run([sys.executable, "-c", PING_PONG, "ping", str(seconds)], env=env,
+                                capture_output=True, text=True, timeout=seconds + 60)
+    finally:
+        pong.kill()
+        pong.wait()
+    match = re.search(r"round trips/s ([\d.]+)", result.stdout)
+    if not match:
+        raise SystemExit(f"ping-pong failed:\n{result.stdout}\n{result.stderr}")
+    return float(match.group(1))
+
+
+def lockstep_loop(sim_seconds, law, env):
+    duration = f"duration:={float(sim_seconds)}"
+    helpers = [subprocess.Popen(node_command("trajectory", duration), env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL),
+               subprocess.Popen(node_command("controller", f"law:={law}"), env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        result = subprocess.run(node_command("arm_sim", duration), env=env, capture_output=True, text=True,
+                                timeout=sim_seconds * 20 + 60)
+    finally:
+        for process in helpers:
+            process.send_signal(2)
+        for process in helpers:
+            process.wait(timeout=15)
+    match = re.search(r"finished: .*\((\d+) steps/s", result.stderr + result.stdout)
+    if result.returncode != 0 or not match:
+        raise SystemExit(f"arm_sim failed ({result.returncode}):\n{result.stderr}")
+    return float(match.group(1))
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sim-seconds", type=float, default=5.0)
+    parser.add_argument("--pingpong-seconds", type=float, default=3.0)
+    parser.add_argument("--law", default="robust_adaptive_pid_known")
+    options = parser.parse_args()
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", "47")
+    apply_ros_defaults(env)
+    start = time.monotonic()
+    pings = ping_pong(options.pingpong_seconds, env)
+    steps = lockstep_loop(options.sim_seconds, options.law, env)
+    print(f"naive rclpy JointState ping-pong (2 processes): {pings:.0f} round trips/s")
+    print(f"lockstep loop ({options.law}, arm_sim + controller + trajectory): {steps:.0f} steps/s "
+          f"(real-time factor {steps * 0.0005:.2f} at 2 kHz)")
+    print(f"ratio loop / ping-pong: {steps / pings:.2f}   (bench took {time.monotonic() - start:.0f} s)")
+
+
+if __name__ == "__main__":
+    main()

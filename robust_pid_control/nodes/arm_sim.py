@@ -1,0 +1,276 @@
+"""``arm_sim`` node: the simulated two-link arm, eq. (1), publishing /joint_states and /clock.
+
+Sim time starts at 0; state k is at t_k = k · control_period (integer ns) and carries
+``header.stamp = t_k``, ``position`` q(t_k), ``velocity`` q̇(t_k) and ``effort`` = the torque
+actually applied (after saturation) over [t_{k-1}, t_k] — zero for k = 0. Each state is
+preceded by /clock = t_k. Stepping is ``ArmPlant.step`` — the offline run's code — so a
+lockstep run reproduces ``run_offline`` bit for bit.
+
+Start-up: state 0 is published only when (a) the reference has arrived on /joint_trajectory,
+if the disturbance depends on the tracking error (paper/affine/constant types evaluate u(e, ė)
+with the sampled reference), and (b) /joint_states has >= ``min_subscribers`` matched
+subscribers (controller + recorder: 2). Until then it logs what it waits for every few seconds.
+
+Modes:
+* ``lockstep`` (default): publish state k, wait for the command stamped t_k, step once with
+  it, publish state k+1. Commands with another stamp are ignored (never two steps on one
+  command). While waiting, state k is republished every 0.1 s wall (so a controller that joins
+  late, or a lost sample, cannot deadlock the loop; consumers dedupe by stamp) and "waiting for
+  controller on /joint_command" is logged every few seconds.
+* ``realtime``: a steady wall-clock timer steps every control period with the latest valid
+  command held; a command older than ``command_timeout`` (or none yet) means zero torque and a
+  throttled warning. Ticks that come more than 1.5 periods after the previous one are counted
+  as late steps (one step per tick: a late tick loses sim time, visible in the real-time factor).
+
+Invalid commands (NaN/Inf, wrong number of joints, unknown or missing names) are ignored with a
+throttled log: lockstep keeps waiting for a valid command for the current state (republishing
+it); realtime holds the last valid command (zero before the first). Names are matched in any
+order; an empty name list with exactly n efforts is taken in model order.
+
+Divergence (``DivergenceError`` from the plant) ends the node with a clear error and exit 1
+before anything non-finite is published. ``duration`` > 0 stops after that much sim time (the
+state at t = duration is published last), exit 0. The real-time factor (sim s per wall s) is
+logged every 5 s and at the end. Service ``~/reset`` (std_srvs/Trigger): the state after the
+next step is the initial (q, q̇) again; sim time keeps running (stamps stay monotonic, so the
+controller and recorders see one continuous run). All parameters are read-only at run time.
+"""
+
+import sys
+import time
+
+import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMessage
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from robust_pid_control import interface
+from robust_pid_control.core import config
+from robust_pid_control.core.disturbance import AffineDisturbance
+from robust_pid_control.core.reference import NS_PER_S
+from robust_pid_control.core.simulation import ArmPlant, DivergenceError
+from robust_pid_control.nodes import parameters as params
+from robust_pid_control.nodes.config_publisher import ConfigPublisher
+from robust_pid_control.nodes.conversions import (
+    LATCHED_QOS,
+    LOOP_PUBLISHER_QOS,
+    LOOP_SUBSCRIPTION_QOS,
+    InvalidMessage,
+    JointMatcher,
+    ShiftedTrajectory,
+    joint_state_message,
+    trajectory_from_message,
+)
+from robust_pid_control.nodes.runtime import NodeFailure, ParameterError, run_node
+
+NODE_NAME = "arm_sim"
+HOUSEKEEPING_PERIOD_S = 0.1   # republish / start-up checks / reports
+REPUBLISH_AFTER_S = 0.1
+WAIT_LOG_PERIOD_S = 3.0
+RTF_LOG_PERIOD_S = 5.0
+LATE_TICK_FACTOR = 1.5
+LOG_THROTTLE_S = 2.0
+FLUSH_TIMEOUT_S = 1.0
+
+
+class ArmSimNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        self.values = params.declare(self, config.ARM_SIM, read_only=True)
+        setup = self.setup = params.build_or_fail(config.arm_setup, self.values)
+        self.min_subscribers = int(self.values["min_subscribers"])
+        if self.min_subscribers < 0:
+            raise ParameterError(f"min_subscribers = {self.min_subscribers}: must be an integer >= 0")
+        self.finished = False
+        self.exit_code = 0
+        self.plant = ArmPlant(setup.model, setup.disturbance, None, setup.substeps, setup.effort_limit)
+        self._needs_reference = isinstance(setup.disturbance, AffineDisturbance)
+        self._lockstep = setup.mode == "lockstep"
+        self._period_ns = setup.period_ns
+        self._matcher = JointMatcher(setup.joint_names)
+        self._initial = (np.array(setup.initial_position, dtype=float), np.array(setup.initial_velocity, dtype=float))
+        self.q, self.qd = self._initial[0].copy(), self._initial[1].copy()
+        self.t_ns = 0
+        self.steps = 0
+        self.started = False
+        self._reset_pending = False
+        self._held = None               # realtime: last valid command and its wall arrival time
+        self._held_wall = 0.0
+        self.late_steps = 0
+        self.timeout_steps = 0
+        self._state = joint_state_message(setup.joint_names)
+        self._state.effort = [0.0] * len(setup.joint_names)
+        self._clock = ClockMessage()
+        self._zero = np.zeros(len(setup.joint_names))
+        now = time.monotonic()
+        self._start_wall = self._last_publish_wall = self._last_step_wall = now
+        self._last_wait_log = self._last_rtf_log = now
+
+        self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES_TOPIC, LOOP_PUBLISHER_QOS)
+        self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK_TOPIC, LOOP_PUBLISHER_QOS)
+        self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS)
+        if self._needs_reference:
+            self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
+        ConfigPublisher(self).publish(self.values)
+        self.get_logger().info(f"{setup.mode} mode, control period {setup.period_ns * 1e-9:g} s, "
+                               f"disturbance {self.values['disturbance.type']}")
+
+    # -- start-up -------------------------------------------------------------------------
+    def _startup_blocker(self):
+        if self._needs_reference and self.plant.trajectory is None:
+            return (f"waiting for {interface.TRAJECTORY_TOPIC} (the {self.values['disturbance.type']} "
+                    "disturbance depends on the tracking error)")
+        have = self._state_publisher.get_subscription_count()
+        if have < self.min_subscribers:
+            return f"waiting for {self.min_subscribers} subscribers on {interface.JOINT_STATES_TOPIC} (have {have})"
+        return None
+
+    def _start(self):
+        self.started = True
+        self._start_wall = self._last_step_wall = self._last_rtf_log = time.monotonic()
+        self.get_logger().info(f"starting at sim time 0: publishing {interface.JOINT_STATES_TOPIC}")
+        self._publish_state()
+        if not self._lockstep:
+            self._last_tick_wall = self._start_wall
+            self.create_timer(self._period_ns * 1e-9, self._realtime_tick, clock=self._steady)
+
+    def _on_trajectory(self, msg):
+        try:
+            trajectory, anchor_ns = trajectory_from_message(msg, self.setup.joint_names)
+        except InvalidMessage as error:
+            self.get_logger().error(f"rejected trajectory on {interface.TRAJECTORY_TOPIC}: {error}")
+            return
+        self.plant.trajectory = trajectory if anchor_ns == 0 else ShiftedTrajectory(trajectory, anchor_ns)
+        self.get_logger().info(f"reference for the disturbance: {trajectory.times_ns.size} points")
+
+    # -- the loop -------------------------------------------------------------------------
+    def _on_command(self, msg):
+        if not self.started:
+            return
+        if self._lockstep:
+            stamp = msg.header.stamp
+            if stamp.sec * NS_PER_S + stamp.nanosec != self.t_ns:
+                return  # answers an earlier (republished) state: never step twice
+        try:
+            tau = self._matcher.values(msg.name, msg.effort, "effort")
+        except InvalidMessage as error:
+            rule = "still waiting for a valid command" if self._lockstep else "holding the last valid command"
+            self.get_logger().warning(f"ignored command on {interface.JOINT_COMMAND_TOPIC}: {error}; {rule}",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        if self._lockstep:
+            self._advance(tau)
+        else:
+            self._held, self._held_wall = tau, time.monotonic()
+
+    def _realtime_tick(self):
+        if self.finished:
+            return
+        now = time.monotonic()
+        if now - self._last_tick_wall > LATE_TICK_FACTOR * self._period_ns * 1e-9:
+            self.late_steps += 1
+        self._last_tick_wall = now
+        tau = self._held
+        if tau is None or now - self._held_wall > self.setup.command_timeout_s:
+            tau = self._zero
+            self.timeout_steps += 1
+            self.get_logger().warning(f"no command newer than {self.setup.command_timeout_s:g} s on "
+                                      f"{interface.JOINT_COMMAND_TOPIC}: applying zero torque",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+        self._advance(tau)
+
+    def _advance(self, tau):
+        """One control period with command τ, then publish the new state."""
+        applied = self.plant.applied_torque(tau)
+        try:
+            q, qd = self.plant.step(self.t_ns, self._period_ns, self.q, self.qd, applied)
+        except DivergenceError as error:
+            self.exit_code = 1
+            raise NodeFailure(str(error)) from None
+        if self._reset_pending:
+            self._reset_pending = False
+            q, qd = self._initial[0].copy(), self._initial[1].copy()
+            reset_s = (self.t_ns + self._period_ns) * 1e-9
+            self.get_logger().info(f"reset to the initial state at sim time {reset_s:.4f} s")
+        self.q, self.qd = q, qd
+        self.t_ns += self._period_ns
+        self.steps += 1
+        self._state.effort = applied.tolist()
+        self._publish_state()
+        duration_ns = self.setup.duration_ns
+        if duration_ns and self.t_ns >= duration_ns:
+            self.finished = True
+
+    def _publish_state(self):
+        t_ns = self.t_ns
+        state, clock = self._state, self._clock
+        sec, nanosec = divmod(t_ns, NS_PER_S)
+        clock.clock.sec = state.header.stamp.sec = sec
+        clock.clock.nanosec = state.header.stamp.nanosec = nanosec
+        state.position = self.q.tolist()
+        state.velocity = self.qd.tolist()
+        self._clock_publisher.publish(clock)
+        self._state_publisher.publish(state)
+        self._last_publish_wall = self._last_step_wall = time.monotonic()
+
+    # -- housekeeping ---------------------------------------------------------------------
+    def _housekeeping(self):
+        now = time.monotonic()
+        if not self.started:
+            blocker = self._startup_blocker()
+            if blocker is None:
+                self._start()
+            elif now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
+                self._last_wait_log = now
+                self.get_logger().info(blocker)
+            return
+        if self._lockstep and not self.finished and now - self._last_publish_wall >= REPUBLISH_AFTER_S:
+            self._state_publisher.publish(self._state)
+            self._last_publish_wall = now
+            if now - self._last_step_wall >= WAIT_LOG_PERIOD_S and now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
+                self._last_wait_log = now
+                self.get_logger().info(f"waiting for controller on {interface.JOINT_COMMAND_TOPIC} "
+                                       f"(sim time {self.t_ns * 1e-9:.4f} s)")
+        if now - self._last_rtf_log >= RTF_LOG_PERIOD_S:
+            self._last_rtf_log = now
+            self.get_logger().info(self.report())
+
+    def report(self):
+        """Sim time, wall time, steps and the achieved real-time factor so far."""
+        wall = max(time.monotonic() - self._start_wall, 1e-9) if self.started else 0.0
+        sim = self.t_ns * 1e-9
+        text = (f"sim time {sim:.3f} s in {wall:.3f} s wall: real-time factor {sim / wall if wall else 0.0:.3f} "
+                f"({self.steps / wall if wall else 0.0:.0f} steps/s, {self.steps} steps)")
+        if not self._lockstep:
+            text += f", {self.late_steps} late steps, {self.timeout_steps} zero-torque steps"
+        return text
+
+    def _on_reset(self, _request, response):
+        self._reset_pending = True
+        response.success = True
+        response.message = "the state after the next step is the initial state; sim time keeps running"
+        return response
+
+    def close(self):
+        """Final report; give reliable subscribers a moment to receive the last state."""
+        self.get_logger().info(("finished: " if self.finished else "stopped: ") + self.report())
+        for publisher in (self._state_publisher, self._clock_publisher):
+            publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
+
+
+HELP = params.help_text(NODE_NAME, "Simulates the two-link arm of eq. (1) and publishes /joint_states and "
+                        "/clock (lockstep with the controller by default).", config.ARM_SIM)
+
+
+def main(args=None):
+    return run_node(NODE_NAME, ArmSimNode, args=args, help_text=HELP, fast_executor=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

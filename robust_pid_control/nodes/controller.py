@@ -1,0 +1,214 @@
+"""``controller`` node: one /joint_command per /joint_states message, from the configured law.
+
+Per state (stamp t): t_ns = t − the trajectory's header.stamp; τ = ``ControllerStep.command(
+t_ns, q, q̇)`` — the same call the offline run makes — published as a JointState (effort per
+joint name) stamped t, followed every ``internals_decimation`` steps by the law's snapshot on
+``/controller/internals`` (name = ``law.labels``, frame_id = the law).
+
+Rules:
+* A state whose stamp was already answered (arm_sim republishes while it waits) gets the
+  cached command again; the law does not advance.
+* No answer before a valid reference has arrived on /joint_trajectory ("waiting for
+  /joint_trajectory") or before /joint_command has ``min_command_subscribers`` subscribers:
+  arm_sim republishes state 0 meanwhile, so the experiment starts at t = 0 with everything there.
+* A state with NaN/Inf values or wrong/missing joint names is answered with the last valid
+  command (zero before the first) without advancing the law — never a NaN command; throttled log.
+* A stamp earlier than the last answered one (a restarted simulator) resets the law.
+* Trajectories are validated like joint_trajectory_controller (see ``conversions``); a rejected
+  one is logged with the reason and the previous reference stays; a valid one replaces it and
+  the ControllerStep keeps its timing (dt stays the true time between states).
+* Run-time parameter changes (law, gains, nominal model, effort_limit, internals_decimation)
+  are validated by building the new law with ``config.law_from``; a failure is rejected with
+  the validation message as the reason and the running law stays. On success the new law
+  takes over between two steps: ``new.carry_over_from(old)`` keeps P̂ when both laws adapt
+  it (the estimate is the plant's, not the law's); ∫e, b̂ and ε restart because they belong
+  to one law's Lyapunov argument and carrying them would jolt the new law. ``joint_names``
+  and ``control_period`` are read-only.
+"""
+
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from robust_pid_control import interface
+from robust_pid_control.core import config
+from robust_pid_control.core.laws import sampling_warning
+from robust_pid_control.core.reference import NS_PER_S
+from robust_pid_control.core.simulation import ControllerStep, DivergenceError
+from robust_pid_control.nodes import parameters as params
+from robust_pid_control.nodes.config_publisher import ConfigPublisher
+from robust_pid_control.nodes.conversions import (
+    LATCHED_QOS,
+    LOOP_PUBLISHER_QOS,
+    LOOP_SUBSCRIPTION_QOS,
+    InvalidMessage,
+    JointMatcher,
+    joint_state_message,
+    trajectory_from_message,
+)
+from robust_pid_control.nodes.runtime import NodeFailure, run_node
+
+NODE_NAME = "controller"
+READ_ONLY = ("joint_names", "control_period")
+# Changing only these keeps the running law object.
+NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers"})
+LOG_THROTTLE_S = 2.0
+
+
+@dataclass
+class ControllerConfig:
+    law: object
+    period_ns: int
+    effort_limit: list
+    decimation: int
+    min_command_subscribers: int
+
+
+class ControllerNode(Node):
+    def __init__(self):
+        super().__init__(NODE_NAME)
+        self.values = params.declare(self, config.CONTROLLER, READ_ONLY)
+        built = params.build_or_fail(self._build, self.values)
+        self.joint_names = config.joint_names(self.values)
+        self._matcher = JointMatcher(self.joint_names)
+        self._config = built
+        self.law = built.law
+        self._step = None           # a ControllerStep once a valid reference exists
+        self._anchor_ns = 0         # the trajectory's header.stamp
+        self._answered_ns = None    # stamp of the last state answered
+        self._last_state_ns = 0
+        self._steps = 0
+        self._subscribers_ready = False
+        self._command = joint_state_message(self.joint_names)
+        self._command.effort = [0.0] * len(self.joint_names)
+        self._internals = JointState()
+        self._internals.name = list(self.law.labels)
+        self._internals.header.frame_id = self.law.name
+
+        self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC,
+                                                        LOOP_PUBLISHER_QOS)
+        self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS_TOPIC,
+                                                          LOOP_PUBLISHER_QOS)
+        self._config_publisher = ConfigPublisher(self)
+        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
+        self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS)
+        params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
+        self._log_sampling()
+        self._config_publisher.publish(self.values)
+        self.get_logger().info(f"law {self.law.name}; waiting for {interface.TRAJECTORY_TOPIC}")
+
+    # -- configuration --------------------------------------------------------------------
+    def _build(self, values):
+        law = config.law_from(values, warn=self.get_logger().warning)
+        period_ns, effort_limit, decimation = config.controller_checks(values)
+        subscribers = int(values["min_command_subscribers"])
+        if subscribers < 0:
+            raise ValueError(f"min_command_subscribers = {subscribers}: must be an integer >= 0")
+        return ControllerConfig(law, period_ns, effort_limit, decimation, subscribers)
+
+    def _apply(self, built, values, changed):
+        if any(name not in NOT_LAW for name in changed):
+            built.law.carry_over_from(self.law)
+            self.law = built.law
+            if self._step is not None:
+                self._step.law = built.law
+            self._internals.name = list(built.law.labels)
+            self._internals.header.frame_id = built.law.name
+            self.get_logger().info(f"now running law {built.law.name} (changed: {', '.join(changed)})")
+            self._log_sampling()
+        else:
+            built.law = self.law
+        if self._step is not None:
+            self._step.effort_limit = np.asarray(built.effort_limit, dtype=float)
+        self._config = built
+        self._config_publisher.publish(values, self._last_state_ns)
+
+    def _log_sampling(self):
+        message = sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9)
+        if message:
+            self.get_logger().warning(message)
+
+    # -- reference ------------------------------------------------------------------------
+    def _on_trajectory(self, msg):
+        try:
+            trajectory, anchor_ns = trajectory_from_message(msg, self.joint_names)
+        except InvalidMessage as error:
+            kept = "keeping the previous reference" if self._step is not None else "no reference yet"
+            self.get_logger().error(f"rejected trajectory on {interface.TRAJECTORY_TOPIC}: {error}; {kept}")
+            return
+        if self._step is None:
+            self._step = ControllerStep(self.law, trajectory, self._config.effort_limit, self._config.period_ns)
+        else:
+            self._step.trajectory = trajectory
+            if self._step.last_t_ns is not None:  # keep dt the true time between states
+                self._step.last_t_ns += self._anchor_ns - anchor_ns
+        self._anchor_ns = anchor_ns
+        self.get_logger().info(f"reference: {trajectory.times_ns.size} points over "
+                               f"{trajectory.duration_ns * 1e-9:g} s, anchored at {anchor_ns * 1e-9:g} s")
+
+    # -- the loop -------------------------------------------------------------------------
+    def _on_state(self, msg):
+        stamp = msg.header.stamp
+        state_ns = stamp.sec * NS_PER_S + stamp.nanosec
+        command = self._command
+        if state_ns == self._answered_ns:
+            self._command_publisher.publish(command)
+            return
+        if self._step is None:
+            self.get_logger().info(f"waiting for {interface.TRAJECTORY_TOPIC}", throttle_duration_sec=LOG_THROTTLE_S)
+            return
+        if not self._subscribers_ready and not self._check_subscribers():
+            return
+        command.header.stamp = stamp
+        self._answered_ns = self._last_state_ns = state_ns
+        try:
+            q = self._matcher.values(msg.name, msg.position, "position")
+            qd = self._matcher.values(msg.name, msg.velocity, "velocity")
+        except InvalidMessage as error:
+            self.get_logger().warning(f"invalid state at {state_ns * 1e-9:.4f} s: {error}; answering with "
+                                      "the last valid command", throttle_duration_sec=LOG_THROTTLE_S)
+            self._command_publisher.publish(command)
+            return
+        t_ns = state_ns - self._anchor_ns
+        step = self._step
+        if step.last_t_ns is not None and t_ns <= step.last_t_ns:
+            self.get_logger().warning(f"state time went back to {state_ns * 1e-9:.4f} s: "
+                                      f"restarting law {self.law.name}")
+            step.reset()
+        try:
+            tau = step.command(t_ns, q, qd)
+        except DivergenceError as error:
+            raise NodeFailure(str(error)) from None
+        command.effort = tau.tolist()
+        self._command_publisher.publish(command)
+        if self._steps % self._config.decimation == 0:
+            internals = self._internals
+            internals.header.stamp = stamp
+            internals.position = self.law.snapshot().tolist()
+            self._internals_publisher.publish(internals)
+        self._steps += 1
+
+    def _check_subscribers(self):
+        have, need = self._command_publisher.get_subscription_count(), self._config.min_command_subscribers
+        if have < need:
+            self.get_logger().info(f"waiting for {need} subscribers on {interface.JOINT_COMMAND_TOPIC} "
+                                   f"(have {have})", throttle_duration_sec=LOG_THROTTLE_S)
+            return False
+        self._subscribers_ready = True
+        return True
+
+
+HELP = params.help_text(NODE_NAME, "Answers every /joint_states message with one /joint_command from the "
+                        "configured law (switchable at run time).", config.CONTROLLER)
+
+
+def main(args=None):
+    return run_node(NODE_NAME, ControllerNode, args=args, help_text=HELP, fast_executor=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

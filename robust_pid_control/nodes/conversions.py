@@ -1,0 +1,165 @@
+"""Messages <-> arrays for the loop's topics, with the validation the nodes apply, and the QoS
+profiles the topics travel with.
+
+Joint names: a ``JointState`` is matched to the model's joint order by name, in any order; an
+empty ``name`` list with exactly n values is taken in model order. Unknown, missing or
+duplicated names, a wrong number of values and NaN/Inf are ``InvalidMessage`` with the reason.
+
+Trajectories are checked like joint_trajectory_controller checks a goal: non-empty, every
+model joint named exactly once and no other, each point with n positions, n velocities and n
+accelerations (all three: the reference is evaluated by quintic Hermite interpolation), finite
+values, strictly increasing ``time_from_start``.
+"""
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from robust_pid_control.core.reference import NS_PER_S, SampledTrajectory
+
+# State, command, clock and internals: reliable and volatile. The writer keeps 1000 samples
+# (0.5 s at 2 kHz) so a recorder that lags behind the lockstep loop loses nothing; readers in
+# the loop need only a few.
+LOOP_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.VOLATILE)
+LOOP_SUBSCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                                   reliability=ReliabilityPolicy.RELIABLE,
+                                   durability=DurabilityPolicy.VOLATILE)
+# /joint_trajectory and the config topic: a late joiner gets the last message.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class InvalidMessage(ValueError):
+    """A message the node ignores; the message says why."""
+
+
+def stamp_ns(stamp):
+    """A builtin_interfaces Time (or Duration) as integer ns."""
+    return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def set_stamp(stamp, t_ns):
+    """Write integer ns ``t_ns`` (>= 0) into a builtin_interfaces Time or Duration."""
+    stamp.sec, stamp.nanosec = divmod(t_ns, NS_PER_S)
+
+
+class JointMatcher:
+    """Index map from a message's joint names to model order, cached for the last name list."""
+
+    def __init__(self, joint_names):
+        self.joint_names = list(joint_names)
+        self.n = len(self.joint_names)
+        self._index = {name: i for i, name in enumerate(self.joint_names)}
+        self._last_names = list(self.joint_names)
+        self._last_order = None  # None: already in model order
+
+    def order(self, names):
+        """Indices putting values given in ``names`` order into model order (None = as given)."""
+        if names == self._last_names:
+            return self._last_order
+        names = list(names)
+        if not names:
+            return None
+        unknown = [name for name in names if name not in self._index]
+        if unknown:
+            raise InvalidMessage(f"unknown joint names {unknown}; expected {self.joint_names}")
+        if len(set(names)) != len(names) or len(names) != self.n:
+            raise InvalidMessage(f"joint names {names} must name each of {self.joint_names} exactly once")
+        order = np.argsort([self._index[name] for name in names])
+        self._last_names, self._last_order = names, (None if names == self.joint_names else order)
+        return self._last_order
+
+    def values(self, names, values, field):
+        """``values`` (a message array) as a finite float array in model order."""
+        order = self.order(names)
+        array = np.array(values, dtype=float)
+        if array.shape != (self.n,):
+            raise InvalidMessage(f"{field} has {array.size} values; expected {self.n} "
+                                 f"(one per joint of {self.joint_names})")
+        if not np.isfinite(array).all():
+            raise InvalidMessage(f"{field} contains NaN or Inf: {array.tolist()}")
+        return array if order is None else array[order]
+
+
+def joint_state_message(joint_names):
+    """A JointState to reuse for publishing, names set, values empty."""
+    msg = JointState()
+    msg.name = list(joint_names)
+    return msg
+
+
+def trajectory_message(trajectory, joint_names):
+    """A ``SampledTrajectory`` as a JointTrajectory anchored at sim time 0 (header.stamp = 0)."""
+    msg = JointTrajectory()
+    msg.joint_names = list(joint_names)
+    points = []
+    for t_ns, q, qd, qdd in zip(trajectory.times_ns.tolist(), trajectory.positions.tolist(),
+                                trajectory.velocities.tolist(), trajectory.accelerations.tolist(),
+                                strict=True):
+        sec, nanosec = divmod(t_ns, NS_PER_S)
+        points.append(JointTrajectoryPoint(positions=q, velocities=qd, accelerations=qdd,
+                                           time_from_start=Duration(sec=sec, nanosec=nanosec)))
+    msg.points = points
+    return msg
+
+
+def trajectory_from_message(msg, joint_names):
+    """(SampledTrajectory in model order, anchor stamp ns) from a JointTrajectory, or
+    ``InvalidMessage`` with the joint_trajectory_controller-style reason."""
+    names = list(msg.joint_names)
+    expected = list(joint_names)
+    if not names:
+        raise InvalidMessage("trajectory has no joint names")
+    unknown = [name for name in names if name not in expected]
+    missing = [name for name in expected if name not in names]
+    if unknown or missing or len(set(names)) != len(names):
+        raise InvalidMessage(f"trajectory joint names {names} do not match {expected} "
+                             f"(unknown {unknown}, missing {missing})")
+    if not msg.points:
+        raise InvalidMessage("trajectory has no points")
+    n = len(names)
+    columns = [names.index(name) for name in expected]
+    arrays = {field: np.empty((len(msg.points), n)) for field in ("positions", "velocities", "accelerations")}
+    times = np.empty(len(msg.points), dtype=np.int64)
+    for k, point in enumerate(msg.points):
+        for field, array in arrays.items():
+            values = getattr(point, field)
+            if len(values) != n:
+                raise InvalidMessage(f"point {k} has {len(values)} {field}; expected {n} "
+                                     "(positions, velocities and accelerations are all required)")
+            array[k] = values
+        times[k] = stamp_ns(point.time_from_start)
+    for field, array in arrays.items():
+        if not np.isfinite(array).all():
+            raise InvalidMessage(f"trajectory {field} contain NaN or Inf")
+    if times.size > 1 and not np.all(np.diff(times) > 0):
+        raise InvalidMessage("time_from_start must be strictly increasing")
+    if times[0] < 0:
+        raise InvalidMessage("time_from_start must be >= 0")
+    try:
+        trajectory = SampledTrajectory(times, *(arrays[f][:, columns] for f in arrays))
+    except ValueError as error:
+        raise InvalidMessage(str(error)) from None
+    return trajectory, stamp_ns(msg.header.stamp)
+
+
+class ShiftedTrajectory:
+    """A SampledTrajectory anchored at ``anchor_ns`` of sim time: sample_ns(t) = inner(t − anchor)."""
+
+    def __init__(self, inner, anchor_ns):
+        self.inner, self.anchor_ns = inner, anchor_ns
+
+    def sample_ns(self, t_ns):
+        return self.inner.sample_ns(t_ns - self.anchor_ns)
+
+
+def all_finite(values):
+    """True when every entry of a short float sequence is finite."""
+    return all(math.isfinite(v) for v in values)

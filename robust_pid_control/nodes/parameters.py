@@ -1,0 +1,130 @@
+"""ROS parameters from the specs in ``core.config``: declaration, reading, run-time validation.
+
+Every node declares exactly its spec tuple (``config.ARM_SIM``, ``CONTROLLER``, ``TRAJECTORY``)
+with a descriptor carrying the spec's description (and ``read_only`` for the names the node
+cannot change while running — rclpy then rejects a change with its own reason). Values are
+declared with ``dynamic_typing`` and checked here against the spec default's type, so the
+``--params-file`` YAML the offline simulator reads (``kp: [1000, 400]``: integers where floats
+are meant) works unchanged: integers are accepted where a float is expected, everything else
+of the wrong type is a ``ValueError`` naming the parameter.
+"""
+
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+
+from robust_pid_control.nodes.runtime import ParameterError
+
+
+def _type_name(default):
+    if isinstance(default, bool):
+        return "bool"
+    if isinstance(default, int):
+        return "integer"
+    if isinstance(default, float):
+        return "double"
+    if isinstance(default, str):
+        return "string"
+    element = _type_name(default[0]) if default else "double"
+    return f"{element}[]"
+
+
+def _scalar(expected, value):
+    """``value`` as the type of ``expected`` (int -> float allowed); raises TypeError."""
+    if isinstance(expected, bool):
+        if isinstance(value, bool):
+            return value
+    elif isinstance(expected, int):
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+    elif isinstance(expected, float):
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+    elif isinstance(expected, str) and isinstance(value, str):
+        return value
+    raise TypeError
+
+
+def coerce(spec, value):
+    """``value`` converted to the type of ``spec.default``; ``ValueError`` naming the parameter."""
+    default = spec.default
+    try:
+        if isinstance(default, list):
+            if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+                raise TypeError
+            element = default[0] if default else 0.0
+            return [_scalar(element, v) for v in value]
+        return _scalar(default, value)
+    except TypeError:
+        raise ValueError(f"{spec.name} = {value!r}: must be of type {_type_name(default)}") from None
+
+
+def declare(node, specs, read_only=()):
+    """Declare every spec on ``node``; returns {name: value} (coerced). ParameterError on a bad
+    type. ``read_only``: names that cannot change after start-up (``True`` = all of them)."""
+    values = {}
+    for spec in specs:
+        frozen = read_only is True or spec.name in read_only
+        descriptor = ParameterDescriptor(description=spec.description, read_only=frozen,
+                                         dynamic_typing=True)
+        parameter = node.declare_parameter(spec.name, spec.default, descriptor)
+        try:
+            values[spec.name] = coerce(spec, parameter.value)
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
+    return values
+
+
+def build_or_fail(build, values):
+    """``build(values)`` at start-up, with a ValueError turned into a one-line ParameterError."""
+    try:
+        return build(values)
+    except ValueError as error:
+        raise ParameterError(str(error)) from None
+
+
+class ParameterGuard:
+    """The shared on-set validation: a change is accepted only if ``build`` accepts the whole
+    new parameter set; then ``apply(built, new_values, changed_names)`` runs (between two
+    callbacks of the single-threaded executor, so between two control steps).
+
+    ``build(values)`` raises ``ValueError`` (e.g. ``GainError``) with the reason, which becomes
+    ``SetParametersResult.reason``; the running configuration stays untouched on rejection.
+    Parameters not in the specs (``use_sim_time``) pass through."""
+
+    def __init__(self, node, specs, values, build, apply):
+        self.specs = {spec.name: spec for spec in specs}
+        self.values = values
+        self._build, self._apply = build, apply
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, parameters):
+        candidate = dict(self.values)
+        changed = []
+        try:
+            for parameter in parameters:
+                spec = self.specs.get(parameter.name)
+                if spec is None:
+                    continue
+                candidate[parameter.name] = coerce(spec, parameter.value)
+                changed.append(parameter.name)
+            if not changed:
+                return SetParametersResult(successful=True)
+            built = self._build(candidate)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.values.clear()
+        self.values.update(candidate)
+        self._apply(built, candidate, changed)
+        return SetParametersResult(successful=True)
+
+
+def help_text(executable, summary, specs, notes=""):
+    """``--help`` output: usage, summary and every parameter with its default and description."""
+    width = max(len(spec.name) for spec in specs)
+    lines = [f"usage: {executable} [--ros-args -p NAME:=VALUE ... --params-file FILE]", "", summary, "",
+             "parameters (name, default, description):"]
+    for spec in specs:
+        choices = f" (one of: {', '.join(spec.choices)})" if spec.choices else ""
+        lines.append(f"  {spec.name:<{width}}  {spec.default!r}  {spec.description}{choices}")
+    if notes:
+        lines += ["", notes]
+    return "\n".join(lines)

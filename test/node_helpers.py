@@ -1,0 +1,214 @@
+"""Helpers for tests that run nodes as real processes, plus an in-test ROS session to talk to them.
+
+* ``node_command(module, parameters, params_file)``: the command line for ``python -m module``
+  with ``--ros-args -p name:=value`` for each parameter.
+* ``NodeProcess``: start a command with the current environment (so the ``ros_domain``
+  fixture's ROS_DOMAIN_ID applies), wait for a line on stdout/stderr, stop it with a signal and
+  collect its output; a context manager that kills the process if the test fails.
+* ``RosSession``: an rclpy context + node spun in a background thread on this process's
+  ROS_DOMAIN_ID, with ``collect()`` (messages of a topic into a list), publishers and
+  parameter calls.
+"""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+STOP_TIMEOUT_S = 15.0
+
+
+def format_value(value):
+    """A parameter value in ``-p name:=value`` syntax (YAML)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(format_value(v) for v in value) + "]"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def node_command(module, parameters=None, params_file=None, args=()):
+    """``python -m module [args] --ros-args -p k:=v ... [--params-file f]``."""
+    command = [sys.executable, "-m", module, *args]
+    ros_args = [arg for name, value in (parameters or {}).items() for arg in ("-p", f"{name}:={format_value(value)}")]
+    if params_file is not None:
+        ros_args += ["--params-file", str(params_file)]
+    return command + (["--ros-args", *ros_args] if ros_args else [])
+
+
+class NodeProcess:
+    """A child process whose stdout and stderr lines are collected as they arrive."""
+
+    def __init__(self, command, env=None, name=None):
+        self.name = name or os.path.basename(command[2] if command[1:2] == ["-m"] else command[0])
+        environment = dict(os.environ if env is None else env)
+        environment.setdefault("PYTHONUNBUFFERED", "1")
+        environment.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+        self.process = subprocess.Popen(command, env=environment, stdout=subprocess.PIPE,
+                                        stderr=subprocess.PIPE, text=True, bufsize=1)
+        self.lines = {"stdout": [], "stderr": []}
+        self._changed = threading.Condition()
+        self._readers = [threading.Thread(target=self._read, args=(stream, key), daemon=True)
+                         for key, stream in (("stdout", self.process.stdout), ("stderr", self.process.stderr))]
+        for reader in self._readers:
+            reader.start()
+
+    def _read(self, stream, key):
+        for line in stream:
+            with self._changed:
+                self.lines[key].append(line.rstrip("\n"))
+                self._changed.notify_all()
+        with self._changed:
+            self._changed.notify_all()
+
+    @property
+    def stdout(self):
+        with self._changed:
+            return "\n".join(self.lines["stdout"])
+
+    @property
+    def stderr(self):
+        with self._changed:
+            return "\n".join(self.lines["stderr"])
+
+    def output(self):
+        return f"--- {self.name} stdout ---\n{self.stdout}\n--- {self.name} stderr ---\n{self.stderr}"
+
+    def mark(self):
+        """A position in the output, for ``wait_for_line(after=...)``."""
+        with self._changed:
+            return {key: len(lines) for key, lines in self.lines.items()}
+
+    def wait_for_line(self, pattern, timeout=30.0, after=None):
+        """The first line (stdout or stderr, after the ``mark()`` ``after``) matching regex
+        ``pattern``; AssertionError with the output if none appears within ``timeout`` s or the
+        process ends."""
+        start = after or {"stdout": 0, "stderr": 0}
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        with self._changed:
+            while True:
+                for key in ("stdout", "stderr"):
+                    for line in self.lines[key][start[key]:]:
+                        if regex.search(line):
+                            return line
+                remaining = deadline - time.monotonic()
+                ended = self.process.poll() is not None and not any(r.is_alive() for r in self._readers)
+                if remaining <= 0 or ended:
+                    raise AssertionError(f"{self.name}: no line matching {pattern!r} within {timeout} s\n"
+                                         f"{self.output()}")
+                self._changed.wait(min(remaining, 0.1))
+
+    def running(self):
+        return self.process.poll() is None
+
+    def wait(self, timeout=STOP_TIMEOUT_S):
+        """Exit status once the process ends and its output is read."""
+        status = self.process.wait(timeout=timeout)
+        for reader in self._readers:
+            reader.join(timeout=5)
+        return status
+
+    def stop(self, signals=(signal.SIGINT,), timeout=STOP_TIMEOUT_S, interval=0.05):
+        """Send each signal of ``signals`` (``interval`` s apart); the exit status."""
+        for sig in signals:
+            if self.process.poll() is None:
+                self.process.send_signal(sig)
+                time.sleep(interval)
+        return self.wait(timeout)
+
+    def kill(self):
+        if self.process.poll() is None:
+            self.process.kill()
+        self.wait()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_exc):
+        self.kill()
+
+
+def start_node(module, parameters=None, params_file=None, args=(), env=None):
+    return NodeProcess(node_command(module, parameters, params_file, args), env=env,
+                       name=module.rsplit(".", 1)[-1])
+
+
+class RosSession:
+    """An rclpy node spun in a background thread, on ROS_DOMAIN_ID of ``os.environ``."""
+
+    def __init__(self, name="test_session"):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        self._rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=int(os.environ["ROS_DOMAIN_ID"]))
+        self.node = rclpy.create_node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while not self._stop.is_set() and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def collect(self, msg_type, topic, qos, convert=lambda msg: msg):
+        """A list that receives ``convert(msg)`` for every message on ``topic``."""
+        received = []
+
+        def on_message(msg):
+            with self.lock:
+                received.append(convert(msg))
+
+        self.node.create_subscription(msg_type, topic, on_message, qos)
+        return received
+
+    def wait_until(self, predicate, timeout=30.0, what="condition"):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate():
+                    return
+            time.sleep(0.02)
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+    def set_parameters(self, node_name, values, timeout=10.0, atomically=False):
+        """Set parameters of ``node_name`` ({name: value}) one by one, or all at once with
+        ``atomically``; a list of SetParametersResult (one for the atomic call)."""
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        client = AsyncParameterClient(self.node, node_name)
+        if not client.wait_for_services(timeout_sec=timeout):
+            raise AssertionError(f"parameter services of {node_name} not available")
+        parameters = [Parameter(name, value=value) for name, value in values.items()]
+        future = (client.set_parameters_atomically if atomically else client.set_parameters)(parameters)
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"set_parameters on {node_name} timed out")
+            time.sleep(0.01)
+        result = future.result()
+        return [result.result] if atomically else list(result.results)
+
+    def close(self):
+        self._stop.set()
+        self._thread.join(timeout=5)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_exc):
+        self.close()

@@ -1,0 +1,107 @@
+"""Node processes: --help, start-up parameter errors, divergence, signals, realtime mode."""
+
+import math
+import signal
+import subprocess
+import sys
+
+import pytest
+from node_helpers import RosSession, node_command, start_node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from robust_pid_control import interface
+from robust_pid_control.nodes.conversions import stamp_ns
+
+NODES = {name: f"robust_pid_control.nodes.{name}" for name in ("arm_sim", "controller", "trajectory")}
+QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def as_tuple(msg):
+    return stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity), list(msg.effort)
+
+
+@pytest.mark.parametrize("node, parameter", [("arm_sim", "rk4_substeps"), ("controller", "lambda1"),
+                                             ("trajectory", "sample_period")])
+def test_help_lists_the_parameters(node, parameter):
+    result = subprocess.run(node_command(NODES[node], args=["--help"]), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0
+    assert parameter in result.stdout and "usage:" in result.stdout
+
+
+@pytest.mark.parametrize("node, parameters, named", [
+    ("arm_sim", {"control_period": -1.0}, "control_period"),
+    ("arm_sim", {"min_subscribers": -1}, "min_subscribers"),
+    ("controller", {"law": "nope"}, "law"),
+    ("controller", {"kp": [1.0, -2.0]}, "kp"),
+    ("controller", {"kp": "fast"}, "kp"),
+    ("trajectory", {"sample_period": 0.0}, "sample_period"),
+])
+def test_startup_parameter_error_is_one_line_and_exit_2(ros_domain, node, parameters, named):
+    result = subprocess.run(node_command(NODES[node], parameters), capture_output=True, text=True, timeout=30)
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and named in lines[0] and lines[0].startswith(f"{node}: error:"), result.stderr
+    assert "Traceback" not in result.stderr
+
+
+def test_divergence_stops_arm_sim_with_an_error_and_no_nan(ros_domain):
+    unstable = {"control_period": 0.002, "effort_limit": [1e9, 1e9]}
+    with RosSession() as session:
+        states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
+        with start_node(NODES["trajectory"], {"duration": 1.0}), start_node(NODES["controller"], unstable), \
+                start_node(NODES["arm_sim"], {**unstable, "min_subscribers": 2}) as arm:
+            assert arm.wait(timeout=60) == 1, arm.output()
+            assert "arm_sim: error: the arm's state diverged" in arm.stderr
+            assert "Traceback" not in arm.stderr
+    assert len(states) > 3
+    assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
+
+
+@pytest.mark.parametrize("signals", [(signal.SIGINT,), (signal.SIGTERM,), (signal.SIGINT, signal.SIGINT)],
+                         ids=["SIGINT", "SIGTERM", "SIGINT-twice"])
+def test_signals_stop_every_node_cleanly(ros_domain, signals):
+    processes = {name: start_node(module, {"duration": 5.0} if name != "controller" else None)
+                 for name, module in NODES.items()}
+    try:
+        ready = {"arm_sim": "lockstep mode", "controller": "waiting for /joint_trajectory",
+                 "trajectory": "published cosine trajectory"}
+        for name, process in processes.items():
+            process.wait_for_line(ready[name], 30)
+        for process in processes.values():
+            assert process.stop(signals) == 0, process.output()
+            assert "Traceback" not in process.stderr, process.output()
+    finally:
+        for process in processes.values():
+            process.kill()
+
+
+def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros_domain):
+    with RosSession() as session:
+        states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
+        with start_node(NODES["trajectory"], {"duration": 5.0}), \
+                start_node(NODES["controller"], {"control_period": 0.001}) as controller, \
+                start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001,
+                                              "min_subscribers": 2}) as arm:
+            arm.wait_for_line("starting at sim time 0", 30)
+            session.wait_until(lambda: len(states) > 300, 10, "realtime states")
+            with session.lock:
+                stamps = [state[0] for state in states]
+                assert stamps == sorted(set(stamps)), "one state per tick, increasing stamps"
+                assert any(state[3] != [0.0, 0.0] for state in states), "the controller's torque is applied"
+            assert controller.stop() == 0
+            mark = arm.mark()
+            arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)
+            count = len(states)
+            session.wait_until(lambda: len(states) > count + 100, 10, "states after the controller stopped")
+            with session.lock:
+                assert all(state[3] == [0.0, 0.0] for state in states[-50:])
+            assert arm.stop() == 0, arm.output()
+            assert "late steps" in arm.stderr and "zero-torque steps" in arm.stderr
+    assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
+
+
+def test_help_does_not_need_ros():
+    result = subprocess.run([sys.executable, "-c", "import sys; from robust_pid_control.nodes.arm_sim import main; "
+                             "sys.exit(main(['arm_sim', '--help']))"], capture_output=True, text=True, timeout=30)
+    assert result.returncode == 0 and "min_subscribers" in result.stdout
