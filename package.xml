@@ -36,6 +36,7 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
+  <test_depend>pinocchio</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

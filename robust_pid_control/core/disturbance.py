@@ -1,5 +1,9 @@
 """External disturbances u of eq. (1) (subtracted from the applied torque) and their bound (C2):
-‖u‖ ≤ b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖. Each model reports the tightest such (b1, b2, b3, b4)."""
+‖u‖ ≤ b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖. Each model reports the tightest such (b1, b2, b3, b4).
+
+``model(t, e, ė)`` takes and returns arrays; ``model.evaluate(t, e, ė)`` is the same value on
+Python floats (sequences in, a list out), the form the plant's RK4 calls at every stage.
+``uses_errors`` says whether u depends on e, ė at all (if not, e and ė may be None)."""
 
 import math
 
@@ -9,11 +13,16 @@ import numpy as np
 class NoDisturbance:
     """u = 0."""
 
+    uses_errors = False
+
     def __init__(self, n_joints=2):
         self._zero = np.zeros(n_joints)
 
     def __call__(self, t, e, de):
         return self._zero
+
+    def evaluate(self, t, e, de):
+        return [0.0] * self._zero.size
 
     def bound(self):
         return (0.0, 0.0, 0.0, 0.0)
@@ -22,12 +31,22 @@ class NoDisturbance:
 class AffineDisturbance:
     """u = c + k_e e + k_ė ė; the paper's u = [1, 1]ᵀ + 2e + 5ė by default (Sec. 4)."""
 
+    uses_errors = True
+
     def __init__(self, constant=(1.0, 1.0), error_gain=2.0, velocity_error_gain=5.0):
         self.constant = np.asarray(constant, dtype=float)
         self.error_gain, self.velocity_error_gain = float(error_gain), float(velocity_error_gain)
+        self._constant = self.constant.tolist()
 
     def __call__(self, t, e, de):
         return self.constant + self.error_gain * e + self.velocity_error_gain * de
+
+    def evaluate(self, t, e, de):
+        k_e, k_de = self.error_gain, self.velocity_error_gain
+        if len(e) == 2:     # written out for the 2-joint arm (called at every RK4 stage)
+            (c1, c2), (e1, e2), (de1, de2) = self._constant, e, de
+            return c1 + k_e * e1 + k_de * de1, c2 + k_e * e2 + k_de * de2
+        return [c + k_e * a + k_de * b for c, a, b in zip(self._constant, e, de, strict=True)]
 
     def bound(self):
         return (float(np.linalg.norm(self.constant)), abs(self.error_gain), abs(self.velocity_error_gain), 0.0)
@@ -48,8 +67,13 @@ class SinusoidalDisturbance:
         self.omega = float(omega)
         self._shift = np.arange(self.amplitude.size) * math.pi / 2
 
+    uses_errors = False
+
     def __call__(self, t, e, de):
         return self.amplitude * np.sin(self.omega * t + self._shift)
+
+    def evaluate(self, t, e, de):
+        return self(t, e, de).tolist()
 
     def bound(self):
         return (float(np.linalg.norm(self.amplitude)), 0.0, 0.0, 0.0)
@@ -72,6 +96,11 @@ class RandomDisturbance:
             draw = np.random.default_rng([self.seed, index]).uniform(-1.0, 1.0, self.amplitude.size)
             self._cached = (index, self.amplitude * draw)
         return self._cached[1]
+
+    uses_errors = False
+
+    def evaluate(self, t, e, de):
+        return self(t, e, de).tolist()
 
     def bound(self):
         return (float(np.linalg.norm(self.amplitude)), 0.0, 0.0, 0.0)

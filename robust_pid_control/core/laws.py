@@ -8,6 +8,7 @@ Euler (ε exactly, ε_{k+1} = ε_k e^{−λ₂ dt}). The snapshot holds the valu
 
 import math
 import warnings
+from operator import mul, sub
 
 import numpy as np
 
@@ -22,10 +23,10 @@ class GainError(ValueError):
 def _vector(settings, key, length, positive=True):
     value = np.asarray(settings[key], dtype=float).reshape(-1)
     if value.shape != (length,):
-        raise GainError(f"{key} = {list(value)}: must have {length} entries (one per "
+        raise GainError(f"{key} = {value.tolist()}: must have {length} entries (one per "
                         f"{'joint' if key != 'phi' else 'parameter'}), got {value.size}")
     if not np.all(np.isfinite(value)) or (positive and not np.all(value > 0)):
-        raise GainError(f"{key} = {list(value)}: every entry must be a finite number > 0")
+        raise GainError(f"{key} = {value.tolist()}: every entry must be a finite number > 0")
     return value
 
 
@@ -210,6 +211,9 @@ class _AdaptiveLaw(ControlLaw):
         super()._validate(s)
         self.phi = _gain_matrix(s, "phi", self.m)
         self._phi_inverse = np.linalg.inv(self.phi)
+        self._phi_rows, self._phi_inverse_rows = self.phi.tolist(), self._phi_inverse.tolist()
+        diagonal = np.array_equal(self.phi, np.diag(np.diag(self.phi)))
+        self._phi_diagonal = np.diag(self.phi).tolist() if diagonal else None
         self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False)
         if self.integral:
             self.ki = _vector(s, "ki", self.n)
@@ -221,8 +225,13 @@ class _AdaptiveLaw(ControlLaw):
                 self._warn(message + "; running anyway because allow_kd_ne_ki is set")
         bound = np.asarray(s["bound"], dtype=float).reshape(-1)
         if bound.shape != (4,) or not np.all(np.isfinite(bound)) or np.any(bound < 0):
-            raise GainError(f"bound = {list(bound)}: must be 4 finite numbers b1..b4 >= 0 (C2)")
+            raise GainError(f"bound = {bound.tolist()}: must be 4 finite numbers b1..b4 >= 0 (C2)")
         self.bound = bound if self.integral else np.append(bound[:3], 0.0)
+        # Float copies for the hot path; the weights of e and ∫e in (12).
+        self._minus_kp, self._kd = (-self.kp).tolist(), self.kd.tolist()
+        self._ki = self.ki.tolist() if self.integral else None
+        self._e_weight = (self.kp + self.gamma * self.kd).tolist()
+        self._ie_weight = (self.kp + self.gamma * self.ki).tolist() if self.integral else None
         if self.bound_adaptive:
             self.lambda1 = _positive(s, "lambda1")
             self.lambda2 = _positive(s, "lambda2")
@@ -251,6 +260,18 @@ class _AdaptiveLaw(ControlLaw):
         ie = self.integral_error
         return math.sqrt(e @ e), math.sqrt(de @ de), math.sqrt(ie @ ie) if self.integral else 0.0
 
+    def update(self, q, qd, reference, dt):
+        """As ``ControlLaw.update``; a 2-joint law takes the scalar form ``_update_two_joint``
+        (the same equations on Python floats; test_laws.py checks it against ``update_generic``)."""
+        if self.n == 2:
+            return self._update_two_joint(q, qd, reference, dt)
+        return self.update_generic(q, qd, reference, dt)
+
+    def update_generic(self, q, qd, reference, dt):
+        """``update`` in n-DOF array form."""
+        self._q = q
+        return ControlLaw.update(self, q, qd, reference, dt)
+
     def _torque(self, q, qd, e, de, qd_d, qdd_d):
         ie = self.integral_error
         if self.integral:
@@ -277,48 +298,163 @@ class _AdaptiveLaw(ControlLaw):
         if self.integral:
             self.integral_error = self.integral_error + dt * e
         if self.bound_adaptive:
-            xi = max(1.0, *norms)
-            rate = self.lambda1 * xi * math.sqrt(x @ x) - self.bound_leakage * self.bound_estimate  # (33)
-            self.bound_estimate = self.bound_estimate + dt * rate
-            self.epsilon = max(self.epsilon * math.exp(-self.lambda2 * dt), self.epsilon_floor)   # (34)
+            self._advance_bound(norms, math.sqrt(x @ x), dt)
+
+    def _advance_bound(self, norms, x_norm, dt):
+        xi = max(1.0, *norms)
+        rate = self.lambda1 * xi * x_norm - self.bound_leakage * self.bound_estimate     # (33)
+        self.bound_estimate = self.bound_estimate + dt * rate
+        self.epsilon = max(self.epsilon * math.exp(-self.lambda2 * dt), self.epsilon_floor)   # (34)
 
     def lyapunov(self, x, e):
         """(12) / (35) with the true model and bound; the PD analogue drops the ∫e terms."""
-        true_model, true_bound = self.truth
-        p_tilde = self.parameter_estimate - true_model.parameters()
+        true_model = self.truth[0]
+        x, e = np.asarray(x, dtype=float), np.asarray(e, dtype=float)
+        p_tilde = self.parameter_estimate - self._true_parameters()
         ie = self.integral_error
-        value = x @ true_model.mass_matrix(self._q) @ x + e @ ((self.kp + self.gamma * self.kd) * e)
+        value = x @ true_model.mass_matrix(np.asarray(self._q, dtype=float)) @ x
+        value += e @ ((self.kp + self.gamma * self.kd) * e)
         value += p_tilde @ self._phi_inverse @ p_tilde
         if self.integral:
             value += ie @ ((self.kp + self.gamma * self.ki) * ie)
-        if self.bound_adaptive:
-            value += (true_bound - self.bound_estimate) ** 2 / self.lambda1 + self.epsilon**2 / self.lambda2
-        return 0.5 * value
+        return 0.5 * (value + self._bound_lyapunov_terms())
 
-    def update(self, q, qd, reference, dt):
-        self._q = q
-        return super().update(q, qd, reference, dt)
+    def _bound_lyapunov_terms(self):
+        """λ1⁻¹ b̃² + λ2⁻¹ ε² of (35) (0 for the known-bound laws)."""
+        if not self.bound_adaptive:
+            return 0.0
+        return (self.truth[1] - self.bound_estimate) ** 2 / self.lambda1 + self.epsilon**2 / self.lambda2
+
+    def _true_parameters(self):
+        cached = getattr(self, "_truth_cache", (None, None))
+        if cached[0] is not self.truth:
+            p_true = self.truth[0].parameters()
+            cached = self._truth_cache = (self.truth, (p_true, p_true.tolist()))
+        return cached[1][0]
+
+    # -- the 2-joint scalar form ---------------------------------------------------------
+    # numpy's per-call overhead on 2-vectors is several times the arithmetic, so for n = 2 the
+    # same equations run on Python floats, in the same operation order as the array form.
+
+    def _update_two_joint(self, q, qd, reference, dt):
+        self._q = (q1, q2) = _pair(q)
+        v1, v2 = _pair(qd)
+        (r1, r2), (rv1, rv2), (ra1, ra2) = map(_pair, reference)
+        gamma, (kp1, kp2), (kd1, kd2) = self.gamma, self._minus_kp, self._kd
+        e1, e2, de1, de2 = q1 - r1, q2 - r2, v1 - rv1, v2 - rv2
+        i1, i2 = self.integral_error.tolist()
+        if self.integral:
+            ki1, ki2 = self._ki
+            x1, x2 = de1 + gamma * e1 + i1, de2 + gamma * e2 + i2                   # (3)
+            qdk1, qdk2 = rv1 - gamma * e1 - i1, rv2 - gamma * e2 - i2               # (3)
+            qddk1, qddk2 = ra1 - gamma * de1 - e1, ra2 - gamma * de2 - e2           # d/dt of (3)
+            f1, f2 = kp1 * e1 - kd1 * de1 - ki1 * i1, kp2 * e2 - kd2 * de2 - ki2 * i2
+            ie_norm = math.sqrt(i1 * i1 + i2 * i2)
+        else:
+            x1, x2 = de1 + gamma * e1, de2 + gamma * e2                             # [25], [26]
+            qdk1, qdk2 = rv1 - gamma * e1, rv2 - gamma * e2
+            qddk1, qddk2 = ra1 - gamma * de1, ra2 - gamma * de2
+            f1, f2 = kp1 * e1 - kd1 * de1, kp2 * e2 - kd2 * de2
+            ie_norm = 0.0
+        psi1, psi2 = self.model.regressor_rows((q1, q2), (v1, v2), (qdk1, qdk2), (qddk1, qddk2))
+        norms = math.sqrt(e1 * e1 + e2 * e2), math.sqrt(de1 * de1 + de2 * de2), ie_norm
+        u1, u2 = self._robust_pair(x1, x2, norms)
+        p_hat = self.parameter_estimate.tolist()
+        tau1 = f1 + sum(map(mul, psi1, p_hat)) + u1                                 # (7) / (31)
+        tau2 = f2 + sum(map(mul, psi2, p_hat)) + u2
+        snapshot = [e1, e2, de1, de2, i1, i2, x1, x2, tau1, tau2, *p_hat]
+        if self.bound_adaptive:
+            snapshot += (self.bound_estimate, self.epsilon)
+        if self.truth is not None:
+            snapshot.append(self._lyapunov_two_joint(x1, x2, e1, e2, i1, i2, p_hat))
+        self._snapshot = np.array(snapshot)
+        # (10), forward Euler: P̂ ← P̂ − dt Φ Ψᵀ x, Ψᵀx = x1 Ψ_1 + x2 Ψ_2 (rows of Ψ).
+        psi_t_x = [x1 * a + x2 * b for a, b in zip(psi1, psi2, strict=True)]
+        if self._phi_diagonal is not None:          # Φ = diag(φ), as in the paper (45)
+            rate = map(mul, self._phi_diagonal, psi_t_x)
+        else:
+            rate = (sum(map(mul, row, psi_t_x)) for row in self._phi_rows)
+        self.parameter_estimate = np.array([p - dt * r for p, r in zip(p_hat, rate, strict=True)])
+        if self.integral:
+            self.integral_error = np.array((i1 + dt * e1, i2 + dt * e2))
+        if self.bound_adaptive:
+            self._advance_bound(norms, math.sqrt(x1 * x1 + x2 * x2), dt)
+        return np.array((tau1, tau2))
+
+    def _lyapunov_two_joint(self, x1, x2, e1, e2, i1, i2, p_hat):
+        """``lyapunov`` in scalar form, from the values at the state τ was computed for."""
+        (m11, m12), (m21, m22) = self.truth[0].mass_rows(self._q)
+        (w1, w2), p_true = self._e_weight, self._true_parameters_list()
+        value = x1 * (m11 * x1 + m12 * x2) + x2 * (m21 * x1 + m22 * x2) + w1 * e1 * e1 + w2 * e2 * e2
+        p_tilde = list(map(sub, p_hat, p_true))
+        if self._phi_diagonal is not None:
+            value += sum(v * v / phi for v, phi in zip(p_tilde, self._phi_diagonal, strict=True))
+        else:
+            value += sum(map(mul, p_tilde, [sum(map(mul, row, p_tilde)) for row in self._phi_inverse_rows]))
+        if self.integral:
+            (w1, w2) = self._ie_weight
+            value += w1 * i1 * i1 + w2 * i2 * i2
+        return 0.5 * (value + self._bound_lyapunov_terms())
+
+    def _true_parameters_list(self):
+        self._true_parameters()
+        return self._truth_cache[1][1]
+
+
+def _pair(a):
+    """A 2-vector as two Python floats."""
+    if isinstance(a, np.ndarray):
+        return a.tolist()
+    first, second = a
+    return float(first), float(second)
 
 
 class _KnownBound(_AdaptiveLaw):
     def _robust_term(self, x, norms):
         """(9): v_i = −(b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖) sgn(x_i); sat(x_i/φ) with a boundary layer φ."""
-        gain = self.bound[0] + self.bound[1] * norms[0] + self.bound[2] * norms[1] + self.bound[3] * norms[2]
+        gain = self._gain(norms)
         if self.boundary_layer > 0:
             return -gain * np.clip(x / self.boundary_layer, -1.0, 1.0)
         return -gain * np.sign(x)
+
+    def _gain(self, norms):
+        b1, b2, b3, b4 = self._bound
+        return b1 + b2 * norms[0] + b3 * norms[1] + b4 * norms[2]
+
+    def _robust_pair(self, x1, x2, norms):
+        """``_robust_term`` for two joints on floats."""
+        gain = self._gain(norms)
+        if self.boundary_layer > 0:
+            layer = self.boundary_layer
+            return -gain * min(max(x1 / layer, -1.0), 1.0), -gain * min(max(x2 / layer, -1.0), 1.0)
+        return -gain * _sign(x1), -gain * _sign(x2)
+
+    def _validate(self, s):
+        super()._validate(s)
+        self._bound = self.bound.tolist()
+
+
+def _sign(v):
+    """sgn as np.sign: 0 at 0, NaN for NaN."""
+    return 1.0 if v > 0.0 else -1.0 if v < 0.0 else v * 0.0
 
 
 class _UnknownBound(_AdaptiveLaw):
     bound_adaptive = True
 
-    def _robust_term(self, x, norms):
-        """(32): V = −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) · x, ξ = max(1, ‖e‖, ‖ė‖, ‖∫e‖)."""
+    def _factor(self, norms, x_norm):
+        """(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) of (32), ξ = max(1, ‖e‖, ‖ė‖, ‖∫e‖); 0 when that is 0/0."""
         bxi = self.bound_estimate * max(1.0, *norms)
-        denominator = bxi * math.sqrt(x @ x) + self.epsilon**2
-        if denominator == 0.0:
-            return np.zeros(self.n)
-        return -(bxi * bxi / denominator) * x
+        denominator = bxi * x_norm + self.epsilon**2
+        return 0.0 if denominator == 0.0 else bxi * bxi / denominator
+
+    def _robust_term(self, x, norms):
+        """(32): V = −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) · x."""
+        return -self._factor(norms, math.sqrt(x @ x)) * x
+
+    def _robust_pair(self, x1, x2, norms):
+        factor = self._factor(norms, math.sqrt(x1 * x1 + x2 * x2))
+        return -factor * x1, -factor * x2
 
 
 class RobustAdaptivePIDKnown(_KnownBound):

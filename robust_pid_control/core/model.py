@@ -39,6 +39,17 @@ class ManipulatorModel(ABC):
     def parameters(self):
         """The true parameter vector P, (m,)."""
 
+    def mass_rows(self, q):
+        """M(q) as a tuple of row tuples of floats (``q`` a float sequence); subclasses may give
+        a closed form (the laws' Lyapunov value uses it on every step)."""
+        return tuple(map(tuple, self.mass_matrix(np.asarray(q, dtype=float)).tolist()))
+
+    def regressor_rows(self, q, qd, qd_k, qdd_k):
+        """Ψ(q, q̇, q̇k, q̈k) as a tuple of row tuples of floats (arguments float sequences);
+        subclasses may give a closed form (the adaptive laws call it on every step)."""
+        arrays = (np.asarray(a, dtype=float) for a in (q, qd, qd_k, qdd_k))
+        return tuple(map(tuple, self.regressor(*arrays).tolist()))
+
     def inverse_dynamics(self, q, qd, qdd):
         """τ without disturbance: M q̈ + C q̇ + G, (n,), N·m."""
         return self.mass_matrix(q) @ qdd + self.coriolis_matrix(q, qd) @ qd + self.gravity_vector(q)
@@ -82,11 +93,23 @@ class TwoLinkPlanarArm(ManipulatorModel):
         return np.array([(self.m1 + self.m2) * self.r1**2, self.m2 * self.r2**2,
                          self.m2 * self.r1 * self.r2])
 
+    # The matrices below are the closed forms of eqs. (40), (41), (44) on Python floats: the
+    # arrays are built once from the scalar entries (numpy's per-call overhead on 2-vectors
+    # dominates otherwise). ``*_entries`` are the float fast paths the laws and RK4 use;
+    # test_model.py checks them against the array forms and against Pinocchio.
+
+    def mass_entries(self, q1, q2):
+        """(M11, M12, M22) of eq. (41) at (q1, q2), floats."""
+        p1, p2, p3 = self._p
+        c2 = math.cos(q2)
+        return p1 + p2 + 2.0 * p3 * c2, p2 + p3 * c2, p2
+
+    def mass_rows(self, q):
+        m11, m12, m22 = self.mass_entries(q[0], q[1])
+        return (m11, m12), (m12, m22)
+
     def mass_matrix(self, q):
-        p1, p2, p3 = self.parameters()
-        c2 = np.cos(q[1])
-        m12 = p2 + p3 * c2
-        return np.array([[p1 + p2 + 2.0 * p3 * c2, m12], [m12, p2]])
+        return np.array(self.mass_rows((float(q[0]), float(q[1]))))
 
     def coriolis_matrix(self, q, qd):
         h = self.m2 * self.r1 * self.r2 * np.sin(q[1])
@@ -97,30 +120,38 @@ class TwoLinkPlanarArm(ManipulatorModel):
         return self.g * np.array([(self.m1 + self.m2) * self.r1 * c1 + self.m2 * self.r2 * c12,
                                   self.m2 * self.r2 * c12])
 
-    def forward_dynamics(self, q, qd, net_torque):
-        """q̈ = M⁻¹ (τ − u − C q̇ − G), the 2×2 system solved in closed form (hot path of RK4)."""
+    def acceleration(self, q1, q2, qd1, qd2, f1, f2):
+        """q̈ = M⁻¹ (f − C q̇ − G) of eq. (1) for the net torque f = τ − u, floats in and out:
+        the 2×2 system solved in closed form (Cramer's rule; the hot path of RK4)."""
         p1, p2, p3 = self._p
-        c2, s2 = math.cos(q[1]), math.sin(q[1])
-        qd1, qd2 = qd[0], qd[1]
-        c12 = math.cos(q[0] + q[1])
+        c2, s2 = math.cos(q2), math.sin(q2)
+        c12 = math.cos(q1 + q2)
         h = p3 * s2
         g = self.g
-        bias1 = -h * qd2 * qd1 - h * (qd1 + qd2) * qd2 + g * (self._g1 * math.cos(q[0]) + self._g2 * c12)
+        bias1 = -h * qd2 * qd1 - h * (qd1 + qd2) * qd2 + g * (self._g1 * math.cos(q1) + self._g2 * c12)
         bias2 = h * qd1 * qd1 + g * self._g2 * c12
         m11, m12, m22 = p1 + p2 + 2.0 * p3 * c2, p2 + p3 * c2, p2
-        r1, r2 = net_torque[0] - bias1, net_torque[1] - bias2
+        r1, r2 = f1 - bias1, f2 - bias2
         det = m11 * m22 - m12 * m12
-        return np.array([(m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det])
+        return (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+    def forward_dynamics(self, q, qd, net_torque):
+        """q̈ = M⁻¹ (τ − u − C q̇ − G), the 2×2 system solved in closed form (see ``acceleration``)."""
+        return np.array(self.acceleration(float(q[0]), float(q[1]), float(qd[0]), float(qd[1]),
+                                          float(net_torque[0]), float(net_torque[1])))
+
+    def regressor_rows(self, q, qd, qd_k, qdd_k):
+        """Ψ(q, q̇, q̇k, q̈k) of eq. (44) as two row tuples of floats (ψ₁₁ with cos q₁, see the
+        class docstring); the arguments are float pairs."""
+        (q1, q2), (qd1, qd2), (qdk1, qdk2), (qddk1, qddk2) = q, qd, qd_k, qdd_k
+        s2, c2 = math.sin(q2), math.cos(q2)
+        g1 = self.g / self.r1
+        gravity_12 = g1 * math.cos(q1 + q2)
+        psi12 = qddk1 + qddk2
+        return ((qddk1 + g1 * math.cos(q1), psi12,
+                 (2.0 * qddk1 + qddk2) * c2 - qd2 * qdk1 * s2 - (qd1 + qd2) * qdk2 * s2 + gravity_12),
+                (0.0, psi12, qd1 * qdk1 * s2 + qddk1 * c2 + gravity_12))
 
     def regressor(self, q, qd, qd_k, qdd_k):
         """Ψ of eq. (44) (ψ₁₁ with cos q₁, see the class docstring), (2, 3)."""
-        s2, c2 = np.sin(q[1]), np.cos(q[1])
-        g1 = self.g / self.r1
-        gravity_12 = g1 * np.cos(q[0] + q[1])
-        psi12 = qdd_k[0] + qdd_k[1]
-        return np.array([
-            [qdd_k[0] + g1 * np.cos(q[0]), psi12,
-             (2.0 * qdd_k[0] + qdd_k[1]) * c2 - qd[1] * qd_k[0] * s2 - (qd[0] + qd[1]) * qd_k[1] * s2
-             + gravity_12],
-            [0.0, psi12, qd[0] * qd_k[0] * s2 + qdd_k[0] * c2 + gravity_12],
-        ])
+        return np.array(self.regressor_rows(*(np.asarray(a, dtype=float).tolist() for a in (q, qd, qd_k, qdd_k))))

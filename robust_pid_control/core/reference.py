@@ -103,7 +103,7 @@ class SampledTrajectory:
         self._coefficients = self._quintic_coefficients()
         steps = np.diff(self.times_ns)
         self._uniform_ns = int(steps[0]) if steps.size and np.all(steps == steps[0]) else 0
-        self._cache = {}
+        self._cache, self._float_cache, self._segment = {}, {}, (None, None)
         self._last = (self.positions[-1].copy(), np.zeros(self.n_joints), np.zeros(self.n_joints))
 
     @classmethod
@@ -143,26 +143,42 @@ class SampledTrajectory:
             return cached
         if len(self._cache) > 16:
             self._cache.clear()
-        result = self._cache[t_ns] = self._evaluate(t_ns)
+        result = self._cache[t_ns] = tuple(np.array(v) for v in self.sample_floats_ns(t_ns))
+        return result
+
+    def sample_floats_ns(self, t_ns):
+        """``sample_ns`` as three lists of Python floats (cached the same way; the plant's RK4
+        stages use this form). The lists are shared: do not modify them."""
+        cached = self._float_cache.get(t_ns)
+        if cached is not None:
+            return cached
+        if len(self._float_cache) > 16:
+            self._float_cache.clear()
+        result = self._float_cache[t_ns] = self._evaluate(t_ns)
         return result
 
     def _evaluate(self, t_ns):
         times = self._times
         if t_ns <= times[0]:
-            return self.positions[0].copy(), self.velocities[0].copy(), self.accelerations[0].copy()
+            return self.positions[0].tolist(), self.velocities[0].tolist(), self.accelerations[0].tolist()
         if t_ns >= times[-1]:
-            return self._last[0].copy(), self._last[1].copy(), self._last[2].copy()
+            return self._last[0].tolist(), self._last[1].tolist(), self._last[2].tolist()
         if self._uniform_ns:
             k = (t_ns - times[0]) // self._uniform_ns
         else:
             k = bisect.bisect_right(times, t_ns) - 1
+        if self._segment[0] != k:   # consecutive samples mostly fall in the same segment
+            self._segment = (k, self._coefficients[k].T.tolist())
         s = (t_ns - times[k]) * 1e-9
         s2 = s * s
         s3 = s2 * s
-        basis = np.array([[1.0, s, s2, s3, s3 * s, s3 * s2],
-                          [0.0, 1.0, 2.0 * s, 3.0 * s2, 4.0 * s3, 5.0 * s3 * s],
-                          [0.0, 0.0, 2.0, 6.0 * s, 12.0 * s2, 20.0 * s3]])
-        position, velocity, acceleration = basis @ self._coefficients[k]
+        s4, s5 = s3 * s, s3 * s2
+        # p(s) = Σ c_j s^j and its two derivatives, joint by joint on floats.
+        position, velocity, acceleration = [], [], []
+        for c0, c1, c2, c3, c4, c5 in self._segment[1]:
+            position.append(c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5)
+            velocity.append(c1 + 2.0 * s * c2 + 3.0 * s2 * c3 + 4.0 * s3 * c4 + 5.0 * s4 * c5)
+            acceleration.append(2.0 * c2 + 6.0 * s * c3 + 12.0 * s2 * c4 + 20.0 * s3 * c5)
         return position, velocity, acceleration
 
     def sample(self, t):

@@ -19,9 +19,19 @@ class DivergenceError(RuntimeError):
     """The simulated state left any sensible range (non-finite or beyond ``state_limit``)."""
 
 
+def _floats(a):
+    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+
+
 def clamp_effort(tau, effort_limit):
-    """τ clipped to ±effort_limit (N·m, per joint)."""
+    """τ clipped to ±effort_limit (N·m, per joint); τ itself when no entry exceeds its limit."""
+    if all(map(_within, tau.tolist(), effort_limit.tolist())):
+        return tau
     return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
+
+
+def _within(value, limit):
+    return -limit <= value <= limit
 
 
 class ArmPlant:
@@ -38,6 +48,9 @@ class ArmPlant:
         self.substeps = int(substeps)
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float)
         self.state_limit = state_limit
+        # The 2-DOF closed form (TwoLinkPlanarArm.acceleration) runs RK4 on Python floats.
+        self._two_link = model.n_joints == 2 and callable(getattr(model, "acceleration", None))
+        self._disturbance_cache, self._stage_plan = (None, None), (None, None)
 
     def applied_torque(self, tau):
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
@@ -52,8 +65,90 @@ class ArmPlant:
             u = self.disturbance(t_ns * 1e-9, None, None)
         return self.model.forward_dynamics(q, qd, tau - u)
 
+    def _stage_times(self, t_ns, period_ns):
+        """[(t0 ns, h s, t0 + h/2 ns, t0 + h ns)] of the RK4 sub-steps of one period."""
+        plan = self._stage_plan
+        if plan[0] != (period_ns, self.substeps):     # offsets depend on these only: computed once
+            h_ns = period_ns // self.substeps
+            offsets = []
+            for i in range(self.substeps):
+                h = (h_ns if i < self.substeps - 1 else period_ns - (self.substeps - 1) * h_ns) * 1e-9
+                offsets.append((i * h_ns, h, i * h_ns + round(h * NS_PER_S / 2), i * h_ns + round(h * NS_PER_S)))
+            plan = self._stage_plan = ((period_ns, self.substeps), offsets)
+        return [(t_ns + t0, h, t_ns + t_half, t_ns + t_end) for t0, h, t_half, t_end in plan[1]]
+
+    def _disturbance_evaluator(self):
+        """``evaluate(t, e, ė)`` of the disturbance on floats (array call wrapped if it has none)."""
+        disturbance = self.disturbance
+        cached = self._disturbance_cache
+        if cached[0] is disturbance:
+            return cached[1]
+        evaluate = getattr(disturbance, "evaluate", None)
+        if evaluate is None:
+            def evaluate(t, e, de):
+                arrays = (None, None) if e is None else (np.array(e), np.array(de))
+                return np.asarray(disturbance(t, *arrays)).tolist()
+        self._disturbance_cache = (disturbance, evaluate)
+        return evaluate
+
+    def _step_two_link(self, t_ns, period_ns, q, qd, tau):
+        """``step`` for a 2-DOF model with a float closed form: the same RK4 on scalars."""
+        acceleration, evaluate, trajectory = self.model.acceleration, self._disturbance_evaluator(), self.trajectory
+        if trajectory is not None and not getattr(self.disturbance, "uses_errors", True):
+            trajectory = None       # u(t) alone: no need to sample the reference
+        tau1, tau2 = _floats(tau)
+        (q1, q2), (v1, v2) = _floats(q), _floats(qd)
+
+        sample = getattr(trajectory, "sample_floats_ns", None)
+
+        def reference(t):
+            """(q_d1, q_d2, q̇_d1, q̇_d2) at stage time t ns, or None without a trajectory."""
+            if trajectory is None:
+                return None
+            q_d, qd_d, _ = sample(t) if sample is not None else (a.tolist() for a in trajectory.sample_ns(t))
+            return (*q_d, *qd_d)
+
+        def slope(t, r, q1, q2, v1, v2):
+            """q̈ of eq. (1) at stage time t ns with τ held and u(t, e, ė), r the reference at t."""
+            if r is None:
+                u1, u2 = evaluate(t * 1e-9, None, None)
+            else:
+                u1, u2 = evaluate(t * 1e-9, (q1 - r[0], q2 - r[1]), (v1 - r[2], v2 - r[3]))
+            return acceleration(q1, q2, v1, v2, tau1 - u1, tau2 - u2)
+
+        for t0, h, t_half, t_end in self._stage_times(t_ns, period_ns):
+            half = 0.5 * h
+            r0, r_half, r_end = reference(t0), reference(t_half), reference(t_end)
+            # dq/dt = q̇, so the position stages are the velocity stages of the previous slope.
+            a1, b1 = slope(t0, r0, q1, q2, v1, v2)
+            v21, v22 = v1 + half * a1, v2 + half * b1
+            a2, b2 = slope(t_half, r_half, q1 + half * v1, q2 + half * v2, v21, v22)
+            v31, v32 = v1 + half * a2, v2 + half * b2
+            a3, b3 = slope(t_half, r_half, q1 + half * v21, q2 + half * v22, v31, v32)
+            v41, v42 = v1 + h * a3, v2 + h * b3
+            a4, b4 = slope(t_end, r_end, q1 + h * v31, q2 + h * v32, v41, v42)
+            sixth = h / 6.0
+            q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
+            v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
+        q, qd = np.array((q1, q2)), np.array((v1, v2))
+        limit = self.state_limit
+        # Written so that NaN fails the comparison too.
+        if not (abs(q1) < limit and abs(q2) < limit and abs(v1) < limit and abs(v2) < limit):
+            self.check_state(t_ns + period_ns, q, qd)
+        return q, qd
+
     def step(self, t_ns, period_ns, q, qd, tau):
         """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held."""
+        if self._two_link:
+            try:
+                return self._step_two_link(t_ns, period_ns, q, qd, tau)
+            except (ValueError, OverflowError):     # math.cos(inf): report it like any divergence
+                self.check_state(t_ns + period_ns, np.full(2, np.nan), np.full(2, np.nan))
+        return self.step_generic(t_ns, period_ns, q, qd, tau)
+
+    def step_generic(self, t_ns, period_ns, q, qd, tau):
+        """``step`` in n-DOF array form (the 2-DOF float path is checked against it)."""
+        q, qd, tau = (np.asarray(a, dtype=float) for a in (q, qd, tau))
         h_ns = period_ns // self.substeps
         for i in range(self.substeps):
             t0 = t_ns + i * h_ns
@@ -103,8 +198,11 @@ class ControllerStep:
         dt_ns = self.default_period_ns if self.last_t_ns is None else t_ns - self.last_t_ns
         self.last_t_ns = t_ns
         reference = self.last_reference = self.trajectory.sample_ns(t_ns)
-        tau = self.law.update(q, qd, reference, dt_ns * 1e-9)
-        if not np.all(np.isfinite(tau)):
+        try:
+            tau = self.law.update(q, qd, reference, dt_ns * 1e-9)
+        except (ValueError, OverflowError):     # math.cos(inf) in a float fast path
+            tau = np.full(len(q), np.nan)
+        if not all(map(math.isfinite, tau.tolist())):
             raise DivergenceError(f"law {self.law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
         return tau if self.effort_limit is None else clamp_effort(tau, self.effort_limit)
 
@@ -144,23 +242,26 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
     law = controller.law
-    log_arrays = {name: np.empty((steps, n)) for name in ("q", "qd", "q_d", "qd_d", "qdd_d", "tau")}
-    internals = np.empty((steps, len(law.labels)))
+    rows = {name: [] for name in ("q", "qd", "q_d", "qd_d", "qdd_d", "tau", "internals")}
+    q_rows, qd_rows, tau_rows, internals_rows = rows["q"], rows["qd"], rows["tau"], rows["internals"]
+    q_d_rows, qd_d_rows, qdd_d_rows = rows["q_d"], rows["qd_d"], rows["qdd_d"]
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
     q, qd = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)
     for k in range(steps):
         t = k * period_ns
         tau = plant.applied_torque(controller.command(t, q, qd))
-        reference = controller.last_reference
-        log_arrays["q"][k], log_arrays["qd"][k], log_arrays["tau"][k] = q, qd, tau
-        log_arrays["q_d"][k], log_arrays["qd_d"][k], log_arrays["qdd_d"][k] = reference
-        internals[k] = law._snapshot
+        q_d, qd_d, qdd_d = controller.last_reference
+        snapshot = law._snapshot
+        q_rows.append(q), qd_rows.append(qd), tau_rows.append(tau), internals_rows.append(snapshot)
+        q_d_rows.append(q_d), qd_d_rows.append(qd_d), qdd_d_rows.append(qdd_d)
         if on_step is not None:
-            on_step(k, t, q, qd, tau, law._snapshot)
+            on_step(k, t, q, qd, tau, snapshot)
         q, qd = plant.step(t, period_ns, q, qd, tau)
-    return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, internals=internals,
-                         labels=list(law.labels), parameter_true=plant.model.parameters(),
-                         final_q=q, final_qd=qd, **log_arrays)
+    # Rows were kept by reference: every array above is a fresh one per step (never mutated).
+    arrays = {name: np.array(values, dtype=float).reshape(steps, -1) if values else
+              np.empty((0, len(law.labels) if name == "internals" else n)) for name, values in rows.items()}
+    return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, labels=list(law.labels),
+                         parameter_true=plant.model.parameters(), final_q=q, final_qd=qd, **arrays)
 
 
 def period_ns_from_seconds(period_s):

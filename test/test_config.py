@@ -1,0 +1,82 @@
+"""core.config: parameter files (--params-file layout) into node parameters, and the builders."""
+
+import pytest
+
+from robust_pid_control.core import config
+from robust_pid_control.core.laws import GainError
+
+
+def write(tmp_path, text):
+    path = tmp_path / "params.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_file_values_override_defaults_and_nested_names_are_dotted(tmp_path):
+    path = write(tmp_path, "controller:\n  ros__parameters:\n    law: adaptive_pd_known\n    kp: [10.0, 20.0]\n"
+                           "arm_sim:\n  ros__parameters:\n    plant:\n      m2: 1.5\n    disturbance:\n"
+                           "      type: none\n")
+    controller = config.node_parameters("controller", [path])
+    assert controller["law"] == "adaptive_pd_known" and controller["kp"] == [10.0, 20.0]
+    assert controller["kd"] == [180.0, 150.0]                        # untouched default, eq. (45)
+    arm = config.arm_setup(config.node_parameters("arm_sim", [path]))
+    assert arm.model.m2 == 1.5 and type(arm.disturbance).__name__ == "NoDisturbance"
+
+
+def test_all_nodes_section_applies_to_every_node_and_later_files_win(tmp_path):
+    first = write(tmp_path, "/**:\n  ros__parameters:\n    control_period: 0.00025\n")
+    second = tmp_path / "second.yaml"
+    second.write_text("controller:\n  ros__parameters:\n    control_period: 0.0001\n")
+    assert config.node_parameters("arm_sim", [first])["control_period"] == 0.00025
+    assert config.node_parameters("controller", [first, second])["control_period"] == 0.0001
+
+
+def test_unknown_parameter_in_a_file_is_rejected_naming_it(tmp_path):
+    path = write(tmp_path, "controller:\n  ros__parameters:\n    kpp: [1.0, 2.0]\n")
+    with pytest.raises(ValueError, match=r"controller has no parameter 'kpp'; valid: .*kp"):
+        config.node_parameters("controller", [path])
+
+
+@pytest.mark.parametrize("text, message", [
+    ("controller: [1, 2\n", "is not valid YAML"),
+    ("- 1\n- 2\n", "expected 'node_name: ros__parameters"),
+    ("controller:\n  law: x\n", "section 'controller' has no 'ros__parameters'"),
+])
+def test_malformed_files_are_rejected(tmp_path, text, message):
+    with pytest.raises(ValueError, match=message):
+        config.load_parameter_file(write(tmp_path, text))
+
+
+def test_missing_file_is_a_value_error(tmp_path):
+    with pytest.raises(ValueError, match=r"cannot read parameter file"):
+        config.load_parameter_file(tmp_path / "absent.yaml")
+
+
+def test_builders_name_the_bad_parameter():
+    arm = config.defaults(config.ARM_SIM)
+    with pytest.raises(ValueError, match=r"disturbance.type = 'wind': must be one of"):
+        config.arm_setup({**arm, "disturbance.type": "wind"})
+    with pytest.raises(ValueError, match=r"plant.r1 = 0.0: must be a finite number > 0"):
+        config.arm_setup({**arm, "plant.r1": 0.0})
+    with pytest.raises(ValueError, match=r"rk4_substeps = 0"):
+        config.arm_setup({**arm, "rk4_substeps": 0})
+    with pytest.raises(ValueError, match=r"initial_position = .*must have 2 entries"):
+        config.arm_setup({**arm, "initial_position": [0.1]})
+    controller = config.defaults(config.CONTROLLER)
+    with pytest.raises(GainError, match=r"unknown law; valid"):
+        config.law_from({**controller, "law": "nope"})
+    with pytest.raises(ValueError, match=r"effort_limit = .*> 0"):
+        config.controller_checks({**controller, "effort_limit": [0.0, 1.0]})
+    trajectory = config.defaults(config.TRAJECTORY)
+    with pytest.raises(ValueError, match=r"sample_period = .*<= duration"):
+        config.trajectory_from({**trajectory, "sample_period": 20.0})
+
+
+def test_defaults_are_the_papers_experiment():
+    arm = config.arm_setup(config.defaults(config.ARM_SIM))
+    assert arm.initial_position == [0.6, 0.3] and arm.period_ns == 500_000
+    assert (arm.model.r1, arm.model.r2, arm.model.m1, arm.model.m2) == (1.0, 0.8, 0.5, 0.5)
+    law = config.law_from(config.defaults(config.CONTROLLER))
+    assert law.name == "robust_adaptive_pid_known" and law.labels[-1] == "lyapunov"
+    trajectory = config.trajectory_from(config.defaults(config.TRAJECTORY))
+    assert trajectory.duration_ns == 10_000_000_000

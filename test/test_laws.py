@@ -1,0 +1,381 @@
+"""The control laws against the paper: eqs. (7)–(10) and (31)–(34) computed by hand, the
+Lyapunov functions (12) and (35) along simulated runs, tracking of the paper's experiment by
+all six laws, and every validation rule (each error names its rule)."""
+
+import math
+from functools import cache
+
+import numpy as np
+import pytest
+
+from robust_pid_control.core.disturbance import AffineDisturbance
+from robust_pid_control.core.laws import (
+    LAWS,
+    PAPER_LAWS,
+    GainError,
+    law_class,
+    make_law,
+    sampling_warning,
+)
+from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.reference import CosineReference, SampledTrajectory
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
+
+ARM = TwoLinkPlanarArm()                     # the paper's plant, Sec. 4
+R1, R2, M1, M2, G = 1.0, 0.8, 0.5, 0.5, 9.81
+KP, KD, KI, GAMMA = (1000.0, 400.0), (180.0, 150.0), (180.0, 150.0), 5.0   # (45)
+B = (2.0, 3.0, 6.0, 1.0)                     # b1..b4, Sec. 4
+Q0 = (0.6, 0.3)
+
+
+@cache
+def paper_run(name, rate_hz=2000, duration_s=3.0, effort_limit=None):
+    """The paper's experiment (u = [1,1]ᵀ + 2e + 5ė, q_d = cos πt, q(0) = (0.6, 0.3), gains (45))
+    with the true model and b = Σb_i as the Lyapunov truth."""
+    period_ns = round(1e9 / rate_hz)
+    trajectory = SampledTrajectory.from_reference(CosineReference(), duration_s, 0.001)
+    law = make_law(name, ARM, truth=(ARM, sum(B)), warn=lambda message: None)
+    limit = None if effort_limit is None else [effort_limit, effort_limit]
+    plant = ArmPlant(ARM, AffineDisturbance(), trajectory, effort_limit=limit)
+    return simulate_loop(plant, ControllerStep(law, trajectory, limit, period_ns), np.array(Q0), np.zeros(2),
+                         period_ns, round(duration_s * 1e9), ["joint1", "joint2"])
+
+
+def test_paper_disturbance_satisfies_C2_with_the_papers_bound():
+    """‖[1,1] + 2e + 5ė‖ ≤ √2 + 2‖e‖ + 5‖ė‖ ≤ 2 + 3‖e‖ + 6‖ė‖: the scenario the proof covers."""
+    b1, b2, b3, _ = AffineDisturbance().bound()
+    assert (b1, b2, b3) == (pytest.approx(math.sqrt(2)), 2.0, 5.0)
+    assert b1 <= B[0] and b2 <= B[1] and b3 <= B[2]
+
+
+def _dissipation_and_V(log):
+    """V_k (the law's 'lyapunov' label) and γ Σ k_Pi ∫ e_i² dt over each step (trapezoid)."""
+    V = log.internals[:, log.labels.index("lyapunov")]
+    e = log.q - log.q_d
+    w = GAMMA * (e**2 * np.array(KP)).sum(axis=1)
+    dt = np.diff(log.t)
+    return V, 0.5 * (w[:-1] + w[1:]) * dt
+
+
+def test_lyapunov_12_decreases_at_the_dissipation_rate_29_known_bound():
+    """(29): dV/dt ≤ −γ Σ k_Pi e_i². Measured at 2 kHz over 3 s: V falls on every step and
+    V_k − V_{k+1} ≥ γ Σ k_Pi ∫ e_i² dt on every step (smallest slack 2.4e-5·V_k; V from 445 to 5.6);
+    the tolerance 1e-6·V_k covers the trapezoid rule on ∫e² and the one-step Euler of P̂."""
+    V, dissipation = _dissipation_and_V(paper_run("robust_adaptive_pid_known"))
+    assert V[0] > 400 and V[-1] < 0.05 * V[0]
+    assert np.all(np.diff(V) < 0)
+    assert np.all(V[:-1] - V[1:] >= dissipation - 1e-6 * V[:-1])
+
+
+def test_lyapunov_35_unknown_bound_decreases_over_10ms_windows_at_2kHz():
+    """(39): dV/dt ≤ −γ Σ k_Pi e_i² − ε⁴/(b̂ξ‖x‖ + ε²). Sampled at 2 kHz the inequality fails on
+    single steps (measured over 3 s: 426 of 5999 steps, worst slack −6.3e-4, 8e-5 of V) because
+    the held sgn-like term of (32) overshoots x = 0; over every 20-step (10 ms) window it holds
+    (smallest window slack +0.0086). V itself never rises over these 3 s."""
+    V, dissipation = _dissipation_and_V(paper_run("robust_adaptive_pid_unknown"))
+    window = 20
+    n = (V.size - 1) // window * window
+    drop = V[:n:window] - V[window:n + 1:window]
+    assert np.all(drop >= dissipation[:n].reshape(-1, window).sum(axis=1) - 1e-6 * V[:n:window])
+    assert np.all(np.diff(V) <= 0)
+
+
+def test_lyapunov_35_unknown_bound_holds_only_cumulatively_over_10s_at_2kHz():
+    """Over the paper's 10 s the sampled law's x chatters at O(T) instead of reaching 0, so b̂
+    keeps growing (db̂/dt = λ1ξ‖x‖ ≥ 0; past b = 12 from t ≈ 0.76 s, 61 at 10 s) and the
+    b̃²/λ1 term of (35) makes V rise again: V is smallest (≈ 4.0) at t ≈ 4.4 s and ≈ 30.5 at 10 s.
+    Measured: the integrated inequality V(0) − V(t) ≥ ∫₀ᵗ γ Σ k_Pi e_i² dt still holds at every t
+    (smallest margin 0.11, final 229 for V(0) ≈ 447). We check it with 1 % of V(0) slack, which
+    leaves room for the unknown-bound run's sensitivity to rounding (chaotic chattering)."""
+    log = paper_run("robust_adaptive_pid_unknown", 2000, 10.0)
+    V, dissipation = _dissipation_and_V(log)
+    cumulative_slack = (V[0] - V[1:]) - np.cumsum(dissipation)
+    assert cumulative_slack.min() >= -0.01 * V[0]
+    b_hat = log.internals[:, log.labels.index("b_hat")]
+    assert np.all(np.diff(b_hat) >= 0) and b_hat[-1] > sum(B)      # (33): b̂ only grows, past b
+    assert V[-1] > 2 * V.min()                                      # V is not monotone over 10 s
+
+
+def test_lyapunov_35_decreases_per_step_when_sampled_fast_enough():
+    """At 10 kHz the sampled unknown-bound law behaves like the continuous one over 1 s: V of
+    (35) falls on every step at the rate (39) (measured smallest slack ≈ 1e-4)."""
+    V, dissipation = _dissipation_and_V(paper_run("robust_adaptive_pid_unknown", 10000, 1.0))
+    assert np.all(V[:-1] - V[1:] >= dissipation - 1e-6 * V[:-1])
+
+
+# Late (t ≥ 1 s) RMS tracking error per joint, rad, at 2 kHz over 3 s: measured
+# [0.0104 0.0261], [0.0102 0.0264], [0.0031 0.0054], [0.0024 0.0056], [0.0166 0.0232],
+# [0.0019 0.0365]; bounds are about 1.5x the measured values.
+LATE_RMS_BOUND = {
+    "robust_adaptive_pid_known": (0.016, 0.04), "robust_adaptive_pid_unknown": (0.016, 0.04),
+    "adaptive_pd_known": (0.005, 0.008), "adaptive_pd_unknown": (0.004, 0.008),
+    "pd_gravity": (0.025, 0.035), "computed_torque": (0.003, 0.055),
+}
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_every_law_tracks_the_papers_reference_at_2kHz(name):
+    log = paper_run(name)
+    e = log.q - log.q_d
+    late = log.t >= 1.0
+    rms = np.sqrt((e[late] ** 2).mean(axis=0))
+    assert np.all(np.isfinite(log.tau))
+    assert np.all(rms < np.array(LATE_RMS_BOUND[name])), rms
+    assert np.all(np.abs(e[late]).max(axis=0) < 0.1)
+
+
+def test_registry_holds_the_six_laws_with_the_paper_four_first():
+    assert set(PAPER_LAWS) <= set(LAWS) and len(LAWS) == 6
+    assert {"pd_gravity", "computed_torque"} == set(LAWS) - set(PAPER_LAWS)
+    for name, cls in LAWS.items():
+        assert cls.name == name and law_class(name) is cls
+
+
+# -- equations line by line --------------------------------------------------------------
+
+STATE = dict(q=np.array([0.4, -0.7]), qd=np.array([0.3, 0.5]))
+REFERENCE = (np.array([0.5, -0.6]), np.array([0.1, 0.2]), np.array([-0.3, 0.4]))
+IE0, P_HAT0, PHI = np.array([0.02, -0.01]), np.array([0.9, 0.3, 0.35]), [[5.0, 1.0, 0.0], [1.0, 4.0, 0.5],
+                                                                          [0.0, 0.5, 3.0]]
+DT = 0.0005
+
+
+def psi_by_hand(q, qd, qd_k, qdd_k):
+    """Eq. (44) entry by entry, with cos q₁ in ψ₁₁ (the corrected misprint)."""
+    q1, q2 = q
+    s2, c2 = math.sin(q2), math.cos(q2)
+    psi11 = qdd_k[0] + G / R1 * math.cos(q1)
+    psi12 = qdd_k[0] + qdd_k[1]
+    psi13 = (2 * qdd_k[0] * c2 + qdd_k[1] * c2 - qd[1] * qd_k[0] * s2 - (qd[0] + qd[1]) * qd_k[1] * s2
+             + G / R1 * math.cos(q1 + q2))
+    psi23 = qd[0] * qd_k[0] * s2 + qdd_k[0] * c2 + G / R1 * math.cos(q1 + q2)
+    return np.array([[psi11, psi12, psi13], [0.0, psi12, psi23]])
+
+
+def by_hand(integral, known, b_hat=3.0, epsilon=0.5):
+    """τ of (7)/(31) (or the PD analogue) and the next P̂, ∫e, b̂, ε from (10), (33), (34)."""
+    q, qd = STATE["q"], STATE["qd"]
+    q_d, qd_d, qdd_d = REFERENCE
+    e, de = q - q_d, qd - qd_d
+    ie = IE0 if integral else np.zeros(2)
+    x = de + GAMMA * e + ie                          # (3)
+    qd_k = qd_d - GAMMA * e - ie                     # (3)
+    qdd_k = qdd_d - GAMMA * de - (e if integral else 0.0)
+    psi = psi_by_hand(q, qd, qd_k, qdd_k)
+    ne, nde, nie = np.linalg.norm(e), np.linalg.norm(de), np.linalg.norm(ie)
+    if known:
+        b4 = B[3] if integral else 0.0
+        V = -(B[0] + B[1] * ne + B[2] * nde + b4 * nie) * np.sign(x)         # (9)
+    else:
+        bxi = b_hat * max(1.0, ne, nde, nie)
+        V = -(bxi**2) / (bxi * np.linalg.norm(x) + epsilon**2) * x          # (32)
+    tau = -np.array(KP) * e - np.array(KD) * de - np.array(KI) * ie + psi @ P_HAT0 + V   # (7)/(31)
+    p_next = P_HAT0 - DT * np.array(PHI) @ psi.T @ x                         # (10)
+    b_next = b_hat + DT * 40.0 * max(1.0, ne, nde, nie) * np.linalg.norm(x)  # (33), λ1 = 40
+    eps_next = epsilon * math.exp(-40.0 * DT)                               # (34), λ2 = 40
+    return tau, x, p_next, ie + DT * e, b_next, eps_next
+
+
+def prepared(name):
+    law = make_law(name, ARM, {"phi": [v for row in PHI for v in row]})
+    law.parameter_estimate = P_HAT0.copy()
+    if law.integral:
+        law.integral_error = IE0.copy()
+    if law.bound_adaptive:
+        law.bound_estimate, law.epsilon = 3.0, 0.5
+    return law
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+def test_torque_and_adaptation_step_match_the_papers_equations(name):
+    law = prepared(name)
+    tau, x, p_next, ie_next, b_next, eps_next = by_hand(law.integral, not law.bound_adaptive)
+    assert law.update(STATE["q"], STATE["qd"], REFERENCE, DT) == pytest.approx(tau, rel=1e-12, abs=1e-12)
+    snapshot = law.snapshot_dict()
+    assert [snapshot["x/joint1"], snapshot["x/joint2"]] == pytest.approx(x, rel=1e-12)
+    assert law.parameter_estimate == pytest.approx(p_next, rel=1e-12, abs=1e-14)
+    if law.integral:
+        assert law.integral_error == pytest.approx(ie_next, rel=1e-12)
+    else:
+        assert np.array_equal(law.integral_error, np.zeros(2))
+    if law.bound_adaptive:
+        assert law.bound_estimate == pytest.approx(b_next, rel=1e-12)
+        assert law.epsilon == pytest.approx(eps_next, rel=1e-12)
+
+
+def test_snapshot_holds_the_values_tau_was_computed_from():
+    law = prepared("robust_adaptive_pid_unknown")
+    law.truth = (ARM, sum(B))
+    law.labels = law._labels()
+    tau = law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    s = law.snapshot_dict()
+    assert list(s) == law.labels and law.labels[-1] == "lyapunov"
+    assert [s["tau/joint1"], s["tau/joint2"]] == tau.tolist()
+    assert [s["ie/joint1"], s["ie/joint2"]] == IE0.tolist()                   # before the step
+    assert [s[f"p_hat/p{i}"] for i in (1, 2, 3)] == P_HAT0.tolist()
+    assert (s["b_hat"], s["epsilon"]) == (3.0, 0.5)
+    _, x, *_ = by_hand(True, False)
+    e = STATE["q"] - REFERENCE[0]
+    p_tilde = P_HAT0 - ARM.parameters()
+    V = 0.5 * (x @ ARM.mass_matrix(STATE["q"]) @ x + e @ ((np.array(KP) + GAMMA * np.array(KD)) * e)
+               + IE0 @ ((np.array(KP) + GAMMA * np.array(KI)) * IE0) + p_tilde @ np.linalg.inv(PHI) @ p_tilde
+               + (sum(B) - 3.0) ** 2 / 40.0 + 0.5**2 / 40.0)                # (35)
+    assert s["lyapunov"] == pytest.approx(V, rel=1e-12)
+
+
+def test_boundary_layer_replaces_sgn_by_saturation():
+    law = make_law("robust_adaptive_pid_known", ARM, {"boundary_layer": 1e6})
+    law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    paper = make_law("robust_adaptive_pid_known", ARM)
+    paper.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    x = np.array([law.snapshot_dict()[f"x/joint{i}"] for i in (1, 2)])
+    gain = B[0] + B[1] * np.linalg.norm(STATE["q"] - REFERENCE[0]) + B[2] * np.linalg.norm(STATE["qd"] - REFERENCE[1])
+    tau_paper = np.array([paper.snapshot_dict()[f"tau/joint{i}"] for i in (1, 2)])
+    tau_layer = np.array([law.snapshot_dict()[f"tau/joint{i}"] for i in (1, 2)])
+    # ∫e = 0 on the first step, so the b4 term vanishes: the difference is gain·(sgn x − x/φ).
+    assert tau_layer - tau_paper == pytest.approx(gain * (np.sign(x) - x / 1e6), rel=1e-9)
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_reset_restores_the_initial_state(name):
+    law = make_law(name, ARM, {"p_hat0": [0.1, 0.2, 0.3]})
+    first = law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    for _ in range(5):
+        law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    law.reset()
+    assert np.array_equal(law.integral_error, np.zeros(2))
+    if law.adaptive:
+        assert law.parameter_estimate.tolist() == [0.1, 0.2, 0.3]
+    if law.bound_adaptive:
+        assert (law.bound_estimate, law.epsilon) == (0.0, 1.0)
+    assert np.array_equal(law.update(STATE["q"], STATE["qd"], REFERENCE, DT), first)
+
+
+def test_carry_over_keeps_p_hat_between_adaptive_laws_only():
+    source = prepared("robust_adaptive_pid_known")
+    for _ in range(3):
+        source.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    target = make_law("adaptive_pd_unknown", ARM)
+    target.carry_over_from(source)
+    assert np.array_equal(target.parameter_estimate, source.parameter_estimate)
+    assert target.parameter_estimate is not source.parameter_estimate
+    assert (target.bound_estimate, target.epsilon) == (0.0, 1.0)      # restart with the new law
+    untouched = make_law("adaptive_pd_known", ARM)
+    untouched.carry_over_from(make_law("pd_gravity", ARM))
+    assert untouched.parameter_estimate.tolist() == [0.0, 0.0, 0.0]
+
+
+# -- validation ---------------------------------------------------------------------------
+
+def test_unknown_law_lists_the_valid_names():
+    with pytest.raises(GainError, match=r"unknown law; valid: .*robust_adaptive_pid_known.*computed_torque"):
+        law_class("pid")
+
+
+@pytest.mark.parametrize("key", ["kp", "kd"])
+def test_gains_of_wrong_length_are_rejected(key):
+    with pytest.raises(GainError, match=rf"{key} = .*must have 2 entries"):
+        make_law("adaptive_pd_known", ARM, {key: [1.0, 2.0, 3.0]})
+
+
+@pytest.mark.parametrize("key", ["kp", "kd", "ki"])
+@pytest.mark.parametrize("value", [[-1.0, 2.0], [0.0, 2.0], [float("nan"), 2.0]])
+def test_gains_must_be_positive(key, value):
+    settings = {"kd": value, "ki": value} if key == "kd" else {key: value}    # kd = ki: only the sign is wrong
+    with pytest.raises(GainError, match=rf"{key} = \[[-0-9.nan]+, 2.0\]: every entry must be a finite number > 0"):
+        make_law("robust_adaptive_pid_known", ARM, settings)
+
+
+def test_phi_must_be_symmetric():
+    with pytest.raises(GainError, match=r"phi = .*symmetric positive definite \(not symmetric\)"):
+        make_law("adaptive_pd_known", ARM, {"phi": [1, 2, 0, 0, 1, 0, 0, 0, 1]})
+
+
+def test_phi_must_be_positive_definite():
+    with pytest.raises(GainError, match=r"phi = .*positive definite \(smallest eigenvalue"):
+        make_law("adaptive_pd_known", ARM, {"phi": [1, 2, 0, 2, 1, 0, 0, 0, 1]})
+    with pytest.raises(GainError, match=r"phi = .*positive definite"):
+        make_law("adaptive_pd_known", ARM, {"phi": [5.0, -1.0, 5.0]})
+
+
+def test_phi_of_wrong_size_names_the_sizes():
+    with pytest.raises(GainError, match=r"phi has 4 entries: give 3 \(diagonal\) or 9"):
+        make_law("adaptive_pd_known", ARM, {"phi": [1, 1, 1, 1]})
+
+
+@pytest.mark.parametrize("key", ["lambda1", "lambda2"])
+@pytest.mark.parametrize("value", [0.0, -40.0])
+def test_lambdas_must_be_positive(key, value):
+    with pytest.raises(GainError, match=rf"{key} = .*must be a finite number > 0"):
+        make_law("robust_adaptive_pid_unknown", ARM, {key: value})
+
+
+def test_epsilon0_must_not_be_zero_eq_34():
+    with pytest.raises(GainError, match=r"epsilon0 = .*ε\(0\) ≠ 0"):
+        make_law("adaptive_pd_unknown", ARM, {"epsilon0": 0.0})
+
+
+def test_bound_must_be_four_non_negative_numbers_C2():
+    with pytest.raises(GainError, match=r"bound = .*4 finite numbers b1..b4 >= 0 \(C2\)"):
+        make_law("robust_adaptive_pid_known", ARM, {"bound": [1.0, -1.0, 0.0, 0.0]})
+
+
+def test_unknown_setting_is_rejected_by_name():
+    with pytest.raises(GainError, match=r"unknown law settings \['kx'\]"):
+        make_law("pd_gravity", ARM, {"kx": 1.0})
+
+
+@pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "robust_adaptive_pid_unknown"])
+def test_kd_ne_ki_is_rejected_for_pid_laws_naming_condition_28(name):
+    with pytest.raises(GainError, match=r"K_D = K_I \(condition \(28\)\); set allow_kd_ne_ki"):
+        make_law(name, ARM, {"ki": [100.0, 100.0]})
+
+
+@pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "robust_adaptive_pid_unknown"])
+def test_allow_kd_ne_ki_runs_with_a_warning(name):
+    warnings = []
+    law = make_law(name, ARM, {"ki": [100.0, 100.0], "allow_kd_ne_ki": True}, warn=warnings.append)
+    assert law.ki.tolist() == [100.0, 100.0]
+    assert len(warnings) == 1 and "condition (28)" in warnings[0] and "running anyway" in warnings[0]
+
+
+def test_pd_laws_ignore_ki():
+    warnings = []
+    make_law("adaptive_pd_known", ARM, {"ki": [1.0, 1.0]}, warn=warnings.append)
+    assert warnings == []
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+def test_sampling_warning_at_1kHz_and_none_at_2kHz(name):
+    law = make_law(name, ARM)
+    message = sampling_warning(law, ARM, 0.001)
+    assert message and "1000 Hz is too low" in message and "predicted to diverge" in message
+    assert sampling_warning(law, ARM, 0.0005) is None
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+def test_1kHz_diverges_when_the_effort_limit_does_not_bind(name):
+    """NOTES.md: with the paper's gains a 1 kHz zero-order-hold loop diverges (the warning's
+    prediction). With a huge effort limit (1e12 N·m) the state blows up within 0.5 s."""
+    with pytest.raises(DivergenceError, match=r"diverged at t = 0.[0-4].*raise the control rate"):
+        paper_run(name, 1000, 1.0, effort_limit=1e12)
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+@pytest.mark.parametrize("settings", [{}, {"phi": [v for row in PHI for v in row]}, {"boundary_layer": 0.05}])
+def test_two_joint_scalar_form_equals_the_generic_array_form(name, settings):
+    """``update`` for n = 2 runs a float fast path; over 200 steps of a varying state it must
+    reproduce ``update_generic`` (τ, snapshot, P̂, ∫e, b̂, ε) to rounding (1e-12 relative)."""
+    fast, generic = (make_law(name, ARM, settings, truth=(ARM, sum(B))) for _ in range(2))
+    rng = np.random.default_rng(5)
+    for k in range(200):
+        q, qd = rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2)
+        reference = CosineReference().sample(k * DT)
+        tau_fast, tau_generic = fast.update(q, qd, reference, DT), generic.update_generic(q, qd, reference, DT)
+        assert tau_fast == pytest.approx(tau_generic, rel=1e-12, abs=1e-12)
+        assert fast.snapshot() == pytest.approx(generic.snapshot(), rel=1e-12, abs=1e-12)
+    assert fast.parameter_estimate == pytest.approx(generic.parameter_estimate, rel=1e-12, abs=1e-15)
+    assert fast.integral_error == pytest.approx(generic.integral_error, rel=1e-12, abs=1e-15)
+    if fast.bound_adaptive:
+        assert (fast.bound_estimate, fast.epsilon) == pytest.approx((generic.bound_estimate, generic.epsilon),
+                                                                     rel=1e-12)

@@ -1,0 +1,150 @@
+"""The shared stepping code: integer-ns time, RK4 accuracy, the 2-DOF float path against the
+generic array form, divergence detection and effort clamping."""
+
+import numpy as np
+import pytest
+
+from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
+from robust_pid_control.core.laws import make_law
+from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.reference import CosineReference, SampledTrajectory
+from robust_pid_control.core.simulation import (
+    ArmPlant,
+    ControllerStep,
+    DivergenceError,
+    clamp_effort,
+    period_ns_from_seconds,
+    simulate_loop,
+)
+
+ARM = TwoLinkPlanarArm()
+TRAJECTORY = SampledTrajectory.from_reference(CosineReference(), 1.0, 0.001)
+
+
+def free_swing(substeps, duration_ns=200_000_000, period_ns=10_000_000):
+    """The unactuated arm swinging under gravity (smooth): state after ``duration_ns``."""
+    plant = ArmPlant(ARM, NoDisturbance(), substeps=substeps)
+    q, qd = np.array([0.6, 0.3]), np.zeros(2)
+    for k in range(duration_ns // period_ns):
+        q, qd = plant.step(k * period_ns, period_ns, q, qd, np.zeros(2))
+    return np.concatenate([q, qd])
+
+
+def test_rk4_error_falls_sixteenfold_per_halving_of_the_step():
+    """Fourth order: halving h divides the global error by 2⁴ = 16 (we accept 12–20)."""
+    exact = free_swing(64)
+    errors = [np.abs(free_swing(s) - exact).max() for s in (1, 2, 4)]
+    ratios = [errors[0] / errors[1], errors[1] / errors[2]]
+    assert errors[0] > 1e-9
+    assert all(12 < r < 20 for r in ratios), (errors, ratios)
+
+
+@pytest.mark.parametrize("disturbance", [AffineDisturbance(), SinusoidalDisturbance(), NoDisturbance()])
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_float_path_equals_the_generic_array_rk4(disturbance, substeps):
+    plant = ArmPlant(ARM, disturbance, TRAJECTORY, substeps=substeps)
+    q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
+    for t_ns in (0, 123_500_000, 999_000_000):
+        fast = plant.step(t_ns, 500_000, q, qd, tau)
+        generic = plant.step_generic(t_ns, 500_000, q, qd, tau)
+        for a, b in zip(fast, generic, strict=True):
+            assert a == pytest.approx(b, rel=1e-13, abs=1e-15)
+
+
+def test_sample_times_are_integer_nanoseconds():
+    plant = ArmPlant(ARM, AffineDisturbance(), TRAJECTORY)
+    law = make_law("robust_adaptive_pid_known", ARM)
+    log = simulate_loop(plant, ControllerStep(law, TRAJECTORY), [0.6, 0.3], [0.0, 0.0], 500_000, 10_000_000,
+                        ["j1", "j2"])
+    assert log.t_ns.dtype == np.int64 and log.t_ns.tolist() == list(range(0, 10_000_000, 500_000))
+    assert log.tau.shape == (20, 2) and log.internals.shape == (20, len(log.labels))
+    assert np.array_equal(log.q_d[7], TRAJECTORY.sample_ns(3_500_000)[0])
+    assert period_ns_from_seconds(0.0005) == 500_000
+    with pytest.raises(ValueError, match=r"whole number of ns"):
+        period_ns_from_seconds(1.5e-10)
+
+
+def test_controller_integrates_over_the_time_since_the_previous_state():
+    law = make_law("robust_adaptive_pid_known", ARM)
+    step = ControllerStep(law, TRAJECTORY, default_period_ns=500_000)
+    q, qd = np.array([0.6, 0.3]), np.zeros(2)
+    step.command(0, q, qd)
+    e0 = q - TRAJECTORY.sample_ns(0)[0]
+    assert law.integral_error == pytest.approx(0.0005 * e0)        # first state: the default period
+    step.command(2_000_000, q, qd)
+    assert law.integral_error == pytest.approx(0.0005 * e0 + 0.002 * (q - TRAJECTORY.sample_ns(2_000_000)[0]))
+
+
+def test_divergence_raises_with_a_clear_message():
+    plant = ArmPlant(ARM, NoDisturbance(), state_limit=10.0)
+    with pytest.raises(DivergenceError, match=r"diverged at t = 0.0005 s .*unstable — raise the control rate"):
+        plant.step(0, 500_000, np.array([0.0, 0.0]), np.array([0.0, 0.0]), np.array([1e6, 0.0]))
+    for bad in (np.nan, np.inf):
+        with pytest.raises(DivergenceError, match=r"diverged"):
+            plant.step(0, 500_000, np.array([bad, 0.0]), np.zeros(2), np.zeros(2))
+
+
+@pytest.mark.filterwarnings("ignore:invalid value")
+@pytest.mark.parametrize("name", ["pd_gravity", "robust_adaptive_pid_unknown"])
+def test_non_finite_torque_raises(name):
+    law = make_law(name, ARM)
+    with pytest.raises(DivergenceError, match=rf"law {name} produced a non-finite torque at t = 0.0000 s"):
+        ControllerStep(law, TRAJECTORY).command(0, np.array([np.inf, 0.0]), np.zeros(2))
+
+
+def test_effort_limits_clamp_command_and_applied_torque():
+    assert clamp_effort(np.array([5.0, -7.0]), np.array([2.0, 3.0])).tolist() == [2.0, -3.0]
+    assert ArmPlant(ARM, NoDisturbance(), effort_limit=[1.0, 1.0]).applied_torque(np.array([0.5, -9.0])).tolist() \
+        == [0.5, -1.0]
+    law = make_law("robust_adaptive_pid_known", ARM)
+    tau = ControllerStep(law, TRAJECTORY, effort_limit=[10.0, 10.0]).command(0, np.array([0.6, 0.3]), np.zeros(2))
+    assert np.abs(tau).max() == 10.0
+
+
+def test_substeps_must_be_positive():
+    with pytest.raises(ValueError, match=r"rk4_substeps = 0: must be an integer >= 1"):
+        ArmPlant(ARM, NoDisturbance(), substeps=0)
+
+
+class OnlySampleNs:
+    """A trajectory wrapper with just ``sample_ns`` (like the nodes' anchored trajectory)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def sample_ns(self, t_ns):
+        return self.inner.sample_ns(t_ns)
+
+
+class ArrayOnlyDisturbance:
+    """A user disturbance with only the array call (no ``evaluate``, no ``uses_errors``)."""
+
+    def __call__(self, t, e, de):
+        return np.array([1.0, -0.5]) + 3.0 * e - 0.2 * de
+
+    def bound(self):
+        return (1.2, 3.0, 0.2, 0.0)
+
+
+def test_float_path_falls_back_for_minimal_trajectories_and_disturbances():
+    q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
+    reference = ArmPlant(ARM, ArrayOnlyDisturbance(), TRAJECTORY).step_generic(5_000_000, 500_000, q, qd, tau)
+    for plant in (ArmPlant(ARM, ArrayOnlyDisturbance(), OnlySampleNs(TRAJECTORY)),
+                  ArmPlant(ARM, ArrayOnlyDisturbance(), TRAJECTORY)):
+        for a, b in zip(plant.step(5_000_000, 500_000, q, qd, tau), reference, strict=True):
+            assert a == pytest.approx(b, rel=1e-13, abs=1e-15)
+
+
+def test_offline_loop_equals_a_hand_written_loop_of_the_shared_steps():
+    """simulate_loop is exactly: command → applied torque → plant.step, logged per sample."""
+    law = make_law("robust_adaptive_pid_unknown", ARM, truth=(ARM, 12.0))
+    plant, controller = ArmPlant(ARM, AffineDisturbance(), TRAJECTORY), ControllerStep(law, TRAJECTORY)
+    log = simulate_loop(plant, controller, [0.6, 0.3], [0.0, 0.0], 500_000, 5_000_000, ["j1", "j2"])
+    controller.reset()
+    q, qd = np.array([0.6, 0.3]), np.zeros(2)
+    for k in range(10):
+        tau = plant.applied_torque(controller.command(k * 500_000, q, qd))
+        assert np.array_equal(log.q[k], q) and np.array_equal(log.tau[k], tau)
+        assert np.array_equal(log.internals[k], law.snapshot())
+        q, qd = plant.step(k * 500_000, 500_000, q, qd, tau)
+    assert np.array_equal(log.final_q, q) and np.array_equal(log.final_qd, qd)
