@@ -30,7 +30,7 @@ setup(
     # The ROS 2 wheels (rclpy, message packages) are deliberately absent: a ROS install
     # provides them, and the standalone set-up installs them from requirements-ros.txt.
     install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
-                      "zstandard"],
+                      "zstandard", "lz4"],
     extras_require={"test": ["pytest", "hypothesis", "rosbags", "pin", "catkin_pkg",
                              "colcon-common-extensions", "ruff"]},
     zip_safe=True,

@@ -95,8 +95,10 @@ def imported_top_level_names(paths):
 
 
 def third_party_imports(paths):
+    """Imports that are neither the standard library, this package, nor a sibling test module."""
+    local = {Path(path).stem for path in paths}
     return {name: where for name, where in imported_top_level_names(paths).items()
-            if name not in sys.stdlib_module_names and name != PACKAGE}
+            if name not in sys.stdlib_module_names and name != PACKAGE and name not in local}
 
 
 def ros_packages_in_index():
