@@ -9,6 +9,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+import pytest
 import yaml
 
 from robust_pid_control.bag.reader import read_bag
@@ -43,9 +45,16 @@ def alive(pid):
     return state != "Z"
 
 
-def test_experiment_records_reports_and_agrees_with_simulate(tmp_path):
-    output = tmp_path / "runs"
+@pytest.fixture(scope="module")
+def experiment_run(tmp_path_factory):
+    """One 2 s experiment of LAW (shared by the tests below) and the offline run of the same config."""
+    output = tmp_path_factory.mktemp("experiment") / "runs"
     result = run([str(BIN / "experiment"), "--law", LAW, "--duration", "2", "--output", str(output)])
+    return output, result
+
+
+def test_experiment_records_reports_and_agrees_with_simulate(experiment_run):
+    output, result = experiment_run
     assert result.returncode == 0, result.stdout + result.stderr
     assert "Traceback" not in result.stderr
     bag = output / LAW
@@ -94,3 +103,49 @@ def test_sigint_stops_every_node_finalizes_the_bag_and_exits_130(tmp_path):
     contents = read_bag(output / LAW)
     assert contents.closed
     assert contents.count("/joint_states") > 0
+
+
+def test_live_loop_bag_reads_back_with_rosbags_and_mcap_losslessly(experiment_run):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from robust_pid_control.core.offline import experiment_parameters, run_offline
+
+    output, result = experiment_run
+    assert result.returncode == 0, result.stderr
+    bag = output / LAW
+    metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    declared = {t["topic_metadata"]["name"]: (t["topic_metadata"]["type"], t["message_count"])
+                for t in metadata["topics_with_message_count"]}
+
+    # rosbags: an independent rosbag2 implementation decodes every message.
+    stamps, positions = {}, {}
+    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        counted = {c.topic: [c.msgtype, 0] for c in reader.connections}
+        for connection, _t, raw in reader.messages():
+            message = reader.deserialize(raw, connection.msgtype)
+            counted[connection.topic][1] += 1
+            if connection.msgtype == "sensor_msgs/msg/JointState":
+                t = message.header.stamp.sec * 10**9 + message.header.stamp.nanosec
+                stamps.setdefault(connection.topic, set()).add(t)
+                if connection.topic == "/joint_states":
+                    positions[t] = np.array(message.position)
+    assert {topic: tuple(v) for topic, v in counted.items()} == declared
+
+    # mcap + mcap-ros2-support decode every message too.
+    with open(next(bag.glob("*.mcap")), "rb") as stream:
+        decoded = sum(1 for _ in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+    assert decoded == sum(count for _type, count in declared.values())
+
+    # Nothing lost: every step's state, command and internals (2 s at 2 kHz = 4000 steps).
+    period_ns, steps = 500_000, 4000
+    assert stamps["/joint_states"] == {k * period_ns for k in range(steps + 1)}
+    assert stamps["/joint_command"] >= {k * period_ns for k in range(steps)}
+    assert stamps["/controller/internals"] >= {k * period_ns for k in range(steps)}
+
+    # The decoded states are what arm_sim published: the offline run of the same configuration.
+    log = run_offline(experiment_parameters(LAW, duration_s=2))
+    recorded = np.array([positions[t] for t in log.t_ns.tolist()])
+    assert np.array_equal(recorded, log.q)
