@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from robust_pid_control import interface
-from robust_pid_control.analysis.run import load_run, sample_trajectory, summarize_run
+from robust_pid_control.analysis.run import load_run, summarize_run
 from robust_pid_control.bag import messages
 from robust_pid_control.bag.definitions import message_definition
 from robust_pid_control.bag.reader import joint_state_layout
@@ -119,7 +119,7 @@ def _write_steps(out, steps, period_ns, trajectory, compression):
         k = np.arange(first, min(first + per_chunk, steps))
         t_ns = k.astype(np.int64) * period_ns
         t = t_ns * 1e-9
-        q_d, qd_d, _ = sample_trajectory(trajectory, t_ns)
+        q_d, qd_d, _ = trajectory.sample_many_ns(t_ns)
         e = AMPLITUDE * np.sin(OMEGA * t[:, None])
         de = AMPLITUDE * OMEGA * np.cos(OMEGA * t[:, None])
         tau = 10.0 * np.sin(5.0 * t[:, None] + np.array([0.0, 1.0]))

@@ -1,10 +1,11 @@
 """Lockstep loop speed: steps per wall second of arm_sim + trajectory + controller, measured in
 the same run as a naive two-process rclpy ping-pong of JointState (SingleThreadedExecutor,
-spin_once per message) — the floor any rclpy request/answer loop pays for DDS and the executor.
+spin_once per message) — the floor any rclpy request/answer loop pays for DDS and the executor —
+and as the same loop recorded by the ``recorder`` (the recording overhead, goal <= 10 %).
 
     .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--law NAME]
 
-Prints both rates and their ratio. Uses ROS_DOMAIN_ID from the environment (default 47) and
+Prints the rates and their ratios. Uses ROS_DOMAIN_ID from the environment (default 47) and
 loopback-only discovery.
 """
 
@@ -13,6 +14,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 import textwrap
 import time
 from pathlib import Path
@@ -84,15 +86,27 @@ def ping_pong(seconds, env):
     return float(match.group(1))
 
 
-def lockstep_loop(sim_seconds, law, env):
+def start_recorder(directory, env):
+    """A recorder of the loop's topics into ``directory``, once it says it is recording."""
+    recorder = subprocess.Popen(node_command("recorder", f"output_directory:={directory}", "bag_name:=bench"),
+                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    for line in recorder.stderr:
+        if "recording" in line:
+            return recorder
+    raise SystemExit("recorder did not start")
+
+
+def lockstep_loop(sim_seconds, law, env, record_directory=None):
     duration = f"duration:={float(sim_seconds)}"
-    helpers = [subprocess.Popen(node_command("trajectory", duration), env=env, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL),
-               subprocess.Popen(node_command("controller", f"law:={law}"), env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    listeners = 2 if record_directory else 1
+    helpers = [start_recorder(record_directory, env)] if record_directory else []
+    helpers += [subprocess.Popen(node_command("trajectory", duration), env=env, stdout=subprocess.DEVNULL,
+                                 stderr=subprocess.DEVNULL),
+                subprocess.Popen(node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}"),
+                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     try:
-        result = subprocess.run(node_command("arm_sim", duration), env=env, capture_output=True, text=True,
-                                timeout=sim_seconds * 20 + 60)
+        result = subprocess.run(node_command("arm_sim", duration, f"min_subscribers:={listeners}"), env=env,
+                                capture_output=True, text=True, timeout=sim_seconds * 20 + 60)
     finally:
         for process in helpers:
             process.send_signal(2)
@@ -116,9 +130,13 @@ def main():
     start = time.monotonic()
     pings = ping_pong(options.pingpong_seconds, env)
     steps = lockstep_loop(options.sim_seconds, options.law, env)
+    with tempfile.TemporaryDirectory() as directory:
+        recorded = lockstep_loop(options.sim_seconds, options.law, env, record_directory=directory)
     print(f"naive rclpy JointState ping-pong (2 processes): {pings:.0f} round trips/s")
     print(f"lockstep loop ({options.law}, arm_sim + controller + trajectory): {steps:.0f} steps/s "
           f"(real-time factor {steps * 0.0005:.2f} at 2 kHz)")
+    print(f"same loop recorded by the recorder: {recorded:.0f} steps/s "
+          f"({100 * (1 - recorded / steps):+.1f} % slower; goal <= 10 %)")
     print(f"ratio loop / ping-pong: {steps / pings:.2f}   (bench took {time.monotonic() - start:.0f} s)")
 
 

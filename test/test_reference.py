@@ -119,3 +119,21 @@ def test_vectors_of_unequal_length_are_rejected():
         CosineReference(amplitude=(1.0, 1.0, 1.0))
     with pytest.raises(ValueError, match=r"move_duration"):
         PointToPointReference(move_duration=0.0)
+
+
+@pytest.mark.parametrize("reference", [CosineReference(), MultiSineReference(), PointToPointReference()],
+                         ids=["cosine", "multisine", "point_to_point"])
+def test_vectorized_sampling_is_bit_identical_to_sample_ns(reference):
+    uniform = SampledTrajectory.from_reference(reference, 3.0, 0.001)
+    # Non-uniform spacing takes the searchsorted branch.
+    times = np.cumsum(np.r_[0, np.random.default_rng(3).integers(400_000, 1_600_000, 2000)])
+    samples = [reference.sample(t * 1e-9) for t in times.tolist()]
+    irregular = SampledTrajectory(times, *(np.array([s[i] for s in samples]) for i in range(3)))
+    for trajectory in (uniform, irregular):
+        t_ns = np.r_[-5, 0, np.random.default_rng(4).integers(0, trajectory.duration_ns, 3000),
+                     trajectory.duration_ns, trajectory.duration_ns + 10**9]
+        many = trajectory.sample_many_ns(t_ns)
+        for index, t in enumerate(t_ns.tolist()):
+            one = trajectory.sample_ns(t)
+            for k in range(3):
+                assert np.array_equal(many[k][index], one[k]), (t, k)

@@ -120,40 +120,6 @@ def true_parameters(parameters):
 
 # -- reference -------------------------------------------------------------------------------
 
-def sample_trajectory(trajectory, t_ns):
-    """(q_d, q̇_d, q̈_d) (N, n) at integer times ``t_ns`` (N,): ``SampledTrajectory.sample_ns``
-    vectorized, with the same operations in the same order (bit-identical results)."""
-    t_ns = np.asarray(t_ns, dtype=np.int64)
-    times = trajectory.times_ns
-    n, count = trajectory.n_joints, t_ns.size
-    out = [np.empty((count, n)) for _ in range(3)]
-    before, after = t_ns <= times[0], t_ns >= times[-1]
-    for array, source in zip(out, (trajectory.positions, trajectory.velocities, trajectory.accelerations),
-                             strict=True):
-        array[before] = source[0]
-    out[0][after & ~before] = trajectory.positions[-1]
-    out[1][after & ~before] = 0.0
-    out[2][after & ~before] = 0.0
-    inside = ~(before | after)
-    t = t_ns[inside]
-    if t.size:
-        if trajectory._uniform_ns:
-            k = (t - times[0]) // trajectory._uniform_ns
-        else:
-            k = np.searchsorted(times, t, side="right") - 1
-        s = ((t - times[k]).astype(float) * 1e-9)[:, None]
-        s2 = s * s
-        s3 = s2 * s
-        c = trajectory._coefficients[k]  # (N, 6, n)
-        # basis @ c summed term by term, left to right, as the 3x6 @ 6xn product in sample_ns;
-        # the terms with basis entries 0 and 1 are exact.
-        out[0][inside] = c[:, 0] + s * c[:, 1] + s2 * c[:, 2] + s3 * c[:, 3] + (s3 * s) * c[:, 4] + (s3 * s2) * c[:, 5]
-        out[1][inside] = (c[:, 1] + (2.0 * s) * c[:, 2] + (3.0 * s2) * c[:, 3] + (4.0 * s3) * c[:, 4]
-                          + (5.0 * s3 * s) * c[:, 5])
-        out[2][inside] = 2.0 * c[:, 2] + (6.0 * s) * c[:, 3] + (12.0 * s2) * c[:, 4] + (20.0 * s3) * c[:, 5]
-    return tuple(out)
-
-
 def _trajectories(contents, joint_names, path):
     """[(log time, anchor stamp ns, SampledTrajectory in ``joint_names`` order)] by log time."""
     messages = contents.messages.get(interface.TRAJECTORY_TOPIC)
@@ -183,7 +149,7 @@ def reference_at(trajectories, t_ns, receive_ns):
         mask = receive_ns >= log_time if index else np.ones(t_ns.size, dtype=bool)
         if index + 1 < len(trajectories):
             mask &= receive_ns < trajectories[index + 1][0]
-        position, velocity, _ = sample_trajectory(trajectory, t_ns[mask] - anchor)
+        position, velocity, _ = trajectory.sample_many_ns(t_ns[mask] - anchor)
         if q_d is None:
             q_d, qd_d = np.empty((t_ns.size, position.shape[1])), np.empty((t_ns.size, position.shape[1]))
         q_d[mask], qd_d[mask] = position, velocity

@@ -181,6 +181,40 @@ class SampledTrajectory:
             acceleration.append(2.0 * c2 + 6.0 * s * c3 + 12.0 * s2 * c4 + 20.0 * s3 * c5)
         return position, velocity, acceleration
 
+    def sample_many_ns(self, t_ns):
+        """(q_d, q̇_d, q̈_d) (N, n) at integer times ``t_ns`` (N,): ``sample_ns`` vectorized for the
+        analysis, with the same operations in the same order (bit-identical results)."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        times = self.times_ns
+        n, count = self.n_joints, t_ns.size
+        out = [np.empty((count, n)) for _ in range(3)]
+        before, after = t_ns <= times[0], t_ns >= times[-1]
+        for array, source in zip(out, (self.positions, self.velocities, self.accelerations),
+                                 strict=True):
+            array[before] = source[0]
+        out[0][after & ~before] = self.positions[-1]
+        out[1][after & ~before] = 0.0
+        out[2][after & ~before] = 0.0
+        inside = ~(before | after)
+        t = t_ns[inside]
+        if t.size:
+            if self._uniform_ns:
+                k = (t - times[0]) // self._uniform_ns
+            else:
+                k = np.searchsorted(times, t, side="right") - 1
+            s = ((t - times[k]).astype(float) * 1e-9)[:, None]
+            s2 = s * s
+            s3 = s2 * s
+            c = self._coefficients[k]  # (N, 6, n)
+            # basis @ c summed term by term, left to right, as the 3x6 @ 6xn product in sample_ns;
+            # the terms with basis entries 0 and 1 are exact.
+            out[0][inside] = (c[:, 0] + s * c[:, 1] + s2 * c[:, 2] + s3 * c[:, 3] + (s3 * s) * c[:, 4]
+                              + (s3 * s2) * c[:, 5])
+            out[1][inside] = (c[:, 1] + (2.0 * s) * c[:, 2] + (3.0 * s2) * c[:, 3] + (4.0 * s3) * c[:, 4]
+                              + (5.0 * s3 * s) * c[:, 5])
+            out[2][inside] = 2.0 * c[:, 2] + (6.0 * s) * c[:, 3] + (12.0 * s2) * c[:, 4] + (20.0 * s3) * c[:, 5]
+        return tuple(out)
+
     def sample(self, t):
         """(q_d, q̇_d, q̈_d) at ``t`` seconds (rounded to the nearest ns)."""
         return self.sample_ns(round(t * NS_PER_S))
