@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from robust_pid_control.core.laws import PAPER_LAWS
+from robust_pid_control.core.offline import experiment_parameters
 
 METRICS = {"rms_error", "rms_error_after_transient", "max_error_after_transient", "iae", "rms_velocity_error",
            "rms_torque", "max_torque", "torque_variation_per_s", "parameter_estimate_final", "parameter_true"}
@@ -74,3 +75,8 @@ def test_1kHz_with_a_huge_effort_limit_diverges_and_fails_cleanly(tmp_path):
     result = simulate("--duration", "1", "--control-rate", "1000", "--config", str(config))
     assert result.returncode == 1 and "Traceback" not in result.stderr
     assert result.stderr.strip().splitlines()[-1].startswith("simulate: error: the arm's state diverged at t = 0.")
+
+
+def test_a_control_rate_that_is_not_a_whole_number_of_ns_runs_at_the_nearest_period():
+    parameters = experiment_parameters(control_rate_hz=1500.0)
+    assert parameters["arm_sim"]["control_period"] == parameters["controller"]["control_period"] == 666_667e-9

@@ -23,8 +23,10 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
     if control_rate_hz is not None:
         if not control_rate_hz > 0:
             raise ValueError(f"control rate = {control_rate_hz!r}: must be > 0 Hz")
+        # Sample times are whole nanoseconds: 1.5 kHz runs at a period of 666,667 ns.
+        period_s = round(1e9 / float(control_rate_hz)) / 1e9
         for node in ("arm_sim", "controller"):
-            parameters[node]["control_period"] = 1.0 / float(control_rate_hz)
+            parameters[node]["control_period"] = period_s
     return parameters
 
 
