@@ -52,8 +52,11 @@ def test_each_run_gets_its_figures_with_the_expected_axes(bags, law, tmp_path):
 def test_comparison_figures_overlay_every_run(bags):
     runs = [load_run(path) for path in bags.values()]
     produced = figures.comparison_figures(runs)
-    assert {name: len(figure.axes) for name, figure in produced.items()} == {"errors": 2, "torques": 2}
+    # per link: the whole run and a zoom after the transient; one legend entry per run
+    assert {name: len(figure.axes) for name, figure in produced.items()} == {"errors": 4, "torques": 4}
     assert all(len(ax.lines) == len(runs) for figure in produced.values() for ax in figure.axes)
+    assert all(len(figure.legends) == 1 and len(figure.legends[0].get_texts()) == len(runs)
+               for figure in produced.values())
 
 
 def test_analyze_plots_writes_every_figure(bags, tmp_path, capsys):

@@ -50,7 +50,9 @@ def _grid(rows, columns, title, height_per_row=2.6):
 
 
 def _label(run):
-    return f"{run.law} ({Path(run.bag).name})"
+    """The law, and the bag's name when that is not just the law's (several runs of one law)."""
+    name = Path(run.bag).name.removesuffix(".mcap")
+    return run.law if name in (run.law, f"{run.law}_0") else f"{run.law} ({name})"
 
 
 def tracking_figure(run):
@@ -140,16 +142,30 @@ def run_figures(run):
     return {name: figure for name, figure in figures.items() if figure is not None}
 
 
+ZOOM_AFTER_S = 1.0  # the right column starts after the initial transient, where the laws differ
+
+
 def _overlay(runs, attribute, title, ylabel, name):
+    """Per link: the whole run (left) and, zoomed, the run after ``ZOOM_AFTER_S`` (right)."""
     joints = runs[0].joint_names
-    figure, axes = _grid(len(joints), 1, f"{title}: {' vs '.join(run.law for run in runs)}")
+    figure = Figure(figsize=(FIGURE_WIDTH * 1.3, 2.8 * len(joints) + 1.2), layout="constrained")
+    axes = figure.subplots(len(joints), 2, squeeze=False)
+    figure.suptitle(f"{title} of {len(runs)} runs")
     for j, joint in enumerate(joints):
-        for run in runs:
-            if joint in run.joint_names:
-                _plot(axes[j, 0], run.t, getattr(run, attribute)[:, run.joint_names.index(joint)],
-                      label=_label(run), alpha=0.8)
-        axes[j, 0].set(title=f"link {j + 1} ({joint}) {name}", ylabel=ylabel)
-        axes[j, 0].legend(loc="upper right")
+        for column, start in enumerate((None, ZOOM_AFTER_S)):
+            ax = axes[j, column]
+            for run in runs:
+                if joint not in run.joint_names:
+                    continue
+                t, values = run.t, getattr(run, attribute)[:, run.joint_names.index(joint)]
+                keep = slice(None) if start is None else t >= t[0] + start
+                _plot(ax, t[keep], values[keep], label=_label(run) if (j, column) == (0, 0) else None, alpha=0.8)
+            span = "whole run" if start is None else f"after {start:g} s"
+            ax.set(title=f"link {j + 1} ({joint}) {name}, {span}", ylabel=ylabel)
+            ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time t [s]")
+    figure.legend(loc="outside lower center", ncols=min(len(runs), 3))
     return figure
 
 
