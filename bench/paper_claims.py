@@ -75,13 +75,20 @@ def claim_1():
 
 
 def claim_2():
-    print("## 2. Longer horizon, 30 s: RMS error over the last 10 s (joint1 / joint2)\n")
-    print("| bound | PID law | PD law | PID / PD |\n|---|---|---|---|")
+    print("## 2. Longer horizon, 30 s: RMS error over the last 10 s (joint1 / joint2) and b̂(30)\n")
+    print("| bound | variant | PID law | PD law | PID / PD | b̂(30) PID / PD |\n|---|---|---|---|---|---|")
+    variants = (("paper, 2 kHz", {}), ("paper, 10 kHz", {"rate": 10000.0}),
+                ("2 kHz, ε floor 0.1 + leakage 0.5", {"controller__epsilon_floor": 0.1,
+                                                       "controller__bound_leakage": 0.5}))
     for bound, pid, pd in PAIRS:
-        a, b = summary(pid, duration=30.0, transient=20.0), summary(pd, duration=30.0, transient=20.0)
-        key = "rms_error_after_transient"
-        print(f"| {bound} | {fmt(a['metrics'][key])} | {fmt(b['metrics'][key])} | "
-              f"{ratio(a['metrics'][key], b['metrics'][key])} |")
+        for variant, options in variants if bound == "unknown" else variants[:1]:
+            a = summary(pid, duration=30.0, transient=20.0, **options)
+            b = summary(pd, duration=30.0, transient=20.0, **options)
+            key = "rms_error_after_transient"
+            bounds = (f"{a['final_estimates']['b_hat']:.3g} / {b['final_estimates']['b_hat']:.3g}"
+                      if "final_estimates" in a else "")
+            print(f"| {bound} | {variant} | {fmt(a['metrics'][key])} | {fmt(b['metrics'][key])} | "
+                  f"{ratio(a['metrics'][key], b['metrics'][key])} | {bounds} |")
     print()
 
 
