@@ -379,3 +379,20 @@ def test_two_joint_scalar_form_equals_the_generic_array_form(name, settings):
     if fast.bound_adaptive:
         assert (fast.bound_estimate, fast.epsilon) == pytest.approx((generic.bound_estimate, generic.epsilon),
                                                                      rel=1e-12)
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+def test_two_joint_form_takes_float_lists_and_arrays_alike(name):
+    """The controller hands the law the trajectory's float lists; arrays give the same bits."""
+    lists, arrays = (make_law(name, ARM, truth=(ARM, sum(B))) for _ in range(2))
+    trajectory = SampledTrajectory.from_reference(CosineReference(), 1.0, 0.001)
+    rng = np.random.default_rng(3)
+    for k in range(50):
+        q, qd = rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2)
+        t_ns = k * 500_000 + 123
+        tau_lists = lists.update(q.tolist(), qd.tolist(), trajectory.sample_floats_ns(t_ns), DT)
+        tau_arrays = arrays.update(q, qd, trajectory.sample_ns(t_ns), DT)
+        assert isinstance(tau_lists, np.ndarray) and np.array_equal(tau_lists, tau_arrays)
+        assert np.array_equal(lists.snapshot(), arrays.snapshot())
+    assert lists.snapshot_dict() == arrays.snapshot_dict()
+    assert np.array_equal(lists.parameter_estimate, arrays.parameter_estimate)

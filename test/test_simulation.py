@@ -7,7 +7,7 @@ import pytest
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.laws import make_law
 from robust_pid_control.core.model import TwoLinkPlanarArm
-from robust_pid_control.core.reference import CosineReference, SampledTrajectory
+from robust_pid_control.core.reference import CosineReference, MultiSineReference, SampledTrajectory
 from robust_pid_control.core.simulation import (
     ArmPlant,
     ControllerStep,
@@ -148,3 +148,49 @@ def test_offline_loop_equals_a_hand_written_loop_of_the_shared_steps():
         assert np.array_equal(log.internals[k], law.snapshot())
         q, qd = plant.step(k * 500_000, 500_000, q, qd, tau)
     assert np.array_equal(log.final_q, q) and np.array_equal(log.final_qd, qd)
+
+
+REFERENCES = [CosineReference(), CosineReference((0.3, 1.7), (2.1, 0.7), (0.1, -0.2), (0.5, 1.0)), MultiSineReference(),
+              MultiSineReference((0.1, 0.2, 0.3), np.linspace(0.1, 1, 11), np.linspace(0.5, 9, 11),
+                                 np.linspace(0, 1, 11))]
+
+
+@pytest.mark.parametrize("reference", REFERENCES)
+def test_vectorized_reference_sampling_is_bit_identical_to_the_loop(reference):
+    """from_reference uses ``sample_many``: the same values, to the bit, as ``sample`` per point."""
+    trajectory = SampledTrajectory.from_reference(reference, 3.3, 0.0007)
+    loop = [reference.sample(t * 1e-9) for t in trajectory.times_ns.tolist()]
+    for i, array in enumerate((trajectory.positions, trajectory.velocities, trajectory.accelerations)):
+        assert np.array_equal(np.array([s[i] for s in loop]), array)
+
+
+def test_affine_disturbance_pair_form_equals_evaluate_and_the_array_call():
+    u = AffineDisturbance((0.7, -1.1), 2.5, 4.0)
+    e, de = np.array([0.3, -0.2]), np.array([-1.5, 0.25])
+    assert list(u.evaluate_pair(0.1, *e.tolist(), *de.tolist())) == u(0.1, e, de).tolist()
+    assert list(u.evaluate(0.1, e.tolist(), de.tolist())) == u(0.1, e, de).tolist()
+
+
+def test_controller_exposes_the_sampled_reference_as_arrays():
+    law = make_law("adaptive_pd_unknown", ARM)
+    for trajectory in (TRAJECTORY, OnlySampleNs(TRAJECTORY)):
+        step = ControllerStep(law, trajectory)
+        assert step.last_reference is None
+        step.command(1_250_000, np.array([0.6, 0.3]), np.zeros(2))
+        for a, b in zip(step.last_reference, TRAJECTORY.sample_ns(1_250_000), strict=True):
+            assert isinstance(a, np.ndarray) and np.array_equal(a, b)
+    assert isinstance(law.snapshot(), np.ndarray) and law.snapshot().shape == (len(law.labels),)
+
+
+@pytest.mark.parametrize("disturbance", [AffineDisturbance(), ArrayOnlyDisturbance(), SinusoidalDisturbance()])
+def test_cached_float_rk4_follows_a_new_trajectory_disturbance_or_period(disturbance):
+    """The float RK4 is built per configuration: swapping the trajectory (as arm_sim does once it
+    arrives) or the disturbance, or changing the period, gives what a fresh plant gives, to the bit."""
+    q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
+    plant = ArmPlant(ARM, NoDisturbance(), None)
+    plant.step(0, 500_000, q, qd, tau)
+    plant.disturbance, plant.trajectory = disturbance, OnlySampleNs(TRAJECTORY)
+    for period_ns in (500_000, 1_000_000):
+        fresh = ArmPlant(ARM, disturbance, TRAJECTORY).step(5_000_000, period_ns, q, qd, tau)
+        for a, b in zip(plant.step(5_000_000, period_ns, q, qd, tau), fresh, strict=True):
+            assert np.array_equal(a, b)

@@ -8,7 +8,7 @@ Euler (ε exactly, ε_{k+1} = ε_k e^{−λ₂ dt}). The snapshot holds the valu
 
 import math
 import warnings
-from operator import mul, sub
+from operator import mul, sub, truediv
 
 import numpy as np
 
@@ -100,6 +100,7 @@ class ControlLaw:
         self.truth = truth
         self.joint_names = list(joint_names or [f"joint{i + 1}" for i in range(self.n)])
         self.settings = merged
+        self._truth_cache = (None, None)    # (truth, (P true, as a list)) once the Lyapunov value needs it
         self._validate(merged)
         self.labels = self._labels()
         self.reset()
@@ -149,10 +150,10 @@ class ControlLaw:
 
     def snapshot(self):
         """The law's internals at the last update, a vector ordered like ``labels``."""
-        return self._snapshot.copy()
+        return np.array(self._snapshot, dtype=float)
 
     def snapshot_dict(self):
-        return dict(zip(self.labels, self._snapshot.tolist(), strict=True))
+        return dict(zip(self.labels, self.snapshot().tolist(), strict=True))
 
     def _record(self, e, de, x, tau):
         parts = [e, de, self.integral_error, x, tau]
@@ -326,7 +327,7 @@ class _AdaptiveLaw(ControlLaw):
         return (self.truth[1] - self.bound_estimate) ** 2 / self.lambda1 + self.epsilon**2 / self.lambda2
 
     def _true_parameters(self):
-        cached = getattr(self, "_truth_cache", (None, None))
+        cached = self._truth_cache
         if cached[0] is not self.truth:
             p_true = self.truth[0].parameters()
             cached = self._truth_cache = (self.truth, (p_true, p_true.tolist()))
@@ -337,9 +338,13 @@ class _AdaptiveLaw(ControlLaw):
     # same equations run on Python floats, in the same operation order as the array form.
 
     def _update_two_joint(self, q, qd, reference, dt):
-        self._q = (q1, q2) = _pair(q)
-        v1, v2 = _pair(qd)
-        (r1, r2), (rv1, rv2), (ra1, ra2) = map(_pair, reference)
+        q1, q2 = q.tolist() if isinstance(q, np.ndarray) else _pair(q)
+        v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else _pair(qd)
+        q_d, qd_d, qdd_d = reference
+        r1, r2 = q_d.tolist() if isinstance(q_d, np.ndarray) else _pair(q_d)
+        rv1, rv2 = qd_d.tolist() if isinstance(qd_d, np.ndarray) else _pair(qd_d)
+        ra1, ra2 = qdd_d.tolist() if isinstance(qdd_d, np.ndarray) else _pair(qdd_d)
+        self._q = q1, q2
         gamma, (kp1, kp2), (kd1, kd2) = self.gamma, self._minus_kp, self._kd
         e1, e2, de1, de2 = q1 - r1, q2 - r2, v1 - rv1, v2 - rv2
         i1, i2 = self.integral_error.tolist()
@@ -357,42 +362,48 @@ class _AdaptiveLaw(ControlLaw):
             f1, f2 = kp1 * e1 - kd1 * de1, kp2 * e2 - kd2 * de2
             ie_norm = 0.0
         psi1, psi2 = self.model.regressor_rows((q1, q2), (v1, v2), (qdk1, qdk2), (qddk1, qddk2))
-        norms = math.sqrt(e1 * e1 + e2 * e2), math.sqrt(de1 * de1 + de2 * de2), ie_norm
-        u1, u2 = self._robust_pair(x1, x2, norms)
+        e_norm, de_norm = math.sqrt(e1 * e1 + e2 * e2), math.sqrt(de1 * de1 + de2 * de2)
+        u1, u2 = self._robust_pair(x1, x2, e_norm, de_norm, ie_norm)
         p_hat = self.parameter_estimate.tolist()
         tau1 = f1 + sum(map(mul, psi1, p_hat)) + u1                                 # (7) / (31)
         tau2 = f2 + sum(map(mul, psi2, p_hat)) + u2
-        snapshot = [e1, e2, de1, de2, i1, i2, x1, x2, tau1, tau2, *p_hat]
+        # The snapshot stays a list of floats on this path (``snapshot()`` makes the array).
+        snapshot = self._snapshot = [e1, e2, de1, de2, i1, i2, x1, x2, tau1, tau2, *p_hat]
         if self.bound_adaptive:
             snapshot += (self.bound_estimate, self.epsilon)
         if self.truth is not None:
             snapshot.append(self._lyapunov_two_joint(x1, x2, e1, e2, i1, i2, p_hat))
-        self._snapshot = np.array(snapshot)
         # (10), forward Euler: P̂ ← P̂ − dt Φ Ψᵀ x, Ψᵀx = x1 Ψ_1 + x2 Ψ_2 (rows of Ψ).
-        psi_t_x = [x1 * a + x2 * b for a, b in zip(psi1, psi2, strict=True)]
-        if self._phi_diagonal is not None:          # Φ = diag(φ), as in the paper (45)
-            rate = map(mul, self._phi_diagonal, psi_t_x)
+        phi_diagonal = self._phi_diagonal
+        if phi_diagonal is not None:                # Φ = diag(φ), as in the paper (45)
+            self.parameter_estimate = np.array([p - dt * (phi * (x1 * a + x2 * b))
+                                                for p, phi, a, b in zip(p_hat, phi_diagonal, psi1, psi2, strict=True)])
         else:
-            rate = (sum(map(mul, row, psi_t_x)) for row in self._phi_rows)
-        self.parameter_estimate = np.array([p - dt * r for p, r in zip(p_hat, rate, strict=True)])
+            psi_t_x = [x1 * a + x2 * b for a, b in zip(psi1, psi2, strict=True)]
+            self.parameter_estimate = np.array([p - dt * sum(map(mul, row, psi_t_x))
+                                                for p, row in zip(p_hat, self._phi_rows, strict=True)])
         if self.integral:
             self.integral_error = np.array((i1 + dt * e1, i2 + dt * e2))
         if self.bound_adaptive:
-            self._advance_bound(norms, math.sqrt(x1 * x1 + x2 * x2), dt)
+            self._advance_bound((e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2), dt)
         return np.array((tau1, tau2))
 
     def _lyapunov_two_joint(self, x1, x2, e1, e2, i1, i2, p_hat):
         """``lyapunov`` in scalar form, from the values at the state τ was computed for."""
-        (m11, m12), (m21, m22) = self.truth[0].mass_rows(self._q)
-        (w1, w2), p_true = self._e_weight, self._true_parameters_list()
+        truth = self.truth
+        if self._truth_cache[0] is not truth:
+            self._true_parameters()
+        p_true = self._truth_cache[1][1]
+        (m11, m12), (m21, m22) = truth[0].mass_rows(self._q)
+        w1, w2 = self._e_weight
         value = x1 * (m11 * x1 + m12 * x2) + x2 * (m21 * x1 + m22 * x2) + w1 * e1 * e1 + w2 * e2 * e2
         p_tilde = list(map(sub, p_hat, p_true))
-        if self._phi_diagonal is not None:
-            value += sum(v * v / phi for v, phi in zip(p_tilde, self._phi_diagonal, strict=True))
+        if self._phi_diagonal is not None:          # Σ p̃_j² / φ_j
+            value += sum(map(truediv, map(mul, p_tilde, p_tilde), self._phi_diagonal))
         else:
             value += sum(map(mul, p_tilde, [sum(map(mul, row, p_tilde)) for row in self._phi_inverse_rows]))
         if self.integral:
-            (w1, w2) = self._ie_weight
+            w1, w2 = self._ie_weight
             value += w1 * i1 * i1 + w2 * i2 * i2
         return 0.5 * (value + self._bound_lyapunov_terms())
 
@@ -421,9 +432,10 @@ class _KnownBound(_AdaptiveLaw):
         b1, b2, b3, b4 = self._bound
         return b1 + b2 * norms[0] + b3 * norms[1] + b4 * norms[2]
 
-    def _robust_pair(self, x1, x2, norms):
-        """``_robust_term`` for two joints on floats."""
-        gain = self._gain(norms)
+    def _robust_pair(self, x1, x2, e_norm, de_norm, ie_norm):
+        """``_robust_term`` for two joints on floats (norms ‖e‖, ‖ė‖, ‖∫e‖)."""
+        b1, b2, b3, b4 = self._bound
+        gain = b1 + b2 * e_norm + b3 * de_norm + b4 * ie_norm                       # as _gain
         if self.boundary_layer > 0:
             layer = self.boundary_layer
             return -gain * min(max(x1 / layer, -1.0), 1.0), -gain * min(max(x2 / layer, -1.0), 1.0)
@@ -452,8 +464,9 @@ class _UnknownBound(_AdaptiveLaw):
         """(32): V = −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) · x."""
         return -self._factor(norms, math.sqrt(x @ x)) * x
 
-    def _robust_pair(self, x1, x2, norms):
-        factor = self._factor(norms, math.sqrt(x1 * x1 + x2 * x2))
+    def _robust_pair(self, x1, x2, e_norm, de_norm, ie_norm):
+        """``_robust_term`` for two joints on floats (norms ‖e‖, ‖ė‖, ‖∫e‖)."""
+        factor = self._factor((e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2))
         return -factor * x1, -factor * x2
 
 

@@ -29,6 +29,14 @@ class CosineReference:
                 -self.amplitude * self.omega * np.sin(angle),
                 -self.amplitude * self.omega**2 * np.cos(angle))
 
+    def sample_many(self, t):
+        """``sample`` at the times ``t`` (N,) s as three (N, n) arrays: the same ufuncs in the same
+        order, broadcast over the rows (bit-identical to ``sample`` row by row)."""
+        angle = self.omega * np.asarray(t, dtype=float)[:, None] + self.phase
+        return (self.offset + self.amplitude * np.cos(angle),
+                -self.amplitude * self.omega * np.sin(angle),
+                -self.amplitude * self.omega**2 * np.cos(angle))
+
 
 class MultiSineReference:
     """q_d,i = offset_i + Σ_k a_k sin(ω_k t + φ_k + i·joint_phase), rich excitation for adaptation."""
@@ -47,6 +55,17 @@ class MultiSineReference:
         return (self.offset + (a * np.sin(angle)).sum(axis=1),
                 (a * w * np.cos(angle)).sum(axis=1),
                 -(a * w**2 * np.sin(angle)).sum(axis=1))
+
+    def sample_many(self, t):
+        """``sample`` at the times ``t`` (N,) s as three (N, n) arrays: the same operations with a
+        leading time axis (the sum over components stays the innermost, contiguous reduction, so
+        the result is bit-identical to ``sample`` row by row)."""
+        t = np.asarray(t, dtype=float)[:, None, None]
+        angle = self.omegas[None, None, :] * t + self.phases[None, None, :] + self.shift[None, :, None]
+        a, w = self.amplitudes[None, None, :], self.omegas[None, None, :]
+        return (self.offset + (a * np.sin(angle)).sum(axis=2),
+                (a * w * np.cos(angle)).sum(axis=2),
+                -(a * w**2 * np.sin(angle)).sum(axis=2))
 
 
 class PointToPointReference:
@@ -108,12 +127,16 @@ class SampledTrajectory:
 
     @classmethod
     def from_reference(cls, reference, duration_s, sample_period_s):
-        """Sample ``reference`` at 0, T, 2T, ... up to and including ``duration_s``."""
+        """Sample ``reference`` at 0, T, 2T, ... up to and including ``duration_s`` (with its
+        ``sample_many(t)`` when it has one: ``sample`` at every t at once, to the bit)."""
         if not sample_period_s > 0:
             raise ValueError(f"sample_period = {sample_period_s!r}: must be > 0 s")
         period_ns = round(sample_period_s * NS_PER_S)
         count = math.floor(duration_s * NS_PER_S / period_ns + 1e-9) + 1
         times_ns = np.arange(count, dtype=np.int64) * period_ns
+        sample_many = getattr(reference, "sample_many", None)
+        if sample_many is not None:     # vectorized, bit-identical to the loop below
+            return cls(times_ns, *sample_many(times_ns * 1e-9))
         samples = [reference.sample(t * 1e-9) for t in times_ns.tolist()]
         return cls(times_ns, *(np.array([s[i] for s in samples]) for i in range(3)))
 
@@ -163,22 +186,27 @@ class SampledTrajectory:
             return self.positions[0].tolist(), self.velocities[0].tolist(), self.accelerations[0].tolist()
         if t_ns >= times[-1]:
             return self._last[0].tolist(), self._last[1].tolist(), self._last[2].tolist()
-        if self._uniform_ns:
-            k = (t_ns - times[0]) // self._uniform_ns
+        uniform_ns = self._uniform_ns
+        if uniform_ns:
+            k = (t_ns - times[0]) // uniform_ns
         else:
             k = bisect.bisect_right(times, t_ns) - 1
-        if self._segment[0] != k:   # consecutive samples mostly fall in the same segment
-            self._segment = (k, self._coefficients[k].T.tolist())
+        segment = self._segment
+        if segment[0] != k:   # consecutive samples mostly fall in the same segment
+            segment = self._segment = (k, self._coefficients[k].T.tolist())
         s = (t_ns - times[k]) * 1e-9
         s2 = s * s
         s3 = s2 * s
         s4, s5 = s3 * s, s3 * s2
+        # The basis products shared by every joint, e.g. 2.0 * s of 2.0 * s * c2 = (2.0 * s) * c2.
+        s_2, s2_3, s3_4, s4_5 = 2.0 * s, 3.0 * s2, 4.0 * s3, 5.0 * s4
+        s_6, s2_12, s3_20 = 6.0 * s, 12.0 * s2, 20.0 * s3
         # p(s) = Σ c_j s^j and its two derivatives, joint by joint on floats.
         position, velocity, acceleration = [], [], []
-        for c0, c1, c2, c3, c4, c5 in self._segment[1]:
+        for c0, c1, c2, c3, c4, c5 in segment[1]:
             position.append(c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5)
-            velocity.append(c1 + 2.0 * s * c2 + 3.0 * s2 * c3 + 4.0 * s3 * c4 + 5.0 * s4 * c5)
-            acceleration.append(2.0 * c2 + 6.0 * s * c3 + 12.0 * s2 * c4 + 20.0 * s3 * c5)
+            velocity.append(c1 + s_2 * c2 + s2_3 * c3 + s3_4 * c4 + s4_5 * c5)
+            acceleration.append(2.0 * c2 + s_6 * c3 + s2_12 * c4 + s3_20 * c5)
         return position, velocity, acceleration
 
     def sample_many_ns(self, t_ns):

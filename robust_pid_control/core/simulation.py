@@ -34,6 +34,24 @@ def _within(value, limit):
     return -limit <= value <= limit
 
 
+class _EffortLimit:
+    """``clamp_effort`` against a limit array that may be replaced at run time (the controller
+    node sets ``effort_limit``): its float list is kept until the array changes."""
+
+    __slots__ = ("array", "values")
+
+    def __init__(self):
+        self.array = self.values = None
+
+    def clamp(self, tau, effort_limit):
+        if self.array is not effort_limit:
+            self.array, self.values = effort_limit, effort_limit.tolist()
+        for value, limit in zip(tau.tolist(), self.values, strict=False):    # as map(_within, ...)
+            if not -limit <= value <= limit:        # NaN included, as in clamp_effort
+                return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
+        return tau
+
+
 class ArmPlant:
     """Eq. (1) with disturbance u, integrated by RK4 with ``substeps`` sub-steps per period.
 
@@ -50,11 +68,12 @@ class ArmPlant:
         self.state_limit = state_limit
         # The 2-DOF closed form (TwoLinkPlanarArm.acceleration) runs RK4 on Python floats.
         self._two_link = model.n_joints == 2 and callable(getattr(model, "acceleration", None))
-        self._disturbance_cache, self._stage_plan = (None, None), (None, None)
+        self._rk4 = (None,) * 6       # (model, disturbance, trajectory, substeps, period, RK4)
+        self._limit = _EffortLimit()
 
     def applied_torque(self, tau):
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
-        return tau if self.effort_limit is None else clamp_effort(tau, self.effort_limit)
+        return tau if self.effort_limit is None else self._limit.clamp(tau, self.effort_limit)
 
     def _acceleration(self, t_ns, q, qd, tau):
         """q̈ of eq. (1) at (t, q, q̇) with τ held."""
@@ -65,85 +84,108 @@ class ArmPlant:
             u = self.disturbance(t_ns * 1e-9, None, None)
         return self.model.forward_dynamics(q, qd, tau - u)
 
-    def _stage_times(self, t_ns, period_ns):
-        """[(t0 ns, h s, t0 + h/2 ns, t0 + h ns)] of the RK4 sub-steps of one period."""
-        plan = self._stage_plan
-        if plan[0] != (period_ns, self.substeps):     # offsets depend on these only: computed once
-            h_ns = period_ns // self.substeps
-            offsets = []
-            for i in range(self.substeps):
-                h = (h_ns if i < self.substeps - 1 else period_ns - (self.substeps - 1) * h_ns) * 1e-9
-                offsets.append((i * h_ns, h, i * h_ns + round(h * NS_PER_S / 2), i * h_ns + round(h * NS_PER_S)))
-            plan = self._stage_plan = ((period_ns, self.substeps), offsets)
-        return [(t_ns + t0, h, t_ns + t_half, t_ns + t_end) for t0, h, t_half, t_end in plan[1]]
+    def _stage_plan(self, period_ns):
+        """[(t0, h, h/2, h/6, t0 + h/2, t0 + h)] of the RK4 sub-steps of one period: stage time
+        offsets in ns from the period's start, step sizes in s (as ``step_generic`` computes them)."""
+        h_ns = period_ns // self.substeps
+        plan = []
+        for i in range(self.substeps):
+            h = (h_ns if i < self.substeps - 1 else period_ns - (self.substeps - 1) * h_ns) * 1e-9
+            plan.append((i * h_ns, h, 0.5 * h, h / 6.0, i * h_ns + round(h * NS_PER_S / 2),
+                         i * h_ns + round(h * NS_PER_S)))
+        return plan
 
     def _disturbance_evaluator(self):
         """``evaluate(t, e, ė)`` of the disturbance on floats (array call wrapped if it has none)."""
         disturbance = self.disturbance
-        cached = self._disturbance_cache
-        if cached[0] is disturbance:
-            return cached[1]
         evaluate = getattr(disturbance, "evaluate", None)
         if evaluate is None:
             def evaluate(t, e, de):
                 arrays = (None, None) if e is None else (np.array(e), np.array(de))
                 return np.asarray(disturbance(t, *arrays)).tolist()
-        self._disturbance_cache = (disturbance, evaluate)
         return evaluate
 
-    def _step_two_link(self, t_ns, period_ns, q, qd, tau):
-        """``step`` for a 2-DOF model with a float closed form: the same RK4 on scalars."""
-        acceleration, evaluate, trajectory = self.model.acceleration, self._disturbance_evaluator(), self.trajectory
-        if trajectory is not None and not getattr(self.disturbance, "uses_errors", True):
-            trajectory = None       # u(t) alone: no need to sample the reference
-        tau1, tau2 = _floats(tau)
-        (q1, q2), (v1, v2) = _floats(q), _floats(qd)
+    def _two_link_rk4(self, period_ns):
+        """``rk4(t_ns, q1, q2, v1, v2, tau1, tau2)`` → (q1, q2, v1, v2) one period later: ``step``
+        for a 2-DOF model with a float closed form, the RK4 of ``step_generic`` on scalars.
 
-        sample = getattr(trajectory, "sample_floats_ns", None)
+        Built once per (model, disturbance, trajectory, substeps, period) and cached: the nodes
+        may set ``trajectory`` or ``disturbance`` after construction."""
+        model, disturbance, trajectory, cached = self.model, self.disturbance, self.trajectory, self._rk4
+        if (cached[0] is model and cached[1] is disturbance and cached[2] is trajectory
+                and cached[3] == self.substeps and cached[4] == period_ns):
+            return cached[5]
+        acceleration, plan, evaluate = model.acceleration, self._stage_plan(period_ns), self._disturbance_evaluator()
+        # ``pair(t s, e1, e2, ė1, ė2)`` → (u1, u2) of eq. (1); ``sample(t ns)`` → the reference's
+        # ([q_d1, q_d2], [q̇_d1, q̇_d2], _) at a stage time, or None when u depends on t alone.
+        if trajectory is not None and getattr(disturbance, "uses_errors", True):
+            sample = getattr(trajectory, "sample_floats_ns", None)
+            if sample is None:
+                def sample(t_ns):
+                    return [a.tolist() for a in trajectory.sample_ns(t_ns)]
+            pair = getattr(disturbance, "evaluate_pair", None)
+            if pair is None:
+                def pair(t, e1, e2, de1, de2):
+                    u1, u2 = evaluate(t, (e1, e2), (de1, de2))
+                    return u1, u2
+        else:
+            sample = None
 
-        def reference(t):
-            """(q_d1, q_d2, q̇_d1, q̇_d2) at stage time t ns, or None without a trajectory."""
-            if trajectory is None:
-                return None
-            q_d, qd_d, _ = sample(t) if sample is not None else (a.tolist() for a in trajectory.sample_ns(t))
-            return (*q_d, *qd_d)
+            def pair(t, e1, e2, de1, de2):           # u(t) alone: the errors (against 0) are unused
+                u1, u2 = evaluate(t, None, None)
+                return u1, u2
 
-        def slope(t, r, q1, q2, v1, v2):
-            """q̈ of eq. (1) at stage time t ns with τ held and u(t, e, ė), r the reference at t."""
-            if r is None:
-                u1, u2 = evaluate(t * 1e-9, None, None)
-            else:
-                u1, u2 = evaluate(t * 1e-9, (q1 - r[0], q2 - r[1]), (v1 - r[2], v2 - r[3]))
-            return acceleration(q1, q2, v1, v2, tau1 - u1, tau2 - u2)
+        def rk4(t_ns, q1, q2, v1, v2, tau1, tau2):
+            for t0, h, half, sixth, t_half, t_end in plan:
+                t0, t_half, t_end = t_ns + t0, t_ns + t_half, t_ns + t_end
+                if sample is None:
+                    r1 = r2 = w1 = w2 = m1 = m2 = n1 = n2 = k1 = k2 = l1 = l2 = 0.0
+                else:
+                    (r1, r2), (w1, w2), _ = sample(t0)
+                    (m1, m2), (n1, n2), _ = sample(t_half)
+                    (k1, k2), (l1, l2), _ = sample(t_end)
+                s_half = t_half * 1e-9
+                # q̈ of eq. (1) at each stage with τ held and u(t, e, ė), the reference (r, w),
+                # (m, n), (k, l) at the stage times; dq/dt = q̇, so the position stages are the
+                # velocity stages of the previous slope.
+                u1, u2 = pair(t0 * 1e-9, q1 - r1, q2 - r2, v1 - w1, v2 - w2)
+                a1, b1 = acceleration(q1, q2, v1, v2, tau1 - u1, tau2 - u2)
+                v21, v22 = v1 + half * a1, v2 + half * b1
+                p1, p2 = q1 + half * v1, q2 + half * v2
+                u1, u2 = pair(s_half, p1 - m1, p2 - m2, v21 - n1, v22 - n2)
+                a2, b2 = acceleration(p1, p2, v21, v22, tau1 - u1, tau2 - u2)
+                v31, v32 = v1 + half * a2, v2 + half * b2
+                p1, p2 = q1 + half * v21, q2 + half * v22
+                u1, u2 = pair(s_half, p1 - m1, p2 - m2, v31 - n1, v32 - n2)
+                a3, b3 = acceleration(p1, p2, v31, v32, tau1 - u1, tau2 - u2)
+                v41, v42 = v1 + h * a3, v2 + h * b3
+                p1, p2 = q1 + h * v31, q2 + h * v32
+                u1, u2 = pair(t_end * 1e-9, p1 - k1, p2 - k2, v41 - l1, v42 - l2)
+                a4, b4 = acceleration(p1, p2, v41, v42, tau1 - u1, tau2 - u2)
+                q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
+                v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
+            return q1, q2, v1, v2
 
-        for t0, h, t_half, t_end in self._stage_times(t_ns, period_ns):
-            half = 0.5 * h
-            r0, r_half, r_end = reference(t0), reference(t_half), reference(t_end)
-            # dq/dt = q̇, so the position stages are the velocity stages of the previous slope.
-            a1, b1 = slope(t0, r0, q1, q2, v1, v2)
-            v21, v22 = v1 + half * a1, v2 + half * b1
-            a2, b2 = slope(t_half, r_half, q1 + half * v1, q2 + half * v2, v21, v22)
-            v31, v32 = v1 + half * a2, v2 + half * b2
-            a3, b3 = slope(t_half, r_half, q1 + half * v21, q2 + half * v22, v31, v32)
-            v41, v42 = v1 + h * a3, v2 + h * b3
-            a4, b4 = slope(t_end, r_end, q1 + h * v31, q2 + h * v32, v41, v42)
-            sixth = h / 6.0
-            q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
-            v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
-        q, qd = np.array((q1, q2)), np.array((v1, v2))
-        limit = self.state_limit
-        # Written so that NaN fails the comparison too.
-        if not (abs(q1) < limit and abs(q2) < limit and abs(v1) < limit and abs(v2) < limit):
-            self.check_state(t_ns + period_ns, q, qd)
-        return q, qd
+        self._rk4 = (model, disturbance, trajectory, self.substeps, period_ns, rk4)
+        return rk4
 
     def step(self, t_ns, period_ns, q, qd, tau):
         """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held."""
         if self._two_link:
             try:
-                return self._step_two_link(t_ns, period_ns, q, qd, tau)
+                q1, q2 = q.tolist() if isinstance(q, np.ndarray) else _floats(q)
+                v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else _floats(qd)
+                tau1, tau2 = tau.tolist() if isinstance(tau, np.ndarray) else _floats(tau)
+                q1, q2, v1, v2 = self._two_link_rk4(period_ns)(t_ns, q1, q2, v1, v2, tau1, tau2)
             except (ValueError, OverflowError):     # math.cos(inf): report it like any divergence
                 self.check_state(t_ns + period_ns, np.full(2, np.nan), np.full(2, np.nan))
+            else:
+                q, qd = np.array((q1, q2)), np.array((v1, v2))
+                limit = self.state_limit
+                # Written so that NaN fails the comparison too.
+                if not (abs(q1) < limit and abs(q2) < limit and abs(v1) < limit and abs(v2) < limit):
+                    self.check_state(t_ns + period_ns, q, qd)
+                return q, qd
         return self.step_generic(t_ns, period_ns, q, qd, tau)
 
     def step_generic(self, t_ns, period_ns, q, qd, tau):
@@ -187,7 +229,14 @@ class ControllerStep:
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float)
         self.default_period_ns = int(default_period_ns)
         self.last_t_ns = None
-        self.last_reference = None
+        self._reference = None      # what the last command sampled: float lists (or sample_ns arrays)
+        self._limit = _EffortLimit()
+
+    @property
+    def last_reference(self):
+        """(q_d, q̇_d, q̈_d) arrays the last ``command`` used (None before the first)."""
+        reference = self._reference
+        return None if reference is None else tuple(np.array(v, dtype=float) for v in reference)
 
     def reset(self):
         self.law.reset()
@@ -195,16 +244,20 @@ class ControllerStep:
 
     def command(self, t_ns, q, qd):
         """τ for the state (q, q̇) at ``t_ns`` (ns since the trajectory's start)."""
-        dt_ns = self.default_period_ns if self.last_t_ns is None else t_ns - self.last_t_ns
+        last_t_ns, law = self.last_t_ns, self.law
+        dt_ns = self.default_period_ns if last_t_ns is None else t_ns - last_t_ns
         self.last_t_ns = t_ns
-        reference = self.last_reference = self.trajectory.sample_ns(t_ns)
+        # The float form when the trajectory has one (the law works on floats for n = 2).
+        sample = getattr(self.trajectory, "sample_floats_ns", None)
+        reference = self._reference = self.trajectory.sample_ns(t_ns) if sample is None else sample(t_ns)
         try:
-            tau = self.law.update(q, qd, reference, dt_ns * 1e-9)
+            tau = law.update(q, qd, reference, dt_ns * 1e-9)
         except (ValueError, OverflowError):     # math.cos(inf) in a float fast path
             tau = np.full(len(q), np.nan)
         if not all(map(math.isfinite, tau.tolist())):
-            raise DivergenceError(f"law {self.law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
-        return tau if self.effort_limit is None else clamp_effort(tau, self.effort_limit)
+            raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
+        effort_limit = self.effort_limit
+        return tau if effort_limit is None else self._limit.clamp(tau, effort_limit)
 
 
 @dataclass
@@ -250,14 +303,15 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     for k in range(steps):
         t = k * period_ns
         tau = plant.applied_torque(controller.command(t, q, qd))
-        q_d, qd_d, qdd_d = controller.last_reference
+        q_d, qd_d, qdd_d = controller._reference
         snapshot = law._snapshot
         q_rows.append(q), qd_rows.append(qd), tau_rows.append(tau), internals_rows.append(snapshot)
         q_d_rows.append(q_d), qd_d_rows.append(qd_d), qdd_d_rows.append(qdd_d)
         if on_step is not None:
-            on_step(k, t, q, qd, tau, snapshot)
+            on_step(k, t, q, qd, tau, np.array(snapshot, dtype=float))
         q, qd = plant.step(t, period_ns, q, qd, tau)
-    # Rows were kept by reference: every array above is a fresh one per step (never mutated).
+    # Rows were kept by reference: every row above is a fresh array or list per step, or the
+    # trajectory's shared float lists (never mutated).
     arrays = {name: np.array(values, dtype=float).reshape(steps, -1) if values else
               np.empty((0, len(law.labels) if name == "internals" else n)) for name, values in rows.items()}
     return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, labels=list(law.labels),
