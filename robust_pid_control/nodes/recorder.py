@@ -371,7 +371,7 @@ def make_recorder():
 
 def main(args=None):
     """Console entry point ``recorder``."""
-    return run_node(NODE_NAME, make_recorder, args=args, help_text=HELP)
+    return run_node(NODE_NAME, make_recorder, args=args, help_text=HELP, fast_executor=True)
 
 
 if __name__ == "__main__":
