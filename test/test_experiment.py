@@ -149,3 +149,18 @@ def test_live_loop_bag_reads_back_with_rosbags_and_mcap_losslessly(experiment_ru
     log = run_offline(experiment_parameters(LAW, duration_s=2))
     recorded = np.array([positions[t] for t in log.t_ns.tolist()])
     assert np.array_equal(recorded, log.q)
+
+
+def test_sixty_seconds_of_the_2khz_loop_are_recorded_without_loss(tmp_path):
+    output = tmp_path / "runs"
+    result = run([str(BIN / "experiment"), "--law", LAW, "--duration", "60", "--output", str(output), "--no-plots"])
+    assert result.returncode == 0, result.stdout + result.stderr
+    contents = read_bag(output / LAW)
+    steps = 120_000  # 60 s at 2 kHz: states 0..N, each answered (the last one too)
+    expected = np.arange(steps + 1, dtype=np.int64) * 500_000
+    for topic in ("/joint_states", "/joint_command", "/controller/internals"):
+        stamps = np.unique(contents.joint_states(topic).stamp_ns)
+        assert np.array_equal(stamps, expected), f"{topic}: {stamps.size} of {expected.size} steps recorded"
+    metadata = yaml.safe_load((output / LAW / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in metadata["topics_with_message_count"]}
+    assert all(counts[topic] == contents.count(topic) for topic in counts)
