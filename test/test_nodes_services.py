@@ -1,0 +1,79 @@
+"""arm_sim's ~/reset service and the trajectory node's republish on a parameter change."""
+
+import time
+from itertools import pairwise
+
+import numpy as np
+from node_helpers import RosSession, start_node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
+
+from robust_pid_control import interface
+from robust_pid_control.nodes.conversions import LATCHED_QOS, stamp_ns
+
+QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+INITIAL = [0.6, 0.3]
+
+
+def call(session, client, timeout=10.0):
+    assert client.wait_for_service(timeout_sec=timeout), "service not available"
+    future = client.call_async(Trigger.Request())
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        assert time.monotonic() < deadline, "service call timed out"
+        time.sleep(0.01)
+    return future.result()
+
+
+def test_reset_puts_the_arm_back_to_its_initial_state_with_sim_time_running(ros_domain):
+    with RosSession() as session:
+        states = []
+        commands = session.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, QOS)
+        command = JointState(name=["joint1", "joint2"], effort=[20.0, 5.0])
+
+        def answer(msg):  # the test plays a constant-torque controller
+            with session.lock:
+                states.append((stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity)))
+            command.header.stamp = msg.header.stamp
+            commands.publish(command)
+
+        session.node.create_subscription(JointState, interface.JOINT_STATES_TOPIC, answer, QOS)
+        with start_node("robust_pid_control.nodes.arm_sim", {"disturbance.type": "none"}):
+            session.wait_until(lambda: len(states) > 200, 30, "the arm moving")
+            with session.lock:
+                moved = states[-1]
+            assert not np.allclose(moved[1], INITIAL), "constant torque should move the arm"
+            reset = session.node.create_client(Trigger, "/arm_sim/reset")
+            with session.lock:
+                count = len(states)
+            assert call(session, reset).success
+            session.wait_until(lambda: len(states) > count + 50, 30, "steps after the reset")
+            with session.lock:
+                after = states[count:]
+                all_stamps = [s[0] for s in states]
+            restarted = [s for s in after if np.array_equal(s[1], INITIAL) and s[2] == [0.0, 0.0]]
+            assert restarted, "no state after the reset is the initial state"
+            # (a state may be republished while arm_sim waits: equal stamps, never earlier ones)
+            assert all(b >= a for a, b in pairwise(all_stamps)), "sim time must keep running"
+            assert max(all_stamps) > moved[0]
+
+
+def test_trajectory_node_republishes_a_changed_reference_and_rejects_a_bad_one(ros_domain):
+    with RosSession() as session:
+        received = session.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, LATCHED_QOS,
+                                   lambda msg: (len(msg.points), list(msg.points[-1].positions)))
+        with start_node("robust_pid_control.nodes.trajectory", {"duration": 1.0}):
+            session.wait_until(lambda: len(received) >= 1, 30, "the first reference")
+            assert received[0][0] == 1001
+            results = session.set_parameters("/trajectory", {"cosine.amplitude": [0.5, 0.25]})
+            assert results[0].successful, results[0].reason
+            session.wait_until(lambda: len(received) >= 2, 30, "the changed reference")
+            np.testing.assert_allclose(received[1][1], [0.5 * np.cos(np.pi), 0.25 * np.cos(np.pi)])
+            rejected = session.set_parameters("/trajectory", {"sample_period": -1.0})
+            assert not rejected[0].successful and "sample_period" in rejected[0].reason
+            time.sleep(0.5)
+            assert len(received) == 2, "a rejected change must not publish"
+
+
