@@ -17,7 +17,7 @@ from robust_pid_control.core.laws import (
     make_law,
     sampling_warning,
 )
-from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
 
@@ -396,3 +396,60 @@ def test_two_joint_form_takes_float_lists_and_arrays_alike(name):
         assert np.array_equal(lists.snapshot(), arrays.snapshot())
     assert lists.snapshot_dict() == arrays.snapshot_dict()
     assert np.array_equal(lists.parameter_estimate, arrays.parameter_estimate)
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+def test_state_attributes_read_as_array_copies_and_accept_assignment(name):
+    """P̂ and ∫e are kept as float lists; the public attributes still read as (copied) arrays."""
+    law = make_law(name, ARM)
+    law.parameter_estimate, law.integral_error = np.array([0.5, -0.25, 2.0]), (0.125, -1.0)
+    p_hat, ie = law.parameter_estimate, law.integral_error
+    assert isinstance(p_hat, np.ndarray) and p_hat.dtype == float and p_hat.tolist() == [0.5, -0.25, 2.0]
+    assert isinstance(ie, np.ndarray) and ie.dtype == float and ie.tolist() == [0.125, -1.0]
+    p_hat[0] = ie[0] = 99.0                          # a copy: the law's state is untouched
+    assert law.parameter_estimate.tolist() == [0.5, -0.25, 2.0] and law.integral_error.tolist() == [0.125, -1.0]
+    law.update(np.array(Q0), np.zeros(2), CosineReference().sample(0.0), DT)
+    assert law.snapshot_dict()["p_hat/p1"] == 0.5 and law.snapshot_dict()["ie/joint1"] == 0.125
+    law.reset()
+    assert law.parameter_estimate.tolist() == [0.0, 0.0, 0.0] and law.integral_error.tolist() == [0.0, 0.0]
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+@pytest.mark.parametrize("settings", [{}, {"phi": [v for row in PHI for v in row]}, {"phi": [2.0, 3.0, 7.0]}])
+def test_unrolled_three_parameter_sums_equal_the_loops_to_the_bit(name, settings):
+    """For m = 3 the 2-joint form unrolls ΨP̂, the P̂ step of (10) and p̃ᵀΦ⁻¹p̃; with the
+    unrolling switched off (the sum()/zip loops) a closed-loop run gives the same bits."""
+    runs = []
+    for unrolled in (True, False):
+        law = make_law(name, ARM, settings, truth=(ARM, sum(B)))
+        law._three_parameters = unrolled
+        trajectory = SampledTrajectory.from_reference(CosineReference(), 0.3, 0.001)
+        log = simulate_loop(ArmPlant(ARM, AffineDisturbance(), trajectory), ControllerStep(law, trajectory),
+                            Q0, (0.0, 0.0), 500_000, 300_000_000, ["joint1", "joint2"])
+        runs.append((log.tau, log.internals, log.final_q, log.final_qd, law.parameter_estimate))
+    for fast, loop in zip(*runs, strict=True):
+        assert np.array_equal(fast, loop)
+
+
+def test_model_float_closures_keep_the_written_out_evaluation_order():
+    """``regressor_function`` / ``mass_function`` bind constants (g / r1, p1 + p2, 2 p3): they
+    must equal eqs. (41), (44) written out term by term in Python's evaluation order, to the
+    bit, as must the methods built on them and the base-class fallbacks."""
+    rng = np.random.default_rng(11)
+    arm = TwoLinkPlanarArm(1.3, 0.7, 0.4, 0.9, 9.7)
+    p1, p2, p3 = arm.parameters().tolist()
+    psi, mass = arm.regressor_function(), arm.mass_function()
+    base_psi, base_mass = ManipulatorModel.regressor_function(arm), ManipulatorModel.mass_function(arm)
+    for _ in range(500):
+        q, qd, qd_k, qdd_k = (rng.uniform(-4, 4, 2).tolist() for _ in range(4))
+        (q1, q2), (v1, v2), (w1, w2), (a1, a2) = q, qd, qd_k, qdd_k
+        s2, c2 = math.sin(q2), math.cos(q2)
+        g12 = arm.g / arm.r1 * math.cos(q1 + q2)
+        rows = ((a1 + arm.g / arm.r1 * math.cos(q1), a1 + a2,
+                 (2.0 * a1 + a2) * c2 - v2 * w1 * s2 - (v1 + v2) * w2 * s2 + g12),
+                (0.0, a1 + a2, v1 * w1 * s2 + a1 * c2 + g12))                        # (44)
+        assert psi(*q, *qd, *qd_k, *qdd_k) == rows == arm.regressor_rows(q, qd, qd_k, qdd_k)
+        assert base_psi(*q, *qd, *qd_k, *qdd_k) == rows
+        m = ((p1 + p2 + 2.0 * p3 * c2, p2 + p3 * c2), (p2 + p3 * c2, p2))            # (41)
+        assert mass(*q) == m == arm.mass_rows(q) == base_mass(*q)
+        assert arm.mass_entries(*q) == (m[0][0], m[0][1], m[1][1])

@@ -1,6 +1,9 @@
 """The shared stepping code: integer-ns time, RK4 accuracy, the 2-DOF float path against the
 generic array form, divergence detection and effort clamping."""
 
+import math
+import pickle
+
 import numpy as np
 import pytest
 
@@ -194,3 +197,74 @@ def test_cached_float_rk4_follows_a_new_trajectory_disturbance_or_period(disturb
         fresh = ArmPlant(ARM, disturbance, TRAJECTORY).step(5_000_000, period_ns, q, qd, tau)
         for a, b in zip(plant.step(5_000_000, period_ns, q, qd, tau), fresh, strict=True):
             assert np.array_equal(a, b)
+
+
+def test_acceleration_closure_keeps_the_written_out_evaluation_order():
+    """The plant's RK4 calls ``acceleration_function()`` (p1 + p2, 2 p3, g·m2 r2 bound): the same
+    bits as eq. (1) with (40), (41) written out in Python's evaluation order (for g = 0 too),
+    and the model survives pickling with its closures rebuilt."""
+    rng = np.random.default_rng(21)
+    for arm in (ARM, TwoLinkPlanarArm(1.3, 0.7, 0.4, 0.9, 9.7), TwoLinkPlanarArm(g=0.0)):
+        p1, p2, p3 = arm.parameters().tolist()
+        g1, g2 = (arm.m1 + arm.m2) * arm.r1, arm.m2 * arm.r2
+        acceleration = arm.acceleration_function()
+        for _ in range(500):
+            q1, q2, v1, v2, f1, f2 = values = rng.uniform(-5, 5, 6).tolist()
+            h, c2, c12 = p3 * math.sin(q2), math.cos(q2), math.cos(q1 + q2)
+            r1 = f1 - (-h * v2 * v1 - h * (v1 + v2) * v2 + arm.g * (g1 * math.cos(q1) + g2 * c12))
+            r2 = f2 - (h * v1 * v1 + arm.g * g2 * c12)
+            m11, m12, m22 = p1 + p2 + 2.0 * p3 * c2, p2 + p3 * c2, p2
+            det = m11 * m22 - m12 * m12
+            expected = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+            assert acceleration(*values) == expected == arm.acceleration(*values)
+        copy = pickle.loads(pickle.dumps(arm))
+        assert copy.acceleration(*values) == expected and copy.regressor_rows(*[values[:2]] * 4) == \
+            arm.regressor_rows(*[values[:2]] * 4)
+
+
+def test_affine_disturbance_pair_closure_equals_evaluate_pair():
+    u = AffineDisturbance((0.7, -1.1), 2.5, 4.0)
+    pair = u.pair_function()
+    rng = np.random.default_rng(2)
+    for _ in range(200):
+        values = rng.uniform(-3, 3, 4).tolist()
+        assert pair(0.1, *values) == u.evaluate_pair(0.1, *values)
+
+
+@pytest.mark.parametrize("uniform", [True, False])
+def test_float_sampling_across_coefficient_chunks_equals_the_vectorized_form(uniform):
+    """``sample_floats_ns`` converts the segment coefficients a chunk at a time: every sample,
+    in order, backwards and jumping between chunks (and past both ends), equals
+    ``sample_many_ns`` to the bit, for uniform and non-uniform point times."""
+    times = np.arange(3000, dtype=np.int64) * 1_000_000
+    if not uniform:
+        times = times + np.arange(3000, dtype=np.int64) % 7 * 1000
+    positions = np.stack([np.sin(times * 1e-9), np.cos(2 * times * 1e-9)], axis=1)
+    velocities = np.stack([np.cos(times * 1e-9), -2 * np.sin(2 * times * 1e-9)], axis=1)
+    accelerations = np.stack([-np.sin(times * 1e-9), -4 * np.cos(2 * times * 1e-9)], axis=1)
+    trajectory = SampledTrajectory(times, positions, velocities, accelerations)
+    rng = np.random.default_rng(4)
+    query = np.concatenate([np.arange(-1_000_000, 3_002_000_000, 250_000 + 333),
+                            np.arange(3_000_000_000, 0, -7_777_777), rng.integers(0, 3_000_000_000, 500),
+                            [0, 1_023_999_999, 1_024_000_000, 1_024_000_001, 2_048_000_000, 2_999_000_000]])
+    expected = trajectory.sample_many_ns(query)
+    for i, t_ns in enumerate(query.tolist()):
+        got = trajectory.sample_floats_ns(t_ns)
+        for values, array in zip(got, expected, strict=True):
+            assert values == array[i].tolist(), t_ns
+
+
+def test_two_joint_effort_clamp_equals_clamp_effort():
+    """The 2-joint clamp (bounds kept per limit array) against ``clamp_effort``: inside, on and
+    beyond the limits, NaN, and a limit array replaced at run time."""
+    plant = ArmPlant(ARM, NoDisturbance(), effort_limit=[2.0, 3.0])
+    nan = float("nan")
+    for tau in ([1.0, -1.0], [2.0, -3.0], [2.5, 0.0], [0.0, -3.5], [nan, 0.0], [0.0, nan], [-9.0, 9.0]):
+        tau = np.array(tau)
+        got, expected = plant.applied_torque(tau), clamp_effort(tau, plant.effort_limit)
+        assert np.array_equal(got, expected, equal_nan=True)
+        assert (got is tau) == (expected is tau)
+    plant.effort_limit = np.array([0.5, 10.0])
+    assert plant.applied_torque(np.array([1.0, 5.0])).tolist() == [0.5, 5.0]
+    three = ArmPlant(ARM, NoDisturbance(), effort_limit=[1.0, 1.0, 1.0])
+    assert three.applied_torque(np.array([2.0, 0.0, -2.0])).tolist() == [1.0, 0.0, -1.0]

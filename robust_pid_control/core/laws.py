@@ -100,7 +100,10 @@ class ControlLaw:
         self.truth = truth
         self.joint_names = list(joint_names or [f"joint{i + 1}" for i in range(self.n)])
         self.settings = merged
-        self._truth_cache = (None, None)    # (truth, (P true, as a list)) once the Lyapunov value needs it
+        # (truth, (P true, as a list, true M(q) float closure)) once the Lyapunov value needs it
+        self._truth_cache = (None, None)
+        self._psi_cache = (None, None)      # (model, its regressor_function())
+        self._decay_cache = (None, None, None)  # (λ₂, dt, e^{−λ₂ dt}) of (34)
         self._validate(merged)
         self.labels = self._labels()
         self.reset()
@@ -128,9 +131,20 @@ class ControlLaw:
         return np.linalg.solve(mass_matrix, np.diag(self.kd)) + self.gamma * np.eye(self.n)
 
     # -- state ---------------------------------------------------------------------------
+    # ∫e (and P̂ below) are kept as lists of Python floats, the form the 2-joint hot path works
+    # on; the public attributes read as fresh arrays and accept any 1-D sequence.
+    @property
+    def integral_error(self):
+        """∫e (rad·s), (n,) array (a copy: assign to change it)."""
+        return np.array(self._integral_error, dtype=float)
+
+    @integral_error.setter
+    def integral_error(self, value):
+        self._integral_error = np.asarray(value, dtype=float).tolist()
+
     def reset(self):
         """Back to the initial internal state (∫e = 0, P̂ = P̂(0), b̂ = b̂(0), ε = ε(0))."""
-        self.integral_error = np.zeros(self.n)
+        self._integral_error = [0.0] * self.n
         self._snapshot = np.zeros(len(self.labels))
 
     def carry_over_from(self, other):
@@ -215,6 +229,9 @@ class _AdaptiveLaw(ControlLaw):
         self._phi_rows, self._phi_inverse_rows = self.phi.tolist(), self._phi_inverse.tolist()
         diagonal = np.array_equal(self.phi, np.diag(np.diag(self.phi)))
         self._phi_diagonal = np.diag(self.phi).tolist() if diagonal else None
+        # The 2-joint form unrolls the sums over P̂ for m = 3 (test_laws.py checks it against the
+        # loops it replaces, to the bit).
+        self._three_parameters = self.m == 3
         self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False)
         if self.integral:
             self.ki = _vector(s, "ki", self.n)
@@ -246,27 +263,29 @@ class _AdaptiveLaw(ControlLaw):
         else:
             self.boundary_layer = _non_negative(s, "boundary_layer")
 
+    @property
+    def parameter_estimate(self):
+        """P̂, (m,) array (a copy: assign to change it)."""
+        return np.array(self._parameter_estimate, dtype=float)
+
+    @parameter_estimate.setter
+    def parameter_estimate(self, value):
+        self._parameter_estimate = np.asarray(value, dtype=float).tolist()
+
     def reset(self):
         super().reset()
-        self.parameter_estimate = self.p_hat0.copy()
+        self._parameter_estimate = self.p_hat0.tolist()
         if self.bound_adaptive:
             self.bound_estimate = self.b_hat0
             self.epsilon = self.epsilon0
 
     def carry_over_from(self, other):
         if getattr(other, "adaptive", False) and other.m == self.m:
-            self.parameter_estimate = other.parameter_estimate.copy()
+            self.parameter_estimate = other.parameter_estimate
 
     def _norms(self, e, de):
         ie = self.integral_error
         return math.sqrt(e @ e), math.sqrt(de @ de), math.sqrt(ie @ ie) if self.integral else 0.0
-
-    def update(self, q, qd, reference, dt):
-        """As ``ControlLaw.update``; a 2-joint law takes the scalar form ``_update_two_joint``
-        (the same equations on Python floats; test_laws.py checks it against ``update_generic``)."""
-        if self.n == 2:
-            return self._update_two_joint(q, qd, reference, dt)
-        return self.update_generic(q, qd, reference, dt)
 
     def update_generic(self, q, qd, reference, dt):
         """``update`` in n-DOF array form."""
@@ -329,26 +348,33 @@ class _AdaptiveLaw(ControlLaw):
     def _true_parameters(self):
         cached = self._truth_cache
         if cached[0] is not self.truth:
-            p_true = self.truth[0].parameters()
-            cached = self._truth_cache = (self.truth, (p_true, p_true.tolist()))
+            true_model = self.truth[0]
+            p_true = true_model.parameters()
+            cached = self._truth_cache = (self.truth, (p_true, p_true.tolist(), true_model.mass_function()))
         return cached[1][0]
 
     # -- the 2-joint scalar form ---------------------------------------------------------
     # numpy's per-call overhead on 2-vectors is several times the arithmetic, so for n = 2 the
     # same equations run on Python floats, in the same operation order as the array form.
 
-    def _update_two_joint(self, q, qd, reference, dt):
-        q1, q2 = q.tolist() if isinstance(q, np.ndarray) else _pair(q)
-        v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else _pair(qd)
+    def update(self, q, qd, reference, dt):
+        """As ``ControlLaw.update``. A 2-joint law runs the scalar form below: the same
+        equations on Python floats (test_laws.py checks it against ``update_generic``)."""
+        if self.n != 2:
+            return self.update_generic(q, qd, reference, dt)
+        # Sequences other than arrays are unpacked as two floats (ValueError for another length).
+        q1, q2 = q.tolist() if isinstance(q, np.ndarray) else map(float, q)
+        v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else map(float, qd)
         q_d, qd_d, qdd_d = reference
-        r1, r2 = q_d.tolist() if isinstance(q_d, np.ndarray) else _pair(q_d)
-        rv1, rv2 = qd_d.tolist() if isinstance(qd_d, np.ndarray) else _pair(qd_d)
-        ra1, ra2 = qdd_d.tolist() if isinstance(qdd_d, np.ndarray) else _pair(qdd_d)
+        r1, r2 = q_d.tolist() if isinstance(q_d, np.ndarray) else map(float, q_d)
+        rv1, rv2 = qd_d.tolist() if isinstance(qd_d, np.ndarray) else map(float, qd_d)
+        ra1, ra2 = qdd_d.tolist() if isinstance(qdd_d, np.ndarray) else map(float, qdd_d)
         self._q = q1, q2
         gamma, (kp1, kp2), (kd1, kd2) = self.gamma, self._minus_kp, self._kd
         e1, e2, de1, de2 = q1 - r1, q2 - r2, v1 - rv1, v2 - rv2
-        i1, i2 = self.integral_error.tolist()
-        if self.integral:
+        i1, i2 = self._integral_error
+        integral = self.integral
+        if integral:
             ki1, ki2 = self._ki
             x1, x2 = de1 + gamma * e1 + i1, de2 + gamma * e2 + i2                   # (3)
             qdk1, qdk2 = rv1 - gamma * e1 - i1, rv2 - gamma * e2 - i2               # (3)
@@ -361,63 +387,101 @@ class _AdaptiveLaw(ControlLaw):
             qddk1, qddk2 = ra1 - gamma * de1, ra2 - gamma * de2
             f1, f2 = kp1 * e1 - kd1 * de1, kp2 * e2 - kd2 * de2
             ie_norm = 0.0
-        psi1, psi2 = self.model.regressor_rows((q1, q2), (v1, v2), (qdk1, qdk2), (qddk1, qddk2))
+        model, psi = self._psi_cache
+        if model is not self.model:
+            psi = self._regressor_function()
+        psi1, psi2 = psi(q1, q2, v1, v2, qdk1, qdk2, qddk1, qddk2)                 # Ψ of (5)
         e_norm, de_norm = math.sqrt(e1 * e1 + e2 * e2), math.sqrt(de1 * de1 + de2 * de2)
-        u1, u2 = self._robust_pair(x1, x2, e_norm, de_norm, ie_norm)
-        p_hat = self.parameter_estimate.tolist()
-        tau1 = f1 + sum(map(mul, psi1, p_hat)) + u1                                 # (7) / (31)
-        tau2 = f2 + sum(map(mul, psi2, p_hat)) + u2
+        bound_adaptive = self.bound_adaptive
+        if bound_adaptive:      # (32) as _UnknownBound._factor, ξ and ‖x‖ kept for (33)
+            b_hat, epsilon = self.bound_estimate, self.epsilon
+            xi, x_norm = max(1.0, e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2)
+            bxi = b_hat * xi
+            denominator = bxi * x_norm + epsilon**2
+            factor = 0.0 if denominator == 0.0 else bxi * bxi / denominator
+            u1, u2 = -factor * x1, -factor * x2
+        else:
+            u1, u2 = self._robust_pair(x1, x2, e_norm, de_norm, ie_norm)
+        p_hat = self._parameter_estimate
+        # (7) / (31). ΨP̂ row by row; sum() adds left to right from 0 (in 3.11), so with m = 3
+        # parameters (the 2-link arm, eq. 44) it is unrolled as 0.0 + ψ_i1 P̂_1 + ψ_i2 P̂_2 + ψ_i3 P̂_3.
+        three = self._three_parameters
+        if three:
+            (a1, a2, a3), (b1, b2, b3), (h1, h2, h3) = psi1, psi2, p_hat
+            tau1 = f1 + (0.0 + a1 * h1 + a2 * h2 + a3 * h3) + u1
+            tau2 = f2 + (0.0 + b1 * h1 + b2 * h2 + b3 * h3) + u2
+        else:
+            tau1 = f1 + sum(map(mul, psi1, p_hat)) + u1
+            tau2 = f2 + sum(map(mul, psi2, p_hat)) + u2
         # The snapshot stays a list of floats on this path (``snapshot()`` makes the array).
         snapshot = self._snapshot = [e1, e2, de1, de2, i1, i2, x1, x2, tau1, tau2, *p_hat]
-        if self.bound_adaptive:
-            snapshot += (self.bound_estimate, self.epsilon)
+        if bound_adaptive:
+            snapshot += (b_hat, epsilon)
         if self.truth is not None:
-            snapshot.append(self._lyapunov_two_joint(x1, x2, e1, e2, i1, i2, p_hat))
+            snapshot.append(self._lyapunov_two_joint(x1, x2, e1, e2, i1, i2, p_hat, q1, q2))
         # (10), forward Euler: P̂ ← P̂ − dt Φ Ψᵀ x, Ψᵀx = x1 Ψ_1 + x2 Ψ_2 (rows of Ψ).
         phi_diagonal = self._phi_diagonal
-        if phi_diagonal is not None:                # Φ = diag(φ), as in the paper (45)
-            self.parameter_estimate = np.array([p - dt * (phi * (x1 * a + x2 * b))
-                                                for p, phi, a, b in zip(p_hat, phi_diagonal, psi1, psi2, strict=True)])
+        if phi_diagonal is not None and three:      # Φ = diag(φ), as in the paper (45); m = 3
+            phi1, phi2, phi3 = phi_diagonal
+            self._parameter_estimate = [h1 - dt * (phi1 * (x1 * a1 + x2 * b1)), h2 - dt * (phi2 * (x1 * a2 + x2 * b2)),
+                                        h3 - dt * (phi3 * (x1 * a3 + x2 * b3))]
+        elif phi_diagonal is not None:
+            self._parameter_estimate = [p - dt * (phi * (x1 * a + x2 * b))
+                                        for p, phi, a, b in zip(p_hat, phi_diagonal, psi1, psi2, strict=True)]
         else:
             psi_t_x = [x1 * a + x2 * b for a, b in zip(psi1, psi2, strict=True)]
-            self.parameter_estimate = np.array([p - dt * sum(map(mul, row, psi_t_x))
-                                                for p, row in zip(p_hat, self._phi_rows, strict=True)])
-        if self.integral:
-            self.integral_error = np.array((i1 + dt * e1, i2 + dt * e2))
-        if self.bound_adaptive:
-            self._advance_bound((e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2), dt)
+            self._parameter_estimate = [p - dt * sum(map(mul, row, psi_t_x))
+                                        for p, row in zip(p_hat, self._phi_rows, strict=True)]
+        if integral:
+            self._integral_error = [i1 + dt * e1, i2 + dt * e2]
+        if bound_adaptive:      # _advance_bound with ξ, ‖x‖ from above
+            self.bound_estimate = b_hat + dt * (self.lambda1 * xi * x_norm - self.bound_leakage * b_hat)   # (33)
+            # e^{−λ₂ dt} is kept for the last (λ₂, dt): dt is the control period throughout a run.
+            lambda2, (cached_lambda2, cached_dt, decay) = self.lambda2, self._decay_cache
+            if cached_lambda2 != lambda2 or cached_dt != dt:
+                decay = math.exp(-lambda2 * dt)
+                self._decay_cache = (lambda2, dt, decay)
+            self.epsilon = max(epsilon * decay, self.epsilon_floor)                                # (34)
         return np.array((tau1, tau2))
 
-    def _lyapunov_two_joint(self, x1, x2, e1, e2, i1, i2, p_hat):
-        """``lyapunov`` in scalar form, from the values at the state τ was computed for."""
+    def _regressor_function(self):
+        """The model's float Ψ closure (``regressor_function``), kept until ``model`` changes."""
+        self._psi_cache = (self.model, self.model.regressor_function())
+        return self._psi_cache[1]
+
+    def _lyapunov_two_joint(self, x1, x2, e1, e2, i1, i2, p_hat, q1, q2):
+        """``lyapunov`` in scalar form, from the values at the state (q1, q2) τ was computed for."""
         truth = self.truth
-        if self._truth_cache[0] is not truth:
+        cached = self._truth_cache
+        if cached[0] is not truth:
             self._true_parameters()
-        p_true = self._truth_cache[1][1]
-        (m11, m12), (m21, m22) = truth[0].mass_rows(self._q)
+            cached = self._truth_cache
+        p_true, mass = cached[1][1], cached[1][2]
+        (m11, m12), (m21, m22) = mass(q1, q2)
         w1, w2 = self._e_weight
         value = x1 * (m11 * x1 + m12 * x2) + x2 * (m21 * x1 + m22 * x2) + w1 * e1 * e1 + w2 * e2 * e2
-        p_tilde = list(map(sub, p_hat, p_true))
-        if self._phi_diagonal is not None:          # Σ p̃_j² / φ_j
-            value += sum(map(truediv, map(mul, p_tilde, p_tilde), self._phi_diagonal))
+        phi_diagonal = self._phi_diagonal
+        if phi_diagonal is not None and self._three_parameters:    # Σ p̃_j² / φ_j, unrolled as sum() adds
+            (h1, h2, h3), (t1, t2, t3), (phi1, phi2, phi3) = p_hat, p_true, phi_diagonal
+            t1, t2, t3 = h1 - t1, h2 - t2, h3 - t3
+            value += 0.0 + t1 * t1 / phi1 + t2 * t2 / phi2 + t3 * t3 / phi3
+        elif phi_diagonal is not None:              # Σ p̃_j² / φ_j
+            p_tilde = list(map(sub, p_hat, p_true))
+            value += sum(map(truediv, map(mul, p_tilde, p_tilde), phi_diagonal))
         else:
+            p_tilde = list(map(sub, p_hat, p_true))
             value += sum(map(mul, p_tilde, [sum(map(mul, row, p_tilde)) for row in self._phi_inverse_rows]))
         if self.integral:
             w1, w2 = self._ie_weight
             value += w1 * i1 * i1 + w2 * i2 * i2
-        return 0.5 * (value + self._bound_lyapunov_terms())
+        if self.bound_adaptive:                     # _bound_lyapunov_terms: λ1⁻¹ b̃² + λ2⁻¹ ε² of (35)
+            return 0.5 * (value + ((truth[1] - self.bound_estimate) ** 2 / self.lambda1
+                                   + self.epsilon**2 / self.lambda2))
+        return 0.5 * (value + 0.0)
 
     def _true_parameters_list(self):
         self._true_parameters()
         return self._truth_cache[1][1]
-
-
-def _pair(a):
-    """A 2-vector as two Python floats."""
-    if isinstance(a, np.ndarray):
-        return a.tolist()
-    first, second = a
-    return float(first), float(second)
 
 
 class _KnownBound(_AdaptiveLaw):
@@ -439,16 +503,13 @@ class _KnownBound(_AdaptiveLaw):
         if self.boundary_layer > 0:
             layer = self.boundary_layer
             return -gain * min(max(x1 / layer, -1.0), 1.0), -gain * min(max(x2 / layer, -1.0), 1.0)
-        return -gain * _sign(x1), -gain * _sign(x2)
+        # sgn as np.sign: 0 at 0, NaN for NaN.
+        return (-gain * (1.0 if x1 > 0.0 else -1.0 if x1 < 0.0 else x1 * 0.0),
+                -gain * (1.0 if x2 > 0.0 else -1.0 if x2 < 0.0 else x2 * 0.0))
 
     def _validate(self, s):
         super()._validate(s)
         self._bound = self.bound.tolist()
-
-
-def _sign(v):
-    """sgn as np.sign: 0 at 0, NaN for NaN."""
-    return 1.0 if v > 0.0 else -1.0 if v < 0.0 else v * 0.0
 
 
 class _UnknownBound(_AdaptiveLaw):
@@ -463,11 +524,6 @@ class _UnknownBound(_AdaptiveLaw):
     def _robust_term(self, x, norms):
         """(32): V = −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) · x."""
         return -self._factor(norms, math.sqrt(x @ x)) * x
-
-    def _robust_pair(self, x1, x2, e_norm, de_norm, ie_norm):
-        """``_robust_term`` for two joints on floats (norms ‖e‖, ‖ė‖, ‖∫e‖)."""
-        factor = self._factor((e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2))
-        return -factor * x1, -factor * x2
 
 
 class RobustAdaptivePIDKnown(_KnownBound):

@@ -122,7 +122,7 @@ class SampledTrajectory:
         self._coefficients = self._quintic_coefficients()
         steps = np.diff(self.times_ns)
         self._uniform_ns = int(steps[0]) if steps.size and np.all(steps == steps[0]) else 0
-        self._cache, self._float_cache, self._segment = {}, {}, (None, None)
+        self._cache, self._float_cache, self._chunk = {}, {}, (0, 0, [])
         self._last = (self.positions[-1].copy(), np.zeros(self.n_joints), np.zeros(self.n_joints))
 
     @classmethod
@@ -172,28 +172,26 @@ class SampledTrajectory:
     def sample_floats_ns(self, t_ns):
         """``sample_ns`` as three lists of Python floats (cached the same way; the plant's RK4
         stages use this form). The lists are shared: do not modify them."""
-        cached = self._float_cache.get(t_ns)
+        cache = self._float_cache
+        cached = cache.get(t_ns)
         if cached is not None:
             return cached
-        if len(self._float_cache) > 16:
-            self._float_cache.clear()
-        result = self._float_cache[t_ns] = self._evaluate(t_ns)
-        return result
-
-    def _evaluate(self, t_ns):
+        if len(cache) > 16:
+            cache.clear()
         times = self._times
-        if t_ns <= times[0]:
-            return self.positions[0].tolist(), self.velocities[0].tolist(), self.accelerations[0].tolist()
-        if t_ns >= times[-1]:
-            return self._last[0].tolist(), self._last[1].tolist(), self._last[2].tolist()
+        if not times[0] < t_ns < times[-1]:
+            result = cache[t_ns] = self._endpoint(t_ns)
+            return result
+        # Inside segment k: the quintic of ``_quintic_coefficients`` at s = t − t_k seconds.
         uniform_ns = self._uniform_ns
         if uniform_ns:
             k = (t_ns - times[0]) // uniform_ns
         else:
             k = bisect.bisect_right(times, t_ns) - 1
-        segment = self._segment
-        if segment[0] != k:   # consecutive samples mostly fall in the same segment
-            segment = self._segment = (k, self._coefficients[k].T.tolist())
+        first, stop, chunk = self._chunk
+        if not first <= k < stop:
+            first, stop, chunk = self._load_chunk(k)
+        rows = chunk[k - first]
         s = (t_ns - times[k]) * 1e-9
         s2 = s * s
         s3 = s2 * s
@@ -202,12 +200,41 @@ class SampledTrajectory:
         s_2, s2_3, s3_4, s4_5 = 2.0 * s, 3.0 * s2, 4.0 * s3, 5.0 * s4
         s_6, s2_12, s3_20 = 6.0 * s, 12.0 * s2, 20.0 * s3
         # p(s) = Σ c_j s^j and its two derivatives, joint by joint on floats.
+        if len(rows) == 2:      # two joints (a, b) unrolled: the expressions of the loop below
+            (a0, a1, a2, a3, a4, a5), (b0, b1, b2, b3, b4, b5) = rows
+            result = cache[t_ns] = ([a0 + a1 * s + a2 * s2 + a3 * s3 + a4 * s4 + a5 * s5,
+                                     b0 + b1 * s + b2 * s2 + b3 * s3 + b4 * s4 + b5 * s5],
+                                    [a1 + s_2 * a2 + s2_3 * a3 + s3_4 * a4 + s4_5 * a5,
+                                     b1 + s_2 * b2 + s2_3 * b3 + s3_4 * b4 + s4_5 * b5],
+                                    [2.0 * a2 + s_6 * a3 + s2_12 * a4 + s3_20 * a5,
+                                     2.0 * b2 + s_6 * b3 + s2_12 * b4 + s3_20 * b5])
+            return result
         position, velocity, acceleration = [], [], []
-        for c0, c1, c2, c3, c4, c5 in segment[1]:
+        for c0, c1, c2, c3, c4, c5 in rows:
             position.append(c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5)
             velocity.append(c1 + s_2 * c2 + s2_3 * c3 + s3_4 * c4 + s4_5 * c5)
             acceleration.append(2.0 * c2 + s_6 * c3 + s2_12 * c4 + s3_20 * c5)
-        return position, velocity, acceleration
+        result = cache[t_ns] = (position, velocity, acceleration)
+        return result
+
+    def _endpoint(self, t_ns):
+        """The sample at or before the first point (that point) or at or after the last (the
+        last position at rest), as float lists."""
+        if t_ns <= self._times[0]:
+            return self.positions[0].tolist(), self.velocities[0].tolist(), self.accelerations[0].tolist()
+        return self._last[0].tolist(), self._last[1].tolist(), self._last[2].tolist()
+
+    # Segment coefficients as float lists, converted a chunk of segments at a time (consecutive
+    # samples walk through the segments in order; a long trajectory is never converted whole).
+    _CHUNK = 1024
+
+    def _load_chunk(self, k):
+        """(first segment, last + 1, c[first:last + 1] of ``_quintic_coefficients`` as one list
+        [c0, …, c5] of floats per joint per segment) for the chunk holding segment k."""
+        first = k - k % self._CHUNK
+        chunk = self._coefficients[first:first + self._CHUNK]
+        self._chunk = (first, first + len(chunk), chunk.transpose(0, 2, 1).tolist())
+        return self._chunk
 
     def sample_many_ns(self, t_ns):
         """(q_d, q̇_d, q̈_d) (N, n) at integer times ``t_ns`` (N,): ``sample_ns`` vectorized for the

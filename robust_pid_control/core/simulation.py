@@ -38,15 +38,27 @@ class _EffortLimit:
     """``clamp_effort`` against a limit array that may be replaced at run time (the controller
     node sets ``effort_limit``): its float list is kept until the array changes."""
 
-    __slots__ = ("array", "values")
+    __slots__ = ("array", "pair", "values")
 
     def __init__(self):
-        self.array = self.values = None
+        self.array = self.values = self.pair = None
 
-    def clamp(self, tau, effort_limit):
+    def clamp(self, tau, effort_limit, tau_values=None):
+        """``clamp_effort(tau, effort_limit)``; ``tau_values``: ``tau.tolist()`` if the caller has it."""
         if self.array is not effort_limit:
             self.array, self.values = effort_limit, effort_limit.tolist()
-        for value, limit in zip(tau.tolist(), self.values, strict=False):    # as map(_within, ...)
+            values = self.values
+            # (−l1, l1, −l2, l2) for two joints: the bounds _within compares against.
+            self.pair = (-values[0], values[0], -values[1], values[1]) if len(values) == 2 else None
+        values = tau.tolist() if tau_values is None else tau_values
+        bounds = self.pair
+        if bounds is not None and len(values) == 2:
+            low1, high1, low2, high2 = bounds
+            value1, value2 = values
+            if low1 <= value1 <= high1 and low2 <= value2 <= high2:     # NaN fails, as below
+                return tau
+            return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
+        for value, limit in zip(values, self.values, strict=False):    # as map(_within, ...)
             if not -limit <= value <= limit:        # NaN included, as in clamp_effort
                 return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
         return tau
@@ -115,7 +127,10 @@ class ArmPlant:
         if (cached[0] is model and cached[1] is disturbance and cached[2] is trajectory
                 and cached[3] == self.substeps and cached[4] == period_ns):
             return cached[5]
-        acceleration, plan, evaluate = model.acceleration, self._stage_plan(period_ns), self._disturbance_evaluator()
+        # q̈ of eq. (1) on floats, as a closure over the model's constants when it offers one.
+        make_acceleration = getattr(model, "acceleration_function", None)
+        acceleration = model.acceleration if make_acceleration is None else make_acceleration()
+        plan, evaluate = self._stage_plan(period_ns), self._disturbance_evaluator()
         # ``pair(t s, e1, e2, ė1, ė2)`` → (u1, u2) of eq. (1); ``sample(t ns)`` → the reference's
         # ([q_d1, q_d2], [q̇_d1, q̇_d2], _) at a stage time, or None when u depends on t alone.
         if trajectory is not None and getattr(disturbance, "uses_errors", True):
@@ -123,7 +138,8 @@ class ArmPlant:
             if sample is None:
                 def sample(t_ns):
                     return [a.tolist() for a in trajectory.sample_ns(t_ns)]
-            pair = getattr(disturbance, "evaluate_pair", None)
+            make_pair = getattr(disturbance, "pair_function", None)
+            pair = getattr(disturbance, "evaluate_pair", None) if make_pair is None else make_pair()
             if pair is None:
                 def pair(t, e1, e2, de1, de2):
                     u1, u2 = evaluate(t, (e1, e2), (de1, de2))
@@ -176,7 +192,13 @@ class ArmPlant:
                 q1, q2 = q.tolist() if isinstance(q, np.ndarray) else _floats(q)
                 v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else _floats(qd)
                 tau1, tau2 = tau.tolist() if isinstance(tau, np.ndarray) else _floats(tau)
-                q1, q2, v1, v2 = self._two_link_rk4(period_ns)(t_ns, q1, q2, v1, v2, tau1, tau2)
+                cached = self._rk4          # as _two_link_rk4's cache check, without the call
+                if (cached[0] is self.model and cached[1] is self.disturbance and cached[2] is self.trajectory
+                        and cached[3] == self.substeps and cached[4] == period_ns):
+                    rk4 = cached[5]
+                else:
+                    rk4 = self._two_link_rk4(period_ns)
+                q1, q2, v1, v2 = rk4(t_ns, q1, q2, v1, v2, tau1, tau2)
             except (ValueError, OverflowError):     # math.cos(inf): report it like any divergence
                 self.check_state(t_ns + period_ns, np.full(2, np.nan), np.full(2, np.nan))
             else:
@@ -254,10 +276,11 @@ class ControllerStep:
             tau = law.update(q, qd, reference, dt_ns * 1e-9)
         except (ValueError, OverflowError):     # math.cos(inf) in a float fast path
             tau = np.full(len(q), np.nan)
-        if not all(map(math.isfinite, tau.tolist())):
+        values = tau.tolist()
+        if not all(map(math.isfinite, values)):
             raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
         effort_limit = self.effort_limit
-        return tau if effort_limit is None else self._limit.clamp(tau, effort_limit)
+        return tau if effort_limit is None else self._limit.clamp(tau, effort_limit, values)
 
 
 @dataclass
@@ -295,23 +318,25 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
     law = controller.law
-    rows = {name: [] for name in ("q", "qd", "q_d", "qd_d", "qdd_d", "tau", "internals")}
-    q_rows, qd_rows, tau_rows, internals_rows = rows["q"], rows["qd"], rows["tau"], rows["internals"]
-    q_d_rows, qd_d_rows, qdd_d_rows = rows["q_d"], rows["qd_d"], rows["qdd_d"]
+    command, applied_torque, step = controller.command, plant.applied_torque, plant.step
+    # One record per step, (q, q̇, τ, snapshot, reference), kept by reference: each is a fresh
+    # array or list per step, or the trajectory's shared float lists (never mutated).
+    records = []
+    record = records.append
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
     q, qd = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)
     for k in range(steps):
         t = k * period_ns
-        tau = plant.applied_torque(controller.command(t, q, qd))
-        q_d, qd_d, qdd_d = controller._reference
+        tau = applied_torque(command(t, q, qd))
         snapshot = law._snapshot
-        q_rows.append(q), qd_rows.append(qd), tau_rows.append(tau), internals_rows.append(snapshot)
-        q_d_rows.append(q_d), qd_d_rows.append(qd_d), qdd_d_rows.append(qdd_d)
+        record((q, qd, tau, snapshot, controller._reference))
         if on_step is not None:
             on_step(k, t, q, qd, tau, np.array(snapshot, dtype=float))
-        q, qd = plant.step(t, period_ns, q, qd, tau)
-    # Rows were kept by reference: every row above is a fresh array or list per step, or the
-    # trajectory's shared float lists (never mutated).
+        q, qd = step(t, period_ns, q, qd, tau)
+    q_rows, qd_rows, tau_rows, internals_rows, references = zip(*records, strict=True) if records else ((),) * 5
+    q_d_rows, qd_d_rows, qdd_d_rows = zip(*references, strict=True) if references else ((),) * 3
+    rows = {"q": q_rows, "qd": qd_rows, "q_d": q_d_rows, "qd_d": qd_d_rows, "qdd_d": qdd_d_rows,
+            "tau": tau_rows, "internals": internals_rows}
     arrays = {name: np.array(values, dtype=float).reshape(steps, -1) if values else
               np.empty((0, len(law.labels) if name == "internals" else n)) for name, values in rows.items()}
     return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, labels=list(law.labels),
