@@ -276,8 +276,9 @@ def _make_node_class():
             clock = self.get_clock()
             is_config = topic.name == interface.CONFIG_TOPIC
 
-            def write_one(data):
-                log_time = clock.now().nanoseconds
+            def write_one(data, log_time=None):
+                if log_time is None:
+                    log_time = clock.now().nanoseconds
                 publish_time = header_stamp_ns(data) if topic.has_header else log_time
                 try:
                     if not topic.in_bag:
@@ -296,14 +297,17 @@ def _make_node_class():
                 # One executor wake-up costs far more than a take: empty the queue in batches.
                 if self._closed:
                     return
-                write_one(data)
+                # One receive time per batch: under sim time the clock cannot move during this
+                # callback anyway (the executor runs /clock's callback between ours).
+                log_time = clock.now().nanoseconds
+                write_one(data, log_time)
                 for _ in range(TAKE_BATCH - 1):
                     if self._closed:
                         return
                     data = self._take(topic)
                     if data is None:
                         return
-                    write_one(data)
+                    write_one(data, log_time)
 
             topic.write = write_one
             return on_message
