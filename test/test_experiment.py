@@ -164,3 +164,31 @@ def test_sixty_seconds_of_the_2khz_loop_are_recorded_without_loss(tmp_path):
     metadata = yaml.safe_load((output / LAW / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in metadata["topics_with_message_count"]}
     assert all(counts[topic] == contents.count(topic) for topic in counts)
+
+
+def test_a_failing_node_stops_the_others_and_is_named(tmp_path):
+    unstable = tmp_path / "unstable.yaml"  # the paper's gains at 1 kHz without saturation diverge
+    unstable.write_text(yaml.safe_dump({node: {"ros__parameters": {"effort_limit": [1e12, 1e12]}}
+                                        for node in ("arm_sim", "controller")}))
+    process = subprocess.Popen([str(BIN / "experiment"), "--law", LAW, "--duration", "2", "--control-rate", "1000",
+                                "--config", str(unstable), "--output", str(tmp_path / "runs"), "--no-plots"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    nodes, deadline = [], time.monotonic() + 60
+    while process.poll() is None and time.monotonic() < deadline:
+        nodes = sorted(set(nodes) | set(children_of(process.pid)))
+        time.sleep(0.05)
+    stdout, stderr = process.communicate(timeout=60)
+    assert process.returncode == 1, stdout + stderr
+    assert "node arm_sim exited with status 1" in stderr and "diverged" in stderr
+    assert "Traceback" not in stderr
+    assert nodes and not [pid for pid in nodes if alive(pid)]
+
+
+def test_invalid_parameters_are_rejected_before_any_node_starts(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({"controller": {"ros__parameters": {"kp": [-1.0, 400.0]}}}))
+    result = run([str(BIN / "experiment"), "--law", LAW, "--config", str(bad), "--output", str(tmp_path / "runs")])
+    assert result.returncode == 2
+    assert result.stderr.strip().splitlines() == ["experiment: error: kp = [-1.0, 400.0]: every entry must be a "
+                                                  "finite number > 0"]
+    assert not (tmp_path / "runs" / "logs").exists()

@@ -27,7 +27,7 @@ import yaml
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, run_cli
 from robust_pid_control.cli.processes import NodeProcess
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
-from robust_pid_control.core.offline import experiment_parameters
+from robust_pid_control.core.offline import build_loop, experiment_parameters
 from robust_pid_control.ros_env import apply_ros_defaults, reserve_domain_id
 
 ALL_LAWS = (*PAPER_LAWS, "pd_gravity", "computed_torque")
@@ -188,6 +188,9 @@ def experiment(argv):
     for law in laws:
         parameters = experiment_parameters(law, args.config, args.duration, args.control_rate)
         parameters["arm_sim"]["mode"] = args.mode
+        # The nodes validate the same way; checking here fails fast, before any process starts.
+        build_loop(parameters, warn=lambda message, law=law: print(f"experiment: warning: {law}: {message}",
+                                                                   file=sys.stderr, flush=True))
         runs[law] = parameters
 
     env = dict(apply_ros_defaults(dict(os.environ)))

@@ -64,7 +64,7 @@ from robust_pid_control.nodes.conversions import (
     joint_state_message,
     trajectory_from_message,
 )
-from robust_pid_control.nodes.runtime import NodeFailure, ParameterError, run_node
+from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "arm_sim"
 HOUSEKEEPING_PERIOD_S = 0.1   # republish / start-up checks / reports
@@ -191,8 +191,9 @@ class ArmSimNode(Node):
         try:
             q, qd = self.plant.step(self.t_ns, self._period_ns, self.q, self.qd, applied)
         except DivergenceError as error:
-            self.exit_code = 1
-            raise NodeFailure(str(error)) from None
+            # Stop before anything non-finite is published; run_node prints the reason.
+            self.failure, self.finished = str(error), True
+            return
         if self._reset_pending:
             self._reset_pending = False
             q, qd = self._initial[0].copy(), self._initial[1].copy()
@@ -259,7 +260,8 @@ class ArmSimNode(Node):
 
     def close(self):
         """Final report; give reliable subscribers a moment to receive the last state."""
-        self.get_logger().info(("finished: " if self.finished else "stopped: ") + self.report())
+        done = self.finished and not getattr(self, "failure", None)
+        self.get_logger().info(("finished: " if done else "stopped: ") + self.report())
         for publisher in (self._state_publisher, self._clock_publisher):
             publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
 

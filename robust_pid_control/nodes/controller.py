@@ -50,7 +50,7 @@ from robust_pid_control.nodes.conversions import (
     joint_state_message,
     trajectory_from_message,
 )
-from robust_pid_control.nodes.runtime import NodeFailure, run_node
+from robust_pid_control.nodes.runtime import run_node
 
 NODE_NAME = "controller"
 READ_ONLY = ("joint_names", "control_period")
@@ -182,7 +182,9 @@ class ControllerNode(Node):
         try:
             tau = step.command(t_ns, q, qd)
         except DivergenceError as error:
-            raise NodeFailure(str(error)) from None
+            # Never a non-finite command: stop, and run_node prints the reason.
+            self.failure, self.finished = str(error), True
+            return
         command.effort = tau.tolist()
         self._command_publisher.publish(command)
         if self._steps % self._config.decimation == 0:

@@ -20,10 +20,6 @@ class ParameterError(ValueError):
     """A parameter value is invalid; the message names the parameter, the value and the rule."""
 
 
-class NodeFailure(RuntimeError):
-    """The node hit a condition it cannot continue from (e.g. the simulated state diverged)."""
-
-
 class _StopRequest:
     """Signal handler target: the first SIGINT/SIGTERM requests a stop, later ones are ignored."""
 
@@ -57,7 +53,9 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text="", fa
     """Create the node with ``node_factory()`` and spin it until stopped.
 
     The node may define ``finished`` (bool attribute; True ends the spin loop with status 0),
-    ``exit_code`` (int, default 0) and ``close()`` (called once, always, before the node is
+    ``failure`` (a message: the node cannot go on; printed as one line, exit status 1 — set it
+    with ``finished`` from a callback rather than raising, which the executor would log with a
+    stack trace), ``exit_code`` (int, default 0) and ``close()`` (called once, always, before the node is
     destroyed — the recorder finalizes its bag there). Returns the process exit status; from then
     on SIGINT/SIGTERM are ignored, so a late second signal cannot turn a clean exit into -2.
 
@@ -100,11 +98,12 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text="", fa
         while rclpy.ok() and not stop.requested and not getattr(node, "finished", False):
             executor.spin_once(timeout_sec=spin_timeout_s)
         status = getattr(node, "exit_code", EXIT_OK)
+        failure = getattr(node, "failure", None)
+        if failure:
+            print(f"{name}: error: {failure}", file=sys.stderr)
+            status = EXIT_RUNTIME_ERROR
     except (ExternalShutdownException, KeyboardInterrupt):
         status = EXIT_OK
-    except NodeFailure as error:
-        print(f"{name}: error: {error}", file=sys.stderr)
-        status = EXIT_RUNTIME_ERROR
     finally:
         if node is not None:
             close = getattr(node, "close", None)
