@@ -6,9 +6,10 @@
 A thin mirror of the ``experiment`` command, sharing its parameter files in ``config/``:
 sim.yaml (arm_sim), trajectory.yaml (trajectory), <law>.yaml (controller). ``params_file``
 (optional) is applied after them to every node, so one YAML with ``arm_sim:``,
-``controller:``, ``trajectory:`` sections can retune anything. All nodes run on sim time from
-arm_sim's /clock. With ``duration`` > 0 arm_sim stops after that much sim time and the launch
-ends (the recorder finalizes its bag on the shutdown signal).
+``controller:``, ``trajectory:`` sections can retune anything. trajectory and recorder run on
+sim time from arm_sim's /clock; the controller needs none (it times its law by the state
+stamps). With ``duration`` > 0 arm_sim stops after that much sim time and the launch ends (the
+recorder finalizes its bag on the shutdown signal).
 """
 
 import os
@@ -50,8 +51,9 @@ def _nodes(context):
         Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
              parameters=[trajectory_file, *extra_files, common,
                          {"duration": duration} if duration > 0 else {}]),
+        # No use_sim_time for the controller: it times the law by the state stamps (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
-             parameters=[law_file, *extra_files, common, {"min_command_subscribers": listeners}]),
+             parameters=[law_file, *extra_files, {"min_command_subscribers": listeners}]),
     ]
     if record:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",
