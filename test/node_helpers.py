@@ -203,7 +203,13 @@ class RosSession:
 
     def close(self):
         self._stop.set()
-        self._thread.join(timeout=5)
+        self._thread.join(timeout=10)
+        if self._thread.is_alive():
+            raise AssertionError("the session's spin thread did not stop; not destroying its node under it")
+        # Detach the node from the executor before destroying it: destroying entities an
+        # executor still holds has crashed rclpy (a segfault in destroy_node, seen once in CI).
+        self.executor.remove_node(self.node)
+        self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
 

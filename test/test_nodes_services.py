@@ -40,12 +40,12 @@ def test_reset_puts_the_arm_back_to_its_initial_state_with_sim_time_running(ros_
             commands.publish(command)
 
         session.node.create_subscription(JointState, interface.JOINT_STATES_TOPIC, answer, QOS)
+        reset = session.node.create_client(Trigger, "/arm_sim/reset")  # before the traffic starts
         with start_node("robust_pid_control.nodes.arm_sim", {"disturbance.type": "none"}):
             session.wait_until(lambda: len(states) > 200, 30, "the arm moving")
             with session.lock:
                 moved = states[-1]
             assert not np.allclose(moved[1], INITIAL), "constant torque should move the arm"
-            reset = session.node.create_client(Trigger, "/arm_sim/reset")
             with session.lock:
                 count = len(states)
             assert call(session, reset).success
