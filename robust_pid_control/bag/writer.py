@@ -179,13 +179,6 @@ class BagWriter:
     def message_count(self):
         return self._message_count
 
-    def topic_message_counts(self):
-        """``{topic: messages written}``."""
-        return {name: info.message_count for name, info in self._topics.items()}
-
-    def has_topic(self, topic):
-        return topic in self._topics
-
     def _guarded(self, operation, *args):
         """Run one MCAP writer call; an OS error fails the bag with a BagError naming the file."""
         if self._failed is not None:

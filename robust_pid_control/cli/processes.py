@@ -97,10 +97,6 @@ class NodeProcess:
     def returncode(self):
         return self.process.poll()
 
-    def interrupt(self):
-        if self.process.poll() is None:
-            self.process.send_signal(signal.SIGINT)
-
     def stop(self, timeout_s=10.0):
         """SIGINT, then SIGTERM, then SIGKILL, each after ``timeout_s`` / 2; returns the exit code."""
         for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, timeout_s / 2), (signal.SIGKILL, 5.0)):

@@ -479,10 +479,6 @@ class _AdaptiveLaw(ControlLaw):
                                    + self.epsilon**2 / self.lambda2))
         return 0.5 * (value + 0.0)
 
-    def _true_parameters_list(self):
-        self._true_parameters()
-        return self._truth_cache[1][1]
-
 
 class _KnownBound(_AdaptiveLaw):
     def _robust_term(self, x, norms):
