@@ -68,7 +68,8 @@ def test_rogue_commands_and_trajectories_change_nothing(ros_domain):
                 JointState, topic, lambda msg, topic=topic: seen[topic].append(
                     (stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity), list(msg.effort))), QOS)
         with start_node("robust_pid_control.nodes.trajectory", {"duration": duration}) as trajectory, \
-                start_node("robust_pid_control.nodes.controller", {"law": LAW}) as controller, \
+                start_node("robust_pid_control.nodes.controller",  # arm_sim + this test listen to commands
+                           {"law": LAW, "min_command_subscribers": 2}) as controller, \
                 start_node("robust_pid_control.nodes.arm_sim", {"duration": duration, "min_subscribers": 2}) as arm:
             assert arm.wait(timeout=120) == 0, arm.output()
             session.wait_until(lambda: any(s[0] == 2000 * PERIOD_NS for s in seen[interface.JOINT_STATES_TOPIC]),
