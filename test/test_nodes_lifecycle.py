@@ -86,11 +86,14 @@ def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros
                 start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001,
                                               "min_subscribers": 2}) as arm:
             arm.wait_for_line("starting at sim time 0", 30)
-            session.wait_until(lambda: len(states) > 300, 10, "realtime states")
+            # The clock does not wait for the controller in realtime mode: under load its
+            # discovery of the trajectory can take a while, and the arm runs with zero torque.
+            controller.wait_for_line("reference: ", 30)
+            session.wait_until(lambda: len(states) > 300 and any(state[3] != [0.0, 0.0] for state in states),
+                               30, "realtime states carrying the controller's torque")
             with session.lock:
                 stamps = [state[0] for state in states]
                 assert stamps == sorted(set(stamps)), "one state per tick, increasing stamps"
-                assert any(state[3] != [0.0, 0.0] for state in states), "the controller's torque is applied"
             assert controller.stop() == 0
             mark = arm.mark()
             arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)
