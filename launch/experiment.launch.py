@@ -37,7 +37,6 @@ def _nodes(context):
     mode = LaunchConfiguration("mode").perform(context)
     extra = LaunchConfiguration("params_file").perform(context)
     extra_files = [extra] if extra else []
-    common = {"use_sim_time": True}
     sim_file, trajectory_file = (os.path.join(share, "config", name) for name in NODE_FILES)
     law_file = os.path.join(share, "config", f"{law}.yaml")
     record = LaunchConfiguration("record").perform(context).lower() in ("true", "1", "yes")
@@ -49,16 +48,16 @@ def _nodes(context):
     nodes = [
         arm_sim,
         Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
-             parameters=[trajectory_file, *extra_files, common,
+             parameters=[trajectory_file, *extra_files,
                          {"duration": duration} if duration > 0 else {}]),
-        # No use_sim_time for the controller: it times the law by the state stamps (see experiment).
+        # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
              parameters=[law_file, *extra_files, {"min_command_subscribers": listeners}]),
     ]
     if record:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",
-                          parameters=[common, {"output_directory": LaunchConfiguration("output_directory"),
-                                               "bag_name": law}]))
+                          parameters=[{"use_sim_time": True, "bag_name": law,
+                                       "output_directory": LaunchConfiguration("output_directory")}]))
     if duration > 0:
         nodes.append(RegisterEventHandler(OnProcessExit(target_action=arm_sim,
                                                         on_exit=[EmitEvent(event=Shutdown())])))

@@ -135,9 +135,18 @@ def test_live_loop_bag_reads_back_with_rosbags_and_mcap_losslessly(experiment_ru
     assert {topic: tuple(v) for topic, v in counted.items()} == declared
 
     # mcap + mcap-ros2-support decode every message too.
+    state_times = []
     with open(next(bag.glob("*.mcap")), "rb") as stream:
-        decoded = sum(1 for _ in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages())
+        decoded = 0
+        for _schema, channel, message, _decoded in make_reader(
+                stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            decoded += 1
+            if channel.topic == "/joint_states":
+                state_times.append((message.log_time, message.publish_time))
     assert decoded == sum(count for _type, count in declared.values())
+    # Log times are sim time: a state is received after arm_sim's /clock tick of the same step.
+    exact = sum(log == stamp for log, stamp in state_times)
+    assert exact >= 0.99 * len(state_times), (exact, len(state_times))
 
     # Nothing lost: every step's state, command and internals (2 s at 2 kHz = 4000 steps).
     period_ns, steps = 500_000, 4000

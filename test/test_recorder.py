@@ -311,3 +311,72 @@ def test_topic_of_unknown_type_is_recorded_once_it_appears(tmp_path, ros_domain)
     topics, _metadata = read_bag(tmp_path / "bag")
     assert [msg.data for _log, _publish, msg in topics["/late/topic"]] == ["arrived late"]
     assert "/joint_states" not in topics  # subscribed, but nothing was published
+
+
+# A test clock: /clock = i ms, then /joint_states stamped i ms, for i = 1..COUNT at ~1 kHz.
+SIM_CLOCK = r"""
+import sys, time
+import rclpy
+from rclpy.duration import Duration
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+
+count = int(sys.argv[1])
+rclpy.init()
+node = rclpy.create_node("test_sim_clock")
+qos = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+clock, states = node.create_publisher(Clock, "/clock", qos), node.create_publisher(JointState, "/joint_states", qos)
+while clock.get_subscription_count() == 0 or states.get_subscription_count() == 0:
+    time.sleep(0.01)
+time.sleep(0.3)
+for i in range(1, count + 1):
+    tick = Clock()
+    tick.clock.nanosec = i * 1_000_000
+    clock.publish(tick)
+    state = JointState(name=["joint1"], position=[float(i)])
+    state.header.stamp.nanosec = i * 1_000_000
+    states.publish(state)
+    time.sleep(0.001)
+print("done", states.wait_for_all_acked(Duration(seconds=10)), flush=True)
+time.sleep(0.5)
+"""
+
+
+def test_sim_time_log_times_are_the_clock_received_before_each_message(tmp_path, ros_domain):
+    from node_helpers import RosSession
+
+    count = 500
+    recorder = start_recorder(tmp_path, "topics:=[/joint_states]", "use_sim_time:=true")
+    sim_clock = None
+    try:
+        recorder.err.wait_for(READY, 15)
+        with RosSession() as session:
+            def clock_readers():
+                return {info.node_name for info in session.node.get_subscriptions_info_by_topic("/clock")}
+
+            # Node names arrive after the endpoints (ros_discovery_info).
+            session.wait_until(lambda: clock_readers() and "_NODE_NAME_UNKNOWN_" not in clock_readers(), 10,
+                               "the /clock reader and its node name")
+            readers = clock_readers()
+            # Only the hidden reader takes /clock: rclpy's own subscription (one executor wake-up
+            # per tick) is detached.
+            assert readers == {"_recorder_reader"}, readers
+            [result] = session.set_parameters("recorder", {"use_sim_time": False})
+            assert not result.successful and "use_sim_time is fixed" in result.reason
+        sim_clock = start([sys.executable, "-c", SIM_CLOCK], str(count))
+        assert sim_clock.out.wait_for("done", 30) == "done True"
+        assert stop(recorder) == 0, recorder.err.text()
+    finally:
+        for process in (sim_clock, recorder):
+            if process is not None and process.poll() is None:
+                process.kill()
+    topics, _metadata = read_bag(tmp_path / "bag")
+    assert set(topics) == {"/joint_states"}, "/clock is read for the log times, not recorded"
+    states = topics["/joint_states"]
+    assert [publish for _log, publish, _msg in states] == [i * 1_000_000 for i in range(1, count + 1)]
+    exact = sum(log == publish for log, publish, _msg in states)
+    # DDS may deliver a state before its clock tick (then it logs the previous tick) but never
+    # a tick from the future of its publisher; nearly all are exact.
+    assert all(publish - 1_000_000 <= log <= publish for log, publish, _msg in states)
+    assert exact >= 0.95 * count, exact

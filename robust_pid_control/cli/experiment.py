@@ -84,10 +84,10 @@ def write_params_file(path, parameters, law, output):
     sections = {node: dict(values) for node, values in parameters.items()}
     sections["arm_sim"]["min_subscribers"] = 2            # controller + recorder, so nothing of t = 0 is lost
     sections["controller"]["min_command_subscribers"] = 2  # arm_sim + recorder
-    # The controller times its law by the state stamps, not by its clock: without use_sim_time it
-    # is spared rclpy's /clock subscription (2 kHz of Python callbacks on its thread, ~15 % of
-    # the loop rate). Its log lines carry wall time.
-    sections["trajectory"]["use_sim_time"] = True
+    # No use_sim_time for the controller and the trajectory: the controller times its law by the
+    # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
+    # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %
+    # of the loop rate each). Their log lines carry wall time. The recorder takes /clock itself.
     sections["recorder"] = {"use_sim_time": True, "output_directory": str(output), "bag_name": law}
     document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)

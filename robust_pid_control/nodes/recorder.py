@@ -3,9 +3,16 @@
 Subscribes at construction to every requested topic whose type is known — from the graph, or
 from ``interface.TOPIC_TYPES`` for the loop's topics, so it can start before their publishers —
 and logs ``recording N topics to <path>`` once ready. Topics that appear later are picked up by
-a timer that re-reads the graph. Messages are taken raw (no deserialization on the hot path);
-log time is the node clock (sim time under ``use_sim_time``), publish time is ``header.stamp``
-read from the CDR bytes for types that start with a std_msgs/Header, else the log time.
+a timer that re-reads the graph.
+
+The subscriptions live on a hidden helper node (``_recorder_reader``) that no executor spins: a
+steady timer takes every waiting message of every topic each ``POLL_PERIOD_S`` and writes them
+in the order DDS received them. One wake-up per poll instead of one per message is what keeps
+the recorder from slowing the 2 kHz loop it records (8,000 messages/s; see docs/benchmarks.md).
+Messages are never deserialized. Log time is the DDS receive time of each message: system time,
+or under ``use_sim_time`` the latest /clock value received before the message (what the node's
+ROS clock read at that instant). Publish time is ``header.stamp`` read from the CDR bytes for
+types that start with a std_msgs/Header (or Clock), else the log time.
 The latest ``/robust_pid_control/config`` JSON of every node goes into an MCAP metadata record
 named ``robust_pid_control`` when the bag is closed (SIGINT/SIGTERM -> ``close()``, exit 0).
 """
@@ -41,10 +48,11 @@ DEFAULT_TOPICS = (
 # Deep enough that a 2 kHz burst waits in the reader history instead of being dropped.
 DEFAULT_QUEUE_DEPTH = 10000
 DISCOVERY_PERIOD_S = 0.5
+# How often the waiting messages are taken: the bag lags the topics by about this much.
+POLL_PERIOD_S = 0.005
+READER_NODE_NAME = f"_{NODE_NAME}_reader"  # a leading underscore hides a node from `ros2 node list`
 # At shutdown, time allowed for writing messages already received but not yet handled.
 DRAIN_BUDGET_S = 5.0
-# Messages handled per executor callback before other topics get their turn.
-TAKE_BATCH = 256
 MIN_CHUNK_SIZE = 1024
 
 HELP = f"""usage: recorder [--ros-args -p NAME:=VALUE ...]
@@ -113,9 +121,10 @@ def message_class(type_name):
 
 
 def starts_with_header(msg_class):
-    """True when the type's first field is a std_msgs/Header (its stamp is at CDR offset 4)."""
+    """True when the type's first field is a std_msgs/Header or, like rosgraph_msgs/Clock, a
+    builtin_interfaces/Time: either way a stamp at CDR offset 4."""
     field_types = list(msg_class.get_fields_and_field_types().values())
-    return bool(field_types) and field_types[0] == "std_msgs/Header"
+    return bool(field_types) and field_types[0] in ("std_msgs/Header", "builtin_interfaces/Time")
 
 
 def qos_to_bag(profile):
@@ -136,22 +145,41 @@ def qos_to_bag(profile):
 
 
 class _Topic:
-    """One recorded topic: its subscription and what the hot path needs."""
+    """One subscribed topic: its subscription and what the hot path needs."""
 
-    __slots__ = ("has_header", "in_bag", "name", "qos", "subscription", "type_name", "write")
+    __slots__ = ("has_header", "in_bag", "is_clock", "name", "qos", "record", "subscription", "type_name")
 
-    def __init__(self, name, type_name, has_header):
+    def __init__(self, name, type_name, has_header, record=True):
         self.name = name
         self.type_name = type_name
         self.has_header = has_header
+        self.is_clock = name == interface.CLOCK_TOPIC
+        self.record = record  # False: /clock, read only to time the others under sim time
         self.subscription = None
         self.qos = None
         self.in_bag = False
-        self.write = None  # writes one raw message to the bag (set with the subscription)
+
+
+def take_waiting(topic, into, limit):
+    """Append ``(received_ns, topic, raw bytes)`` for up to ``limit`` messages waiting in the
+    topic's reader history to the list ``into``; returns how many were taken."""
+    subscription = topic.subscription
+    handle, msg_type = subscription.handle, subscription.msg_type
+    taken = 0
+    with handle:
+        while taken < limit:
+            message = handle.take_message(msg_type, True)
+            if message is None:
+                break
+            data, info = message
+            into.append((info["received_timestamp"], topic, data))
+            taken += 1
+    return taken
 
 
 def _make_node_class():
     """Build the Node subclass lazily so importing this module needs no rclpy (e.g. for --help)."""
+    from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -164,14 +192,29 @@ def _make_node_class():
             self.exit_code = 0
             self.config = self._read_parameters()
             self._bag = self._open_bag()
+            self._sim_time = self.get_parameter("use_sim_time").value
+            if self._sim_time:
+                # Log times come from the /clock messages this node takes itself (_poll). rclpy's
+                # own /clock subscription would only wake the executor 2,000 times a second in
+                # the loop: about half the recorder's CPU (docs/benchmarks.md).
+                self._time_source.detach_node()
+            self.add_on_set_parameters_callback(_use_sim_time_is_fixed)
+            self._sim_now_ns = 0  # the latest /clock value taken (the ROS clock reads 0 before one)
             self._topics = {}
             self._latest_config = {}
             self._unrecordable = set()  # topics whose type is not installed (warned once)
             self._closed = False
             self._ready = False  # True once the "recording N topics" line is out
+            # Not spun: its subscriptions are emptied by _poll. Own arguments only, so that a
+            # global use_sim_time:=true does not give it a /clock subscription of its own.
+            self._reader = Node(READER_NODE_NAME, namespace=self.get_namespace(), context=self.context,
+                                use_global_arguments=False, enable_rosout=False, start_parameter_services=False)
             self._subscribe_available()
-            self._timer = self.create_timer(DISCOVERY_PERIOD_S, self._subscribe_available)
-            self.get_logger().info(f"recording {len(self._topics)} topics to {self._bag.path}")
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(DISCOVERY_PERIOD_S, self._subscribe_available, clock=steady)
+            self.create_timer(POLL_PERIOD_S, self._poll, clock=steady)
+            recorded = sum(topic.record for topic in self._topics.values())
+            self.get_logger().info(f"recording {recorded} topics to {self._bag.path}")
             self._ready = True
 
         # -- configuration -------------------------------------------------------------------
@@ -213,12 +256,15 @@ def _make_node_class():
         def _subscribe_available(self):
             """Subscribe to every requested topic whose type is known; re-adapt QoS to new offers."""
             graph = dict(self.get_topic_names_and_types())
-            for name in self.config.topics:
+            wanted = list(self.config.topics)
+            if self._sim_time and interface.CLOCK_TOPIC not in wanted:
+                wanted.append(interface.CLOCK_TOPIC)  # read for the log times, not recorded
+            for name in wanted:
                 types = graph.get(name) or [interface.TOPIC_TYPES.get(name)]
                 type_name = types[0]
                 topic = self._topics.get(name)
                 if topic is None and type_name is not None and name not in self._unrecordable:
-                    self._subscribe(name, type_name)
+                    self._subscribe(name, type_name, record=name in self.config.topics)
                 elif topic is not None and name in graph:
                     self._adapt_qos(topic)
 
@@ -236,20 +282,24 @@ def _make_node_class():
                 reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
                 durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
-        def _subscribe(self, name, type_name):
+        def _subscribe(self, name, type_name, record=True):
             try:
                 msg_class = message_class(type_name)
             except (ImportError, AttributeError, ValueError):
                 self.get_logger().warning(f"cannot record {name}: message type {type_name} is not installed")
                 self._unrecordable.add(name)
                 return
-            topic = _Topic(name, type_name, starts_with_header(msg_class))
+            topic = _Topic(name, type_name, starts_with_header(msg_class), record)
             topic.qos = self._requested_qos(name)
-            topic.subscription = self.create_subscription(
-                msg_class, name, self._callback_for(topic), topic.qos, raw=True)
+            topic.subscription = self._create_reader(topic)
             self._topics[name] = topic
-            if self._ready:
+            if self._ready and record:
                 self.get_logger().info(f"recording {name} ({type_name})")
+
+        def _create_reader(self, topic):
+            # The callback never runs: no executor spins the reader node.
+            return self._reader.create_subscription(message_class(topic.type_name), topic.name, _never_called,
+                                                    topic.qos, raw=True)
 
         def _adapt_qos(self, topic):
             """Re-subscribe when a publisher appeared that the current QoS cannot connect to."""
@@ -264,60 +314,42 @@ def _make_node_class():
                 for info in self.get_publishers_info_by_topic(topic.name))
             if incompatible:
                 self.get_logger().warning(f"re-subscribing to {topic.name} to match its publishers' QoS")
-                self.destroy_subscription(topic.subscription)
+                self._poll()  # what the old subscription holds goes to the bag first
+                self._reader.destroy_subscription(topic.subscription)
                 topic.qos = wanted
-                topic.subscription = self.create_subscription(
-                    message_class(topic.type_name), topic.name, self._callback_for(topic), wanted, raw=True)
+                topic.subscription = self._create_reader(topic)
 
         # -- hot path ------------------------------------------------------------------------
 
-        def _callback_for(self, topic):
-            bag = self._bag
-            clock = self.get_clock()
-            is_config = topic.name == interface.CONFIG_TOPIC
-
-            def write_one(data, log_time=None):
-                if log_time is None:
-                    log_time = clock.now().nanoseconds
-                publish_time = header_stamp_ns(data) if topic.has_header else log_time
+        def _poll(self, limit=None):
+            """Write every message waiting in the subscriptions, in receive order; how many."""
+            if self._closed:
+                return 0
+            batch = []
+            limit = limit or self.config.queue_depth
+            for topic in self._topics.values():
+                take_waiting(topic, batch, limit)
+            batch.sort(key=_received_ns)
+            bag, sim_time = self._bag, self._sim_time
+            for received_ns, topic, data in batch:
+                if topic.is_clock and sim_time:
+                    self._sim_now_ns = header_stamp_ns(data)
+                if not topic.record:
+                    continue
+                log_time = self._sim_now_ns if sim_time else received_ns
                 try:
                     if not topic.in_bag:
                         self._add_to_bag(topic)
-                    bag.write(topic.name, data, log_time, publish_time)
+                    bag.write(topic.name, data, log_time, header_stamp_ns(data) if topic.has_header else log_time)
                 except BagError as error:
                     self.get_logger().error(str(error))
                     self.exit_code = 1
                     self.finished = True
                     self._closed = True
-                    return
-                if is_config:
+                    return len(batch)
+                if topic.name == interface.CONFIG_TOPIC:
                     self._remember_config(data)
-
-            def on_message(data):
-                # One executor wake-up costs far more than a take: empty the queue in batches.
-                if self._closed:
-                    return
-                # One receive time per batch: under sim time the clock cannot move during this
-                # callback anyway (the executor runs /clock's callback between ours).
-                log_time = clock.now().nanoseconds
-                write_one(data, log_time)
-                for _ in range(TAKE_BATCH - 1):
-                    if self._closed:
-                        return
-                    data = self._take(topic)
-                    if data is None:
-                        return
-                    write_one(data, log_time)
-
-            topic.write = write_one
-            return on_message
-
-        def _take(self, topic):
-            """The next message waiting in ``topic``'s reader history (raw bytes), or None."""
-            subscription = topic.subscription
-            with subscription.handle:
-                taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
-            return None if taken is None else taken[0]
+            return len(batch)
 
         def _add_to_bag(self, topic):
             """Create the bag channel on the first message, when the publishers' offers are known."""
@@ -343,12 +375,8 @@ def _make_node_class():
             were delivered to us (and acknowledged), so dropping them would lose data.
             """
             deadline = time.monotonic() + budget_s
-            for topic in self._topics.values():
-                while time.monotonic() < deadline and not self._closed:
-                    data = self._take(topic)
-                    if data is None:
-                        break
-                    topic.write(data)
+            while time.monotonic() < deadline and self._poll(limit=1000):
+                pass
 
         def close(self):
             """Finalize the bag (config metadata, summary, metadata.yaml). Safe to call twice."""
@@ -365,7 +393,28 @@ def _make_node_class():
                 return
             self.get_logger().info(f"closed {self._bag.path} ({self._bag.message_count} messages)")
 
+        def destroy_node(self):
+            self._reader.destroy_node()
+            super().destroy_node()
+
     return Recorder
+
+
+def _use_sim_time_is_fixed(parameters):
+    from rcl_interfaces.msg import SetParametersResult
+
+    if any(parameter.name == "use_sim_time" for parameter in parameters):
+        return SetParametersResult(successful=False, reason="use_sim_time is fixed when the recorder starts "
+                                   "(it decides how log times are taken); restart the recorder to change it")
+    return SetParametersResult(successful=True)
+
+
+def _received_ns(entry):
+    return entry[0]
+
+
+def _never_called(_message):
+    raise AssertionError("the recorder's reader node is never spun")
 
 
 def make_recorder():
