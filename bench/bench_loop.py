@@ -3,15 +3,17 @@ the same run as a naive two-process rclpy ping-pong of JointState (SingleThreade
 spin_once per message) — the floor any rclpy request/answer loop pays for DDS and the executor —
 and as the same loop recorded by the ``recorder`` (the recording overhead, goal <= 10 %).
 
-    .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--law NAME]
+    .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--repeats 5] [--law NAME]
 
-Prints the rates and their ratios. Uses ROS_DOMAIN_ID from the environment (default 47) and
+The plain and the recorded loop run alternately ``--repeats`` times each; prints the medians,
+their ratios and each process's CPU time per step. Uses ROS_DOMAIN_ID from the environment (default 47) and
 loopback-only discovery.
 """
 
 import argparse
 import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -86,9 +88,11 @@ def ping_pong(seconds, env):
     return float(match.group(1))
 
 
-def start_recorder(directory, env):
-    """A recorder of the loop's topics into ``directory``, once it says it is recording."""
-    recorder = subprocess.Popen(node_command("recorder", f"output_directory:={directory}", "bag_name:=bench"),
+def start_recorder(directory, name, env):
+    """A recorder of the loop's topics into ``directory``, configured as ``experiment`` runs it
+    (sim time), once it says it is recording."""
+    recorder = subprocess.Popen(node_command("recorder", f"output_directory:={directory}", f"bag_name:={name}",
+                                             "use_sim_time:=true"),
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for line in recorder.stderr:
         if "recording" in line:
@@ -96,32 +100,49 @@ def start_recorder(directory, env):
     raise SystemExit("recorder did not start")
 
 
-def lockstep_loop(sim_seconds, law, env, record_directory=None):
+def cpu_seconds(process):
+    """Wait for ``process`` and return its user + system CPU time in seconds (Linux wait4)."""
+    _pid, status, usage = os.wait4(process.pid, 0)
+    process.returncode = os.waitstatus_to_exitcode(status)
+    return usage.ru_utime + usage.ru_stime
+
+
+def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench"):
+    """One run of the loop (recorded when ``record_directory``): (steps/s, {process: CPU s})."""
     duration = f"duration:={float(sim_seconds)}"
     listeners = 2 if record_directory else 1
-    helpers = [start_recorder(record_directory, env)] if record_directory else []
-    helpers += [subprocess.Popen(node_command("trajectory", duration), env=env, stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL),
-                subprocess.Popen(node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}"),
-                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    helpers = {"recorder": start_recorder(record_directory, name, env)} if record_directory else {}
+    helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration), env=env,
+                                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    helpers["controller"] = subprocess.Popen(
+        node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}"),
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cpu = {}
     try:
-        result = subprocess.run(node_command("arm_sim", duration, f"min_subscribers:={listeners}"), env=env,
-                                capture_output=True, text=True, timeout=sim_seconds * 20 + 60)
+        arm = subprocess.Popen(node_command("arm_sim", duration, f"min_subscribers:={listeners}"), env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        output = arm.stderr.read()
+        cpu["arm_sim"] = cpu_seconds(arm)
     finally:
-        for process in helpers:
+        for process in helpers.values():
             process.send_signal(2)
-        for process in helpers:
-            process.wait(timeout=15)
-    match = re.search(r"finished: .*\((\d+) steps/s", result.stderr + result.stdout)
-    if result.returncode != 0 or not match:
-        raise SystemExit(f"arm_sim failed ({result.returncode}):\n{result.stderr}")
-    return float(match.group(1))
+        for name_, process in helpers.items():
+            cpu[name_] = cpu_seconds(process)
+    match = re.search(r"finished: .*\((\d+) steps/s", output)
+    if arm.returncode != 0 or not match:
+        raise SystemExit(f"arm_sim failed ({arm.returncode}):\n{output}")
+    return float(match.group(1)), cpu
+
+
+def _summary(values):
+    return f"{statistics.median(values):.0f} (range {min(values):.0f}-{max(values):.0f})"
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-seconds", type=float, default=5.0)
     parser.add_argument("--pingpong-seconds", type=float, default=3.0)
+    parser.add_argument("--repeats", type=int, default=5, help="interleaved runs of each loop (default 5)")
     parser.add_argument("--law", default="robust_adaptive_pid_known")
     options = parser.parse_args()
     env = dict(os.environ)
@@ -129,15 +150,33 @@ def main():
     apply_ros_defaults(env)
     start = time.monotonic()
     pings = ping_pong(options.pingpong_seconds, env)
-    steps = lockstep_loop(options.sim_seconds, options.law, env)
+    plain, recorded, plain_cpu, recorded_cpu = [], [], [], []
     with tempfile.TemporaryDirectory() as directory:
-        recorded = lockstep_loop(options.sim_seconds, options.law, env, record_directory=directory)
+        # Interleaved, so that drifts of a shared machine hit both loops alike.
+        for run in range(options.repeats):
+            steps, cpu = lockstep_loop(options.sim_seconds, options.law, env)
+            plain.append(steps)
+            plain_cpu.append(cpu)
+            steps, cpu = lockstep_loop(options.sim_seconds, options.law, env, directory, f"run{run}")
+            recorded.append(steps)
+            recorded_cpu.append(cpu)
+    steps_total = options.sim_seconds * 2000
     print(f"naive rclpy JointState ping-pong (2 processes): {pings:.0f} round trips/s")
-    print(f"lockstep loop ({options.law}, arm_sim + controller + trajectory): {steps:.0f} steps/s "
-          f"(real-time factor {steps * 0.0005:.2f} at 2 kHz)")
-    print(f"same loop recorded by the recorder: {recorded:.0f} steps/s "
-          f"({100 * (1 - recorded / steps):+.1f} % slower; goal <= 10 %)")
-    print(f"ratio loop / ping-pong: {steps / pings:.2f}   (bench took {time.monotonic() - start:.0f} s)")
+    print(f"lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
+          f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
+    print(f"same loop recorded by the recorder (use_sim_time, as in experiment): {_summary(recorded)} steps/s")
+    ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
+    print(f"recording overhead: median {100 * (1 - statistics.median(recorded) / statistics.median(plain)):+.1f} % "
+          f"(pairwise {min(ratios) * 100:+.1f} to {max(ratios) * 100:+.1f} %; goal <= 10 %)")
+    print(f"ratio loop / ping-pong: {statistics.median(plain) / pings:.2f}")
+    # CPU time includes each process's start-up; the difference between the loops does not.
+    print(f"CPU seconds per run, median (user + system, {steps_total:.0f} steps):")
+    for name in ("arm_sim", "controller", "trajectory", "recorder"):
+        without = statistics.median([cpu.get(name, 0.0) for cpu in plain_cpu])
+        recorded_s = statistics.median([cpu[name] for cpu in recorded_cpu])
+        print(f"  {name:<11} {without:6.2f} -> recorded {recorded_s:6.2f}  "
+              f"({1e6 * (recorded_s - without) / steps_total:+.0f} µs per step)")
+    print(f"(bench took {time.monotonic() - start:.0f} s)")
 
 
 if __name__ == "__main__":
