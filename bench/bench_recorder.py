@@ -6,7 +6,8 @@ history: any loss is the recorder's). The publisher stamps each message with its
 time and its index (position[0]); from the bag we get the recorded count, gaps, and the lag
 between send and log time. The recorder logs the DDS receive time, so the lag is DDS delivery
 (it grows when reliable flow control holds the sender back); a recorder that falls behind
-lives off its subscription queue (``queue_depth``) and shows as loss once that overflows. ``measure(rate_hz, duration_s, workdir)`` is reusable by other benches.
+lives off its subscription queue (``queue_depth``) and shows as loss once that overflows.
+``measure(rate_hz, duration_s, workdir)`` is reusable by other benches.
 Run: ``.venv/bin/python bench/bench_recorder.py [--duration S] [--rates ...]``.
 """
 
