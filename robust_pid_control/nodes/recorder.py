@@ -68,6 +68,7 @@ parameters:
   compression       string    chunk compression: none (rosbag2's default), zstd or lz4
   overwrite         bool      replace an existing bag of the same name (default false)
   queue_depth       int       subscription history depth (default {DEFAULT_QUEUE_DEPTH})
+  use_sim_time      bool      log times in sim time, from /clock (default false; fixed at start-up)
 """
 
 
