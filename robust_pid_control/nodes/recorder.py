@@ -197,8 +197,11 @@ def _make_node_class():
             if self._sim_time:
                 # Log times come from the /clock messages this node takes itself (_poll). rclpy's
                 # own /clock subscription would only wake the executor 2,000 times a second in
-                # the loop: about half the recorder's CPU (docs/benchmarks.md).
-                self._time_source.detach_node()
+                # the loop: about half the recorder's CPU (docs/benchmarks.md). ``_time_source``
+                # is rclpy's (Humble to Rolling); without it the subscription only costs speed.
+                time_source = getattr(self, "_time_source", None)
+                if time_source is not None:
+                    time_source.detach_node()
             self.add_on_set_parameters_callback(_use_sim_time_is_fixed)
             self._sim_now_ns = 0  # the latest /clock value taken (the ROS clock reads 0 before one)
             self._topics = {}
