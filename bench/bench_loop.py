@@ -126,8 +126,8 @@ def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench"):
     finally:
         for process in helpers.values():
             process.send_signal(2)
-        for name_, process in helpers.items():
-            cpu[name_] = cpu_seconds(process)
+        for helper, process in helpers.items():
+            cpu[helper] = cpu_seconds(process)
     match = re.search(r"finished: .*\((\d+) steps/s", output)
     if arm.returncode != 0 or not match:
         raise SystemExit(f"arm_sim failed ({arm.returncode}):\n{output}")

@@ -22,6 +22,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from operator import itemgetter
 
 from robust_pid_control import interface
 from robust_pid_control.bag.messages import header_stamp_ns, string_from_cdr
@@ -148,13 +149,15 @@ def qos_to_bag(profile):
 class _Topic:
     """One subscribed topic: its subscription and what the hot path needs."""
 
-    __slots__ = ("has_header", "in_bag", "is_clock", "name", "qos", "record", "subscription", "type_name")
+    __slots__ = ("has_header", "in_bag", "is_clock", "is_config", "name", "qos", "record", "subscription",
+                 "type_name")
 
     def __init__(self, name, type_name, has_header, record=True):
         self.name = name
         self.type_name = type_name
         self.has_header = has_header
         self.is_clock = name == interface.CLOCK_TOPIC
+        self.is_config = name == interface.CONFIG_TOPIC
         self.record = record  # False: /clock, read only to time the others under sim time
         self.subscription = None
         self.qos = None
@@ -333,25 +336,26 @@ def _make_node_class():
             limit = limit or self.config.queue_depth
             for topic in self._topics.values():
                 take_waiting(topic, batch, limit)
-            batch.sort(key=_received_ns)
+            batch.sort(key=itemgetter(0))
             bag, sim_time = self._bag, self._sim_time
             for received_ns, topic, data in batch:
+                stamp_ns = header_stamp_ns(data) if topic.has_header else None
                 if topic.is_clock and sim_time:
-                    self._sim_now_ns = header_stamp_ns(data)
+                    self._sim_now_ns = stamp_ns
                 if not topic.record:
                     continue
                 log_time = self._sim_now_ns if sim_time else received_ns
                 try:
                     if not topic.in_bag:
                         self._add_to_bag(topic)
-                    bag.write(topic.name, data, log_time, header_stamp_ns(data) if topic.has_header else log_time)
+                    bag.write(topic.name, data, log_time, log_time if stamp_ns is None else stamp_ns)
                 except BagError as error:
                     self.get_logger().error(str(error))
                     self.exit_code = 1
                     self.finished = True
                     self._closed = True
                     return len(batch)
-                if topic.name == interface.CONFIG_TOPIC:
+                if topic.is_config:
                     self._remember_config(data)
             return len(batch)
 
@@ -411,10 +415,6 @@ def _use_sim_time_is_fixed(parameters):
         return SetParametersResult(successful=False, reason="use_sim_time is fixed when the recorder starts "
                                    "(it decides how log times are taken); restart the recorder to change it")
     return SetParametersResult(successful=True)
-
-
-def _received_ns(entry):
-    return entry[0]
 
 
 def _never_called(_message):
