@@ -108,8 +108,12 @@ class NodeProcess:
         return self.process.poll() is None
 
     def wait(self, timeout=STOP_TIMEOUT_S):
-        """Exit status once the process ends and its output is read."""
-        status = self.process.wait(timeout=timeout)
+        """Exit status once the process ends and its output is read; AssertionError with the
+        output so far if it is still running after ``timeout`` s."""
+        try:
+            status = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{self.name} still running after {timeout} s\n{self.output()}") from None
         for reader in self._readers:
             reader.join(timeout=5)
         return status

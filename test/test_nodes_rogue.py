@@ -1,12 +1,13 @@
-"""The running loop under attack: a rogue publisher answers every state with NaN, wrong-size and
-unknown-joint commands and keeps publishing malformed trajectories. The loop keeps running, no
-NaN comes out of arm_sim or the controller, and the result is still the offline run, bit for bit."""
+"""The running loop under attack: a rogue publisher sends NaN, wrong-size and unknown-joint commands
+for every state (stamped like the genuine answer) and keeps publishing malformed trajectories. The
+loop keeps running, no NaN comes out of arm_sim or the controller, and the result is still the
+offline run, bit for bit."""
 
 import math
 import warnings
 
 import numpy as np
-from node_helpers import RosSession, start_node
+from node_helpers import NodeProcess, RosSession, node_command, start_node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -18,6 +19,7 @@ from robust_pid_control.nodes.conversions import LATCHED_QOS, stamp_ns
 QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 PERIOD_NS = 500_000
 LAW = "robust_adaptive_pid_known"
+GENUINE_TOPIC = "/test/genuine_command"
 NAN = float("nan")
 
 
@@ -41,50 +43,71 @@ def test_rogue_commands_and_trajectories_change_nothing(ros_domain):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         log = run_offline(experiment_parameters(law=LAW, duration_s=duration))
+    # The test relays the controller's answers to arm_sim (the controller publishes on
+    # GENUINE_TOPIC), so the loop cannot run ahead of the test: it sees every genuine answer on
+    # any machine, and arm_sim gets the rogue commands, stamped like the genuine answer, just
+    # before it (even steps) or just after it (odd steps).
     with RosSession() as session:
-        seen = {topic: [] for topic in (interface.JOINT_STATES_TOPIC, interface.JOINT_COMMAND_TOPIC,
-                                        interface.INTERNALS_TOPIC)}
-        rogue_commands = session.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, QOS)
+        seen = {topic: [] for topic in (interface.JOINT_STATES_TOPIC, GENUINE_TOPIC, interface.INTERNALS_TOPIC)}
+        commands = session.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, QOS)
         rogue_trajectory = session.node.create_publisher(JointTrajectory, interface.TRAJECTORY_TOPIC, LATCHED_QOS)
         bad_trajectories = malformed_trajectories()
         bad_commands = [(["joint1", "joint2"], [NAN, 1.0]), (["joint1", "joint2"], [1.0]),
                         (["joint1", "wrist"], [1.0, 2.0]), (["joint1", "joint2"], [math.inf, 0.0])]
 
-        def on_state(msg):
-            t_ns = stamp_ns(msg.header.stamp)
+        def record(topic, msg):
             with session.lock:
-                seen[interface.JOINT_STATES_TOPIC].append((t_ns, list(msg.position), list(msg.velocity),
-                                                           list(msg.effort)))
-            for names, effort in bad_commands:        # stamped like the genuine answer
+                seen[topic].append((stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity),
+                                    list(msg.effort)))
+
+        def publish_rogue_commands(stamp):
+            for names, effort in bad_commands:
                 rogue = JointState(name=names, effort=effort)
-                rogue.header.stamp = msg.header.stamp
-                rogue_commands.publish(rogue)
+                rogue.header.stamp = stamp
+                commands.publish(rogue)
+
+        def on_state(msg):
+            record(interface.JOINT_STATES_TOPIC, msg)
+            t_ns = stamp_ns(msg.header.stamp)
             if (t_ns // PERIOD_NS) % 100 == 0:
                 rogue_trajectory.publish(bad_trajectories[(t_ns // PERIOD_NS // 100) % len(bad_trajectories)])
 
+        def relay(msg):
+            record(GENUINE_TOPIC, msg)
+            rogue_first = (stamp_ns(msg.header.stamp) // PERIOD_NS) % 2 == 0
+            if rogue_first:
+                publish_rogue_commands(msg.header.stamp)
+            commands.publish(msg)
+            if not rogue_first:
+                publish_rogue_commands(msg.header.stamp)
+
         session.node.create_subscription(JointState, interface.JOINT_STATES_TOPIC, on_state, QOS)
-        for topic in (interface.JOINT_COMMAND_TOPIC, interface.INTERNALS_TOPIC):
-            session.node.create_subscription(
-                JointState, topic, lambda msg, topic=topic: seen[topic].append(
-                    (stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity), list(msg.effort))), QOS)
+        session.node.create_subscription(JointState, GENUINE_TOPIC, relay, QOS)
+        session.node.create_subscription(JointState, interface.INTERNALS_TOPIC,
+                                         lambda msg: record(interface.INTERNALS_TOPIC, msg), QOS)
+        controller_command = [*node_command("robust_pid_control.nodes.controller", {"law": LAW}),
+                              "-r", f"{interface.JOINT_COMMAND_TOPIC}:={GENUINE_TOPIC}"]
         with start_node("robust_pid_control.nodes.trajectory", {"duration": duration}) as trajectory, \
-                start_node("robust_pid_control.nodes.controller",  # arm_sim + this test listen to commands
-                           {"law": LAW, "min_command_subscribers": 2}) as controller, \
+                NodeProcess(controller_command, name="controller") as controller, \
                 start_node("robust_pid_control.nodes.arm_sim", {"duration": duration, "min_subscribers": 2}) as arm:
-            assert arm.wait(timeout=120) == 0, arm.output()
+            try:
+                status = arm.wait(timeout=300)
+            except AssertionError as error:
+                raise AssertionError(f"{error}\n{controller.output()}\n{trajectory.output()}") from None
+            assert status == 0, arm.output()
             session.wait_until(lambda: any(s[0] == 2000 * PERIOD_NS for s in seen[interface.JOINT_STATES_TOPIC]),
-                               10, "the last state")
+                               30, "the last state")
             assert "ignored command" in arm.stderr and "rejected trajectory" in arm.stderr
             assert controller.running(), controller.output()
             assert trajectory.stop() == 0 and controller.stop() == 0
     with session.lock:
         records = {topic: list(values) for topic, values in seen.items()}
-    for topic in (interface.JOINT_STATES_TOPIC, interface.INTERNALS_TOPIC):
+    for topic in (interface.JOINT_STATES_TOPIC, interface.INTERNALS_TOPIC, GENUINE_TOPIC):
         assert all(math.isfinite(v) for record in records[topic] for values in record[1:] for v in values), topic
-    # The controller's own answer to every state is there and finite (the rogue's sit beside it).
-    genuine = {record[0] for record in records[interface.JOINT_COMMAND_TOPIC]
-               if len(record[3]) == 2 and all(map(math.isfinite, record[3])) and record[3] != [1.0, 2.0]}
-    assert genuine >= {k * PERIOD_NS for k in range(2000)}
+    # The controller's own answer to every state is there and finite.
+    genuine = {record[0] for record in records[GENUINE_TOPIC] if len(record[3]) == 2}
+    missing = sorted({k * PERIOD_NS for k in range(2000)} - genuine)
+    assert not missing, f"{len(missing)} states without a genuine answer, from {missing[0]} ns"
     first = {}
     for record in records[interface.JOINT_STATES_TOPIC]:
         first.setdefault(record[0], record)

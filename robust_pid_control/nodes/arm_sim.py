@@ -55,7 +55,7 @@ from robust_pid_control.core.simulation import ArmPlant, DivergenceError
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
 from robust_pid_control.nodes.conversions import (
-    LATCHED_QOS,
+    LATCHED_SUBSCRIPTION_QOS,
     LOOP_PUBLISHER_QOS,
     LOOP_SUBSCRIPTION_QOS,
     InvalidMessage,
@@ -113,7 +113,8 @@ class ArmSimNode(Node):
         self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK_TOPIC, LOOP_PUBLISHER_QOS)
         self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS)
         if self._needs_reference:
-            self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
+            self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory,
+                                 LATCHED_SUBSCRIPTION_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)

@@ -42,7 +42,7 @@ from robust_pid_control.core.simulation import ControllerStep, DivergenceError
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
 from robust_pid_control.nodes.conversions import (
-    LATCHED_QOS,
+    LATCHED_SUBSCRIPTION_QOS,
     LOOP_PUBLISHER_QOS,
     LOOP_SUBSCRIPTION_QOS,
     InvalidMessage,
@@ -94,7 +94,8 @@ class ControllerNode(Node):
         self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS_TOPIC,
                                                           LOOP_PUBLISHER_QOS)
         self._config_publisher = ConfigPublisher(self)
-        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
+        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory,
+                                 LATCHED_SUBSCRIPTION_QOS)
         self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS)
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self._log_sampling()
