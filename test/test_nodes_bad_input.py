@@ -5,7 +5,6 @@ controller), so every rule is exercised with a known stamp.
 """
 
 import math
-import time
 
 from builtin_interfaces.msg import Duration
 from node_helpers import RosSession, start_node
@@ -46,7 +45,7 @@ def test_arm_sim_ignores_invalid_and_stale_commands(ros_domain):
         commands = session.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, QOS)
         with start_node("robust_pid_control.nodes.arm_sim", {"disturbance.type": "none"}) as arm:
             session.wait_until(lambda: 0 in stamps(states), 30, "state 0")
-            session.wait_until(lambda: commands.get_subscription_count() > 0, 10, "arm_sim's command subscription")
+            session.wait_until(lambda: commands.get_subscription_count() > 0, 30, "arm_sim's command subscription")
             invalid = [
                 joint_state(0, ["joint1", "joint2"], effort=[NAN, 0.0]),
                 joint_state(0, ["joint1", "joint2"], effort=[1.0]),
@@ -57,25 +56,30 @@ def test_arm_sim_ignores_invalid_and_stale_commands(ros_domain):
             ]
             for msg in invalid:
                 commands.publish(msg)
-            arm.wait_for_line("ignored command on /joint_command: .*NaN or Inf", 10)
-            time.sleep(0.5)
-            with session.lock:
-                assert stamps(states) == {0}, "an invalid command made arm_sim step"
-                assert len(states) >= 3, "state 0 is republished while waiting"
-
+            arm.wait_for_line("ignored command on /joint_command: .*NaN or Inf", 30)
+            session.wait_until(lambda: [record[0] for record in states].count(0) >= 3, 30,
+                               "state 0 republished while arm_sim waits")
+            # One writer delivers in order: once the valid command's step shows, arm_sim has handled
+            # every invalid command before it, and none of them made it step.
             commands.publish(joint_state(0, ["joint2", "joint1"], effort=[3.0, 5.0]))  # by name, any order
-            session.wait_until(lambda: PERIOD_NS in stamps(states), 10, "state 1")
+            session.wait_until(lambda: PERIOD_NS in stamps(states), 30, "state 1")
             commands.publish(joint_state(PERIOD_NS, [], effort=[1.0, 2.0]))          # empty names: model order
-            session.wait_until(lambda: 2 * PERIOD_NS in stamps(states), 10, "state 2")
-            commands.publish(joint_state(PERIOD_NS, [], effort=[1.0, 2.0]))          # stale stamp: no step
-            time.sleep(0.5)
+            session.wait_until(lambda: 2 * PERIOD_NS in stamps(states), 30, "state 2")
+            commands.publish(joint_state(PERIOD_NS, [], effort=[7.0, 9.0]))          # stale stamp: no step
+            commands.publish(joint_state(2 * PERIOD_NS, [], effort=[4.0, 6.0]))
+            session.wait_until(lambda: 3 * PERIOD_NS in stamps(states), 30, "state 3")
             with session.lock:
-                assert stamps(states) == {0, PERIOD_NS, 2 * PERIOD_NS}
-                efforts = {record[0]: record[3] for record in states}
+                order = [record[0] for record in states]
+                efforts = {}
+                for record in states:
+                    efforts.setdefault(record[0], record[3])
                 assert all_finite(states)
+            assert list(dict.fromkeys(order)) == [0, PERIOD_NS, 2 * PERIOD_NS, 3 * PERIOD_NS], \
+                "an invalid or stale command made arm_sim step"
             assert efforts[0] == [0.0, 0.0]
-            assert efforts[PERIOD_NS] == [5.0, 3.0]
+            assert efforts[PERIOD_NS] == [5.0, 3.0], "an invalid command was applied"
             assert efforts[2 * PERIOD_NS] == [1.0, 2.0]
+            assert efforts[3 * PERIOD_NS] == [4.0, 6.0], "the stale command was applied"
             assert arm.running()
 
 
@@ -111,11 +115,11 @@ def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
         with start_node("robust_pid_control.nodes.trajectory", {"duration": 2.0}), \
                 start_node("robust_pid_control.nodes.controller") as controller:
             controller.wait_for_line(r"reference: 2001 points", 30)
-            session.wait_until(lambda: states.get_subscription_count() > 0, 10, "the controller's subscription")
+            session.wait_until(lambda: states.get_subscription_count() > 0, 30, "the controller's subscription")
             names = ["joint1", "joint2"]
 
             def answer(t_ns):
-                session.wait_until(lambda: t_ns in stamps(commands), 10, f"the command for {t_ns} ns")
+                session.wait_until(lambda: t_ns in stamps(commands), 30, f"the command for {t_ns} ns")
                 with session.lock:
                     return [record for record in commands if record[0] == t_ns]
 
@@ -123,7 +127,7 @@ def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
             first = answer(0)[0][3]
             assert all(math.isfinite(v) for v in first) and first != [0.0, 0.0]
             states.publish(joint_state(0, names, [0.6, 0.3], [0.0, 0.0]))        # republished: cached
-            session.wait_until(lambda: [record[0] for record in commands].count(0) == 2, 10, "the cached command")
+            session.wait_until(lambda: [record[0] for record in commands].count(0) == 2, 30, "the cached command")
             assert answer(0)[1][3] == first
             states.publish(joint_state(PERIOD_NS, names, [NAN, 0.3], [0.0, 0.0]))
             assert answer(PERIOD_NS)[0][3] == first, "NaN state: the last valid command"
@@ -131,6 +135,9 @@ def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
             assert answer(2 * PERIOD_NS)[0][3] == first, "unknown names: the last valid command"
             states.publish(joint_state(3 * PERIOD_NS, ["joint2", "joint1"], [0.3, 0.6], [0.0, 0.0]))
             assert answer(3 * PERIOD_NS)[0][3] != first, "a valid state advances the law"
+            # Internals follow their command: wait for those of 3T. One writer delivers in order,
+            # so internals of the rejected states (T, 2T) would have arrived before them.
+            session.wait_until(lambda: 3 * PERIOD_NS in stamps(internals), 30, "the internals of 3T")
             with session.lock:
                 assert [record[0] for record in internals] == [0, 3 * PERIOD_NS], "internals of valid steps only"
 
@@ -138,7 +145,7 @@ def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
             for msg, reason in MALFORMED_TRAJECTORIES.values():
                 mark = controller.mark()
                 rogue.publish(msg)
-                controller.wait_for_line(f"rejected trajectory .*{reason}.*keeping the previous reference", 10, mark)
+                controller.wait_for_line(f"rejected trajectory .*{reason}.*keeping the previous reference", 30, mark)
             states.publish(joint_state(4 * PERIOD_NS, names, [0.6, 0.3], [0.0, 0.0]))
             assert all(math.isfinite(v) for v in answer(4 * PERIOD_NS)[0][3])
             assert controller.running()

@@ -13,7 +13,7 @@ from std_msgs.msg import String
 
 from robust_pid_control import interface
 from robust_pid_control.core.offline import experiment_parameters, run_offline
-from robust_pid_control.nodes.conversions import LATCHED_QOS, stamp_ns
+from robust_pid_control.nodes.conversions import LATCHED_SUBSCRIPTION_QOS, stamp_ns
 
 ARM_SIM = "robust_pid_control.nodes.arm_sim"
 CONTROLLER = "robust_pid_control.nodes.controller"
@@ -73,7 +73,7 @@ def internals_tuple(msg):
 def test_law_switch_and_rejected_changes_while_running(ros_domain):
     with RosSession() as session:
         internals = session.collect(JointState, interface.INTERNALS_TOPIC, COLLECT_QOS, internals_tuple)
-        configs = session.collect(String, interface.CONFIG_TOPIC, LATCHED_QOS, lambda m: m.data)
+        configs = session.collect(String, interface.CONFIG_TOPIC, LATCHED_SUBSCRIPTION_QOS, lambda m: m.data)
         with start_node(TRAJECTORY, {"duration": 30.0}), start_node(CONTROLLER) as controller, \
                 start_node(ARM_SIM) as arm:
             session.wait_until(lambda: len(internals) > 100, 60, "internals")

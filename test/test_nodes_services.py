@@ -11,7 +11,7 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from robust_pid_control import interface
-from robust_pid_control.nodes.conversions import LATCHED_QOS, stamp_ns
+from robust_pid_control.nodes.conversions import LATCHED_SUBSCRIPTION_QOS, stamp_ns
 
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 INITIAL = [0.6, 0.3]
@@ -62,7 +62,7 @@ def test_reset_puts_the_arm_back_to_its_initial_state_with_sim_time_running(ros_
 
 def test_trajectory_node_republishes_a_changed_reference_and_rejects_a_bad_one(ros_domain):
     with RosSession() as session:
-        received = session.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, LATCHED_QOS,
+        received = session.collect(JointTrajectory, interface.TRAJECTORY_TOPIC, LATCHED_SUBSCRIPTION_QOS,
                                    lambda msg: (len(msg.points), list(msg.points[-1].positions)))
         with start_node("robust_pid_control.nodes.trajectory", {"duration": 1.0}):
             session.wait_until(lambda: len(received) >= 1, 30, "the first reference")
@@ -73,7 +73,12 @@ def test_trajectory_node_republishes_a_changed_reference_and_rejects_a_bad_one(r
             np.testing.assert_allclose(received[1][1], [0.5 * np.cos(np.pi), 0.25 * np.cos(np.pi)])
             rejected = session.set_parameters("/trajectory", {"sample_period": -1.0})
             assert not rejected[0].successful and "sample_period" in rejected[0].reason
-            time.sleep(0.5)
-            assert len(received) == 2, "a rejected change must not publish"
+            # One writer delivers in order: the next reference received is the next accepted one.
+            accepted = session.set_parameters("/trajectory", {"cosine.amplitude": [0.4, 0.2]})
+            assert accepted[0].successful, accepted[0].reason
+            session.wait_until(lambda: len(received) >= 3, 30, "the reference after the rejected change")
+            with session.lock:
+                assert len(received) == 3, "a rejected change must not publish"
+                np.testing.assert_allclose(received[2][1], [0.4 * np.cos(np.pi), 0.2 * np.cos(np.pi)])
 
 

@@ -1,5 +1,6 @@
 """The recorder node as a real process: lossless recording, latched config, clean shutdown, errors."""
 
+import ctypes
 import json
 import os
 import signal
@@ -62,7 +63,7 @@ for i in range(count):
         if delay > 0:
             time.sleep(delay)
 elapsed = time.perf_counter() - start
-acked = states.wait_for_all_acked(Duration(seconds=10))
+acked = states.wait_for_all_acked(Duration(seconds=30))
 print(f"done {count} {elapsed:.6f} {acked}", flush=True)
 signal.signal(signal.SIGINT, lambda *_: sys.exit(0))
 while True:
@@ -103,9 +104,10 @@ class LineReader:
         return "\n".join(self.lines)
 
 
-def start(command, *extra):
-    """Start a process with the test's environment (its ROS_DOMAIN_ID); stdout and stderr piped."""
-    process = subprocess.Popen([*command, *extra], env=os.environ.copy(), stdout=subprocess.PIPE,
+def start(command, *extra, env=None):
+    """Start a process with the test's environment (its ROS_DOMAIN_ID) plus ``env``; stdout and
+    stderr piped."""
+    process = subprocess.Popen([*command, *extra], env={**os.environ, **(env or {})}, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
     process.out = LineReader(process.stdout)
     process.err = LineReader(process.stderr)
@@ -152,11 +154,11 @@ def test_records_every_message_and_the_latched_config(tmp_path, ros_domain, coun
     publisher = start_publisher(count, rate_hz)
     recorder = None
     try:
-        publisher.out.wait_for("config published", 15)
+        publisher.out.wait_for("config published", 30)
         recorder = start_recorder(tmp_path, "topics:=[/joint_states,/robust_pid_control/config]")
-        ready = recorder.err.wait_for(READY, 15)
+        ready = recorder.err.wait_for(READY, 30)
         assert f"recording 2 topics to {tmp_path / 'bag'}" in ready
-        done = publisher.out.wait_for("done", 20).split()
+        done = publisher.out.wait_for("done", 60).split()
         assert done[3] == "True", "publisher's messages were not all acknowledged"
         assert stop(recorder) == 0, recorder.err.text()
     finally:
@@ -193,28 +195,37 @@ def test_records_every_message_and_the_latched_config(tmp_path, ros_domain, coun
 
 
 def test_sigkill_leaves_a_bag_readable_up_to_the_last_chunk(tmp_path, ros_domain):
-    count = 4000
+    count, chunk_size = 4000, 4096
+    # A recorded JointState here takes ~120 bytes: one chunk holds ~34; allow two chunks' worth.
+    at_most_lost = 2 * chunk_size // 120
     publisher = start_publisher(count, 0)
     recorder = None
+    mcap_path = tmp_path / "bag" / "bag_0.mcap"
     try:
-        publisher.out.wait_for("config published", 15)
+        publisher.out.wait_for("config published", 30)
         # Small chunks: many complete chunks are on disk when the recorder dies.
-        recorder = start_recorder(tmp_path, "topics:=[/joint_states]", "chunk_size:=4096")
-        recorder.err.wait_for(READY, 15)
-        publisher.out.wait_for("done", 20)
-        time.sleep(0.5)
+        recorder = start_recorder(tmp_path, "topics:=[/joint_states]", f"chunk_size:={chunk_size}")
+        recorder.err.wait_for(READY, 30)
+        assert publisher.out.wait_for("done", 60).split()[3] == "True", "publisher's messages not all acknowledged"
+        # Acknowledged = in the recorder's reader; wait until its complete chunks are on disk.
+        deadline = time.monotonic() + 60
+        while len(recover_messages(mcap_path).messages) < count - at_most_lost:
+            assert time.monotonic() < deadline, "the recorder did not write its chunks within 60 s"
+            time.sleep(0.1)
+        on_disk = len(recover_messages(mcap_path).messages)
         recorder.kill()
-        recorder.wait(timeout=10)
+        recorder.wait(timeout=30)
     finally:
         stop(publisher)
-    mcap_path = tmp_path / "bag" / "bag_0.mcap"
+        if recorder is not None and recorder.poll() is None:
+            recorder.kill()
     assert not (tmp_path / "bag" / "metadata.yaml").exists()
     recovered = recover_messages(mcap_path)
     assert not recovered.closed
     assert "was not closed" in recovered.problem
     stamps = [message.publish_time_ns for message in recovered.messages]
-    # Every complete chunk is there, in order and without gaps; at most one chunk's worth is lost.
-    assert len(stamps) > count // 2
+    # Every complete chunk is there, in order and without gaps; at most the open chunk is lost.
+    assert len(stamps) >= on_disk >= count - at_most_lost
     assert stamps == list(range(len(stamps)))
     for message, decoded in recovered.decoded_messages():
         assert list(decoded.position) == [float(message.publish_time_ns), -float(message.publish_time_ns)]
@@ -229,11 +240,21 @@ def test_existing_bag_is_an_error_naming_the_path(tmp_path, ros_domain):
     assert "recorder: error: bag_name=" in error and str(tmp_path / "bag") in error
 
 
+def without_dac_override():
+    """preexec_fn: drop the capabilities that let root ignore file permissions (from the
+    bounding set, so the exec'd program lacks them), so a read-only directory is read-only."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    for capability in (CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH):
+        if libc.prctl(PR_CAPBSET_DROP, capability, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP) failed")
+
+
+PR_CAPBSET_DROP, CAP_DAC_OVERRIDE, CAP_DAC_READ_SEARCH = 24, 1, 2  # <linux/prctl.h>, <linux/capability.h>
+
+
 def unusable_directory(tmp_path, kind):
     """An output directory the recorder cannot create its bag in."""
     if kind == "read-only":
-        if os.geteuid() == 0:
-            pytest.skip("root may write into read-only directories")
         locked = tmp_path / "locked"
         locked.mkdir(mode=0o500)
         return locked
@@ -245,9 +266,12 @@ def unusable_directory(tmp_path, kind):
 @pytest.mark.parametrize("kind", ["read-only", "under-a-file"])
 def test_unwritable_output_directory_is_an_error_naming_the_path(tmp_path, ros_domain, kind):
     directory = unusable_directory(tmp_path, kind)
-    recorder = start_recorder(directory)
-    assert recorder.wait(timeout=15) == 2
-    error = recorder.err.text()
+    command = [*RECORDER, "--ros-args", "-p", f"output_directory:={directory}", "-p", "bag_name:=bag"]
+    # As root (CI), the recorder runs without the capability to override permissions.
+    result = subprocess.run(command, capture_output=True, text=True, timeout=60,
+                            preexec_fn=without_dac_override if os.geteuid() == 0 else None)
+    assert result.returncode == 2, result.stderr
+    error = result.stderr.strip()
     assert error.count("\n") == 0, error  # one line, no traceback
     assert error.startswith("recorder: error: output_directory=") and str(directory / "bag") in error
 
@@ -262,7 +286,7 @@ def test_bad_parameter_names_parameter_value_and_rule(tmp_path, ros_domain):
 
 def test_second_sigint_during_shutdown_is_harmless(tmp_path, ros_domain):
     recorder = start_recorder(tmp_path)
-    recorder.err.wait_for(READY, 15)
+    recorder.err.wait_for(READY, 30)
     # Keep signalling while it shuts down (close, rclpy shutdown), as ros2 launch + a terminal do.
     for signum in [signal.SIGINT] * 20 + [signal.SIGTERM] * 5:
         if recorder.poll() is not None:
@@ -278,14 +302,20 @@ def test_second_sigint_during_shutdown_is_harmless(tmp_path, ros_domain):
 LATE_PUBLISHER = r"""
 import signal, sys, time
 import rclpy
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
 rclpy.init()
 node = rclpy.create_node("late_publisher")
 qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-node.create_publisher(String, "/late/topic", qos).publish(String(data="arrived late"))
+publisher = node.create_publisher(String, "/late/topic", qos)
+publisher.publish(String(data="arrived late"))
 print("published", flush=True)
+# The recorder subscribes once it learns the type: the latched sample then goes to it.
+while publisher.get_subscription_count() == 0:
+    time.sleep(0.01)
+print("acknowledged", publisher.wait_for_all_acked(Duration(seconds=60)), flush=True)
 signal.signal(signal.SIGINT, lambda *_: sys.exit(0))
 while True:
     time.sleep(0.1)
@@ -297,11 +327,12 @@ def test_topic_of_unknown_type_is_recorded_once_it_appears(tmp_path, ros_domain)
     publisher = None
     try:
         # Only /joint_states has a known type before any publisher exists.
-        assert "recording 1 topics to" in recorder.err.wait_for(READY, 15)
+        assert "recording 1 topics to" in recorder.err.wait_for(READY, 30)
         publisher = start([sys.executable, "-c", LATE_PUBLISHER])
-        publisher.out.wait_for("published", 15)
-        recorder.err.wait_for("recording /late/topic (std_msgs/msg/String)", 15)
-        time.sleep(1.0)  # the latched sample reaches the new transient-local subscription
+        publisher.out.wait_for("published", 30)
+        recorder.err.wait_for("recording /late/topic (std_msgs/msg/String)", 30)
+        # Acknowledged = in the recorder's reader, which the recorder drains before closing.
+        assert publisher.out.wait_for("acknowledged", 90) == "acknowledged True"
         assert stop(recorder) == 0
     finally:
         if publisher is not None:
@@ -313,7 +344,16 @@ def test_topic_of_unknown_type_is_recorded_once_it_appears(tmp_path, ros_domain)
     assert "/joint_states" not in topics  # subscribed, but nothing was published
 
 
-# A test clock: /clock = i ms, then /joint_states stamped i ms, for i = 1..COUNT at ~1 kHz.
+# A test clock: /clock = i ms, then /joint_states stamped i ms, for i = 1..COUNT, each
+# acknowledged by the recorder before the next is published. A Fast DDS writer asks for
+# acknowledgements every heartbeat period (3 s by default): FAST_HEARTBEAT makes it 1 ms.
+FAST_HEARTBEAT = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <data_writer profile_name="fast_heartbeat" is_default_profile="true">
+    <times><heartbeatPeriod><sec>0</sec><nanosec>1000000</nanosec></heartbeatPeriod></times>
+  </data_writer>
+</profiles>
+"""
 SIM_CLOCK = r"""
 import sys, time
 import rclpy
@@ -334,11 +374,16 @@ for i in range(1, count + 1):
     tick = Clock()
     tick.clock.nanosec = i * 1_000_000
     clock.publish(tick)
+    # Acknowledged before the next message: the recorder receives tick, state, tick, ... in this
+    # order on any machine (DDS orders one writer's samples, not two writers').
+    acked = clock.wait_for_all_acked(Duration(seconds=30))
     state = JointState(name=["joint1"], position=[float(i)])
     state.header.stamp.nanosec = i * 1_000_000
     states.publish(state)
-    time.sleep(0.001)
-print("done", states.wait_for_all_acked(Duration(seconds=10)), flush=True)
+    acked = states.wait_for_all_acked(Duration(seconds=30)) and acked
+    if not acked:
+        break
+print("done", acked, flush=True)
 time.sleep(0.5)
 """
 
@@ -350,7 +395,7 @@ def test_sim_time_log_times_are_the_clock_received_before_each_message(tmp_path,
     recorder = start_recorder(tmp_path, "topics:=[/joint_states]", "use_sim_time:=true")
     sim_clock = None
     try:
-        recorder.err.wait_for(READY, 15)
+        recorder.err.wait_for(READY, 30)
         with RosSession() as session:
             def clock_readers():
                 return {info.node_name for info in session.node.get_subscriptions_info_by_topic("/clock")}
@@ -364,8 +409,11 @@ def test_sim_time_log_times_are_the_clock_received_before_each_message(tmp_path,
             assert readers == {"_recorder_reader"}, readers
             [result] = session.set_parameters("recorder", {"use_sim_time": False})
             assert not result.successful and "use_sim_time is fixed" in result.reason
-        sim_clock = start([sys.executable, "-c", SIM_CLOCK], str(count))
-        assert sim_clock.out.wait_for("done", 30) == "done True"
+        profile = tmp_path / "fast_heartbeat.xml"
+        profile.write_text(FAST_HEARTBEAT)
+        sim_clock = start([sys.executable, "-c", SIM_CLOCK], str(count),
+                          env={"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)})
+        assert sim_clock.out.wait_for("done", 120) == "done True"
         assert stop(recorder) == 0, recorder.err.text()
     finally:
         for process in (sim_clock, recorder):
@@ -375,8 +423,5 @@ def test_sim_time_log_times_are_the_clock_received_before_each_message(tmp_path,
     assert set(topics) == {"/joint_states"}, "/clock is read for the log times, not recorded"
     states = topics["/joint_states"]
     assert [publish for _log, publish, _msg in states] == [i * 1_000_000 for i in range(1, count + 1)]
-    exact = sum(log == publish for log, publish, _msg in states)
-    # DDS may deliver a state before its clock tick (then it logs the previous tick) but never
-    # a tick from the future of its publisher; nearly all are exact.
-    assert all(publish - 1_000_000 <= log <= publish for log, publish, _msg in states)
-    assert exact >= 0.95 * count, exact
+    # Each state was received after its own tick and before the next: its log time is that tick.
+    assert [log for log, _publish, _msg in states] == [i * 1_000_000 for i in range(1, count + 1)]
