@@ -14,8 +14,10 @@ export MPLBACKEND ?= Agg
 
 PYTEST_ARGS ?=
 DEMO_ARGS ?=
+# CPU burners for test-stressed: one per core makes the machine behave like a slower one.
+BURNERS ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: venv test lint demo bench clean
+.PHONY: venv test test-core test-stressed lint demo bench clean
 venv: $(STAMP)
 
 # Re-installs only when the pinned lists or the package metadata change.
@@ -36,6 +38,14 @@ lint: venv
 
 test: venv lint
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# The pure-core tests only (laws, model, simulation, ...): fast feedback, no ROS processes.
+test-core: venv
+	$(BIN)/python -m pytest -m core $(PYTEST_ARGS)
+
+# The whole suite while BURNERS busy processes compete for the CPUs: no verdict may depend on speed.
+test-stressed: venv lint
+	$(BIN)/python test/with_cpu_load.py --burners $(BURNERS) -- $(BIN)/python -m pytest $(PYTEST_ARGS)
 
 demo: venv
 	$(BIN)/experiment --law all --duration 10 --control-rate 2000 --mode lockstep --output runs $(DEMO_ARGS)

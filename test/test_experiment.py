@@ -19,8 +19,9 @@ BIN = Path(sys.executable).parent
 LAW = "robust_adaptive_pid_known"
 
 
-def run(command, **kwargs):
-    return subprocess.run(command, capture_output=True, text=True, timeout=240, **kwargs)
+def run(command, timeout=600, **kwargs):
+    """Run to completion; ``timeout`` only guards against a hang (a slow machine is no failure)."""
+    return subprocess.run(command, capture_output=True, text=True, timeout=timeout, **kwargs)
 
 
 def children_of(pid):
@@ -162,7 +163,8 @@ def test_live_loop_bag_reads_back_with_rosbags_and_mcap_losslessly(experiment_ru
 
 def test_sixty_seconds_of_the_2khz_loop_are_recorded_without_loss(tmp_path):
     output = tmp_path / "runs"
-    result = run([str(BIN / "experiment"), "--law", LAW, "--duration", "60", "--output", str(output), "--no-plots"])
+    result = run([str(BIN / "experiment"), "--law", LAW, "--duration", "60", "--output", str(output), "--no-plots"],
+                 timeout=1800)
     assert result.returncode == 0, result.stdout + result.stderr
     contents = read_bag(output / LAW)
     steps = 120_000  # 60 s at 2 kHz: states 0..N, each answered (the last one too)

@@ -130,10 +130,12 @@ def test_vectorized_sampling_is_bit_identical_to_sample_ns(reference):
     samples = [reference.sample(t * 1e-9) for t in times.tolist()]
     irregular = SampledTrajectory(times, *(np.array([s[i] for s in samples]) for i in range(3)))
     for trajectory in (uniform, irregular):
-        t_ns = np.r_[-5, 0, np.random.default_rng(4).integers(0, trajectory.duration_ns, 3000),
+        # Sorted, as a simulation asks for them (random order reloads a chunk of segments each time).
+        t_ns = np.r_[-5, 0, np.sort(np.random.default_rng(4).integers(0, trajectory.duration_ns, 3000)),
                      trajectory.duration_ns, trajectory.duration_ns + 10**9]
         many = trajectory.sample_many_ns(t_ns)
-        for index, t in enumerate(t_ns.tolist()):
-            one = trajectory.sample_ns(t)
-            for k in range(3):
-                assert np.array_equal(many[k][index], one[k]), (t, k)
+        ones = [trajectory.sample_ns(t) for t in t_ns.tolist()]
+        for k in range(3):
+            one_by_one = np.array([one[k] for one in ones])
+            differs = np.flatnonzero(np.any(many[k] != one_by_one, axis=-1))
+            assert differs.size == 0, f"{('q', 'qd', 'qdd')[k]} differs at t = {t_ns[differs[:5]]} ns"
