@@ -4,6 +4,7 @@
 ``errors`` (e per link), ``torques`` (τ per link), for adaptive laws ``estimates`` (p̂_i with the
 true p_i dashed), for unknown-bound laws ``bound`` (b̂ and ε), and ``lyapunov`` when published.
 ``comparison_figures(runs)`` -> overlays of the errors and torques of several runs.
+``write_figures(runs, prefixes, directory)`` writes all of them as PNG files.
 Long signals are drawn through a min/max envelope per pixel column, so chattering stays visible.
 """
 
@@ -184,4 +185,15 @@ def save_figures(figures, directory, prefix):
         path = directory / f"{prefix}_{name}.png"
         figure.savefig(path, dpi=100)
         paths.append(path)
+    return paths
+
+
+def write_figures(runs, prefixes, directory):
+    """Every run's figures as ``<prefix>_<name>.png`` and, for several runs, the
+    ``comparison_<name>.png`` overlays, under ``directory``; returns the paths."""
+    paths = []
+    for run, prefix in zip(runs, prefixes, strict=True):
+        paths += save_figures(run_figures(run), directory, prefix)
+    if len(runs) > 1:
+        paths += save_figures(comparison_figures(runs), directory, "comparison")
     return paths

@@ -7,7 +7,6 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from robust_pid_control.analysis import figures
 from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
 from robust_pid_control.analysis.run import key_settings, load_run, summarize_run
 from robust_pid_control.analysis.tables import (
@@ -83,16 +82,10 @@ def write_report(bags, output, transient_s=1.0, plots=True, command=None):
     runs = {law: load_run(path) for law, path in bags.items()}
     summaries = {law: summarize_run(run, transient_s) for law, run in runs.items()}
     figure_paths = []
-    if plots:
-        directory = output / "figures"
-        for law, run in runs.items():
-            figure_paths += figures.save_figures(figures.run_figures(run), directory, law)
-        if len(runs) > 1:
-            figure_paths += figures.save_figures(figures.comparison_figures(list(runs.values())), directory,
-                                                 "comparison")
-        import matplotlib.pyplot as plt
+    if plots:  # matplotlib is needed only here (the caller checked with ``require_plotting``)
+        from robust_pid_control.analysis.figures import write_figures
 
-        plt.close("all")
+        figure_paths = write_figures(list(runs.values()), list(runs), output / "figures")
     ordered = list(summaries.values())
     first_joints = ordered[0]["joints"]
     paper = paper_comparison(summaries)

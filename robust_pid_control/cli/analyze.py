@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from robust_pid_control.analysis.tables import format_comparison, format_summary
-from robust_pid_control.cli.common import CliError, run_cli
+from robust_pid_control.cli.common import CliError, require_plotting, run_cli
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 
 NAME = "analyze"
@@ -52,17 +52,6 @@ def _prefixes(runs):
     return [name if names.count(name) == 1 else f"{index + 1}_{name}" for index, name in enumerate(names)]
 
 
-def _plots(runs, directory):
-    from robust_pid_control.analysis import figures
-
-    paths = []
-    for run, prefix in zip(runs, _prefixes(runs), strict=True):
-        paths += figures.save_figures(figures.run_figures(run), directory, prefix)
-    if len(runs) > 1:
-        paths += figures.save_figures(figures.comparison_figures(runs), directory, "comparison")
-    return paths
-
-
 def _settings_line(run):
     from robust_pid_control.analysis.run import key_settings
 
@@ -74,6 +63,8 @@ def analyze(argv):
     args = parser().parse_args(argv)
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
+    if args.plots:
+        require_plotting("leave out --plots")
     from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
     from robust_pid_control.analysis.run import summarize_run
 
@@ -82,7 +73,11 @@ def analyze(argv):
         for warning in run.warnings:
             print(f"{NAME}: warning: {run.bag}: {warning}", file=sys.stderr, flush=True)
     summaries = [summarize_run(run, args.transient) for run in runs]
-    paths = _plots(runs, args.plots) if args.plots else []
+    paths = []
+    if args.plots:
+        from robust_pid_control.analysis.figures import write_figures
+
+        paths = write_figures(runs, _prefixes(runs), args.plots)
     if args.json:
         print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2))
     else:

@@ -14,6 +14,19 @@ class CliError(Exception):
         self.status = status
 
 
+def require_plotting(alternative):
+    """Fail fast, before any work starts, when figures are asked for but matplotlib (an optional
+    dependency of the figures only) cannot be imported: one line naming the package and
+    ``alternative`` (how to run without figures)."""
+    try:
+        import matplotlib.backends.backend_agg  # noqa: F401  (what Figure.savefig renders PNGs with)
+
+        import robust_pid_control.analysis.figures  # noqa: F401
+    except ImportError as error:
+        raise CliError(f"figures need the Python package matplotlib, which cannot be imported ({error}); "
+                       f"install it (pip install matplotlib) or {alternative}") from None
+
+
 def run_cli(name, body, argv=None):
     """Run ``body(argv)`` and turn expected failures into ``name: error: ...`` and an exit status."""
     try:

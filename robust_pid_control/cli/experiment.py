@@ -24,7 +24,7 @@ from pathlib import Path
 
 import yaml
 
-from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, run_cli
+from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
@@ -182,6 +182,8 @@ def experiment(argv):
         raise CliError(f"--law {args.law!r}: unknown; valid: all, {', '.join(LAWS)}")
     if not args.duration > 0:
         raise CliError(f"--duration {args.duration}: must be > 0 s")
+    if not args.no_plots:
+        require_plotting("pass --no-plots")
     output = Path(args.output).resolve()
     output.mkdir(parents=True, exist_ok=True)
     if not os.access(output, os.W_OK):
