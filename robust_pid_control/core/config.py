@@ -304,6 +304,21 @@ def load_parameter_file(path):
     return result
 
 
+# Parameters rclpy itself declares on every node, and the prefix of the QoS overrides
+# (``qos_overrides./topic.publisher.depth``, ...); the nodes accept them from any source.
+STANDARD_PARAMETERS = ("use_sim_time", "start_type_description_service")
+STANDARD_PARAMETER_PREFIX = "qos_overrides."
+
+
+def is_standard_parameter(name):
+    return name in STANDARD_PARAMETERS or name.startswith(STANDARD_PARAMETER_PREFIX)
+
+
+def unknown_parameter_message(node, name, valid):
+    """The one line every entry point (CLIs and nodes) uses for a parameter ``node`` lacks."""
+    return f"{node} has no parameter {name!r}; valid: {', '.join(sorted(valid))}"
+
+
 def node_parameters(node, files=(), overrides=None):
     """Defaults of ``node`` updated by the files (in order) and ``overrides``; unknown names rejected."""
     specs = NODE_PARAMETERS[node]
@@ -313,10 +328,9 @@ def node_parameters(node, files=(), overrides=None):
         for section in ("**", node):
             for name, value in sections.get(section, {}).items():
                 if name not in parameters:
-                    if section == "**" or name == "use_sim_time":
+                    if section == "**" or is_standard_parameter(name):
                         continue
-                    raise ValueError(f"parameter file {file}: {node} has no parameter {name!r}; "
-                                     f"valid: {', '.join(sorted(parameters))}")
+                    raise ValueError(f"parameter file {file}: {unknown_parameter_message(node, name, parameters)}")
                 parameters[name] = value
     parameters.update(overrides or {})
     return parameters

@@ -7,10 +7,19 @@ declared with ``dynamic_typing`` and checked here against the spec default's typ
 ``--params-file`` YAML the offline simulator reads (``kp: [1000, 400]``: integers where floats
 are meant) works unchanged: integers are accepted where a float is expected, everything else
 of the wrong type is a ``ValueError`` naming the parameter.
+
+Unknown names are refused at start-up (``refuse_unknown_overrides``): an override from
+``--params-file`` / ``-p`` that the node does not declare stops it with the CLIs' message
+(``controller has no parameter 'kpp'; valid: ...``). rclpy's own parameters (``use_sim_time``,
+``start_type_description_service``, ``qos_overrides.*``) are accepted, and so is a parameter of
+another node of this package: a ``/**:`` section of a file shared by every node (the launch's
+``params_file``) carries them all. (rcl merges the sections before the node sees them, so a
+name another node declares cannot be told apart from one meant for this node by mistake.)
 """
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
+from robust_pid_control.core import config
 from robust_pid_control.nodes.runtime import ParameterError
 
 
@@ -70,7 +79,31 @@ def declare(node, specs, read_only=()):
             values[spec.name] = coerce(spec, parameter.value)
         except ValueError as error:
             raise ParameterError(str(error)) from None
+    refuse_unknown_overrides(node, [spec.name for spec in specs])
     return values
+
+
+def package_parameter_names():
+    """Every parameter name some node of this package declares."""
+    from robust_pid_control.nodes.recorder import PARAMETERS as RECORDER
+
+    return {spec.name for specs in config.NODE_PARAMETERS.values() for spec in specs} | set(RECORDER)
+
+
+def refuse_unknown_overrides(node, own_names):
+    """ParameterError when the node was given (by ``--params-file`` or ``-p``) a parameter that
+    neither it (``own_names``), rclpy, nor another node of this package declares."""
+    # rclpy keeps the overrides rcl matched to this node in ``_parameter_overrides`` (Dashing
+    # to Rolling; no public accessor). Without it, unknown names cannot be detected.
+    given = getattr(node, "_parameter_overrides", {})
+    own = set(own_names)
+    unknown = sorted(name for name in given if name not in own and not node.has_parameter(name)
+                     and not config.is_standard_parameter(name))
+    if unknown:
+        foreign = package_parameter_names()
+        unknown = [name for name in unknown if name not in foreign]
+    if unknown:
+        raise ParameterError(config.unknown_parameter_message(node.get_name(), unknown[0], own))
 
 
 def build_or_fail(build, values):

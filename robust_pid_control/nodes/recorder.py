@@ -72,6 +72,17 @@ parameters:
   use_sim_time      bool      log times in sim time, from /clock (default false; fixed at start-up)
 """
 
+# name: (default, description); declared read-only at start-up.
+PARAMETERS = {
+    "topics": (list(DEFAULT_TOPICS), "topics to record"),
+    "output_directory": (".", "directory in which the bag directory is created"),
+    "bag_name": ("", "bag directory name; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
+    "chunk_size": (DEFAULT_CHUNK_SIZE, "MCAP chunk size in bytes"),
+    "compression": ("none", "MCAP chunk compression: none, zstd or lz4"),
+    "overwrite": (False, "replace an existing bag of the same name"),
+    "queue_depth": (DEFAULT_QUEUE_DEPTH, "subscription history depth"),
+}
+
 
 @dataclass(frozen=True)
 class RecorderConfig:
@@ -230,22 +241,16 @@ def _make_node_class():
             from rcl_interfaces.msg import ParameterDescriptor
             from rclpy.exceptions import InvalidParameterTypeException
 
-            defaults = {
-                "topics": (list(DEFAULT_TOPICS), "topics to record"),
-                "output_directory": (".", "directory in which the bag directory is created"),
-                "bag_name": ("", "bag directory name; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
-                "chunk_size": (DEFAULT_CHUNK_SIZE, "MCAP chunk size in bytes"),
-                "compression": ("none", "MCAP chunk compression: none, zstd or lz4"),
-                "overwrite": (False, "replace an existing bag of the same name"),
-                "queue_depth": (DEFAULT_QUEUE_DEPTH, "subscription history depth"),
-            }
+            from robust_pid_control.nodes.parameters import refuse_unknown_overrides
+
             values = {}
-            for name, (default, description) in defaults.items():
+            for name, (default, description) in PARAMETERS.items():
                 descriptor = ParameterDescriptor(description=description, read_only=True)
                 try:
                     values[name] = self.declare_parameter(name, default, descriptor).value
                 except InvalidParameterTypeException as error:
                     raise ParameterError(f"{name}: {error}; default is {default!r}") from None
+            refuse_unknown_overrides(self, PARAMETERS)
             return validate_config(values)
 
         def _open_bag(self):

@@ -2,8 +2,8 @@
 
 A node under ``ros2 launch`` (or Ctrl-C in a terminal) may get SIGINT twice: once from the
 terminal's process group and once from launch. The first signal stops the spin loop; any later
-signal is ignored, so shutdown never raises. Startup parameter errors become one readable line
-and exit status 2.
+signal is ignored, so shutdown never raises. Startup parameter errors, and arguments that are
+not ROS arguments (``controller --params-file X``), become one readable line and exit status 2.
 """
 
 import signal
@@ -39,6 +39,30 @@ def wants_help(argv):
     return "-h" in ours or "--help" in ours
 
 
+# rcl's argument flags: given before (without) ``--ros-args`` they are not ROS arguments.
+ROS_FLAGS = ("--params-file", "-p", "--param", "-r", "--remap", "--log-level", "-e", "--enclave")
+
+
+def unknown_arguments_error(argv):
+    """The one-line complaint about arguments that are not ROS arguments, or None.
+
+    The nodes take only ROS arguments; anything else (``controller --params-file X`` with the
+    ``--ros-args`` forgotten) would be ignored by rclpy and the node would run with defaults."""
+    from rclpy.utilities import remove_ros_args
+
+    try:
+        stray = remove_ros_args(argv)[1:]
+    except Exception:  # malformed ROS arguments: rclpy.init reports them
+        return None
+    if not stray:
+        return None
+    given = " ".join(stray)
+    if stray[0] in ROS_FLAGS:
+        return f"unknown argument {stray[0]!r}: did you mean --ros-args {given}?"
+    return (f"unknown argument {stray[0]!r}: this node takes only ROS arguments "
+            "(--ros-args -p NAME:=VALUE --params-file FILE); --help lists its parameters")
+
+
 def _ignore_late_signals():
     """SIGINT/SIGTERM ignored from now on: the process is about to exit.
 
@@ -68,6 +92,10 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text="", fa
         print(help_text or f"usage: {name} [--ros-args -p NAME:=VALUE ... --params-file FILE]")
         return EXIT_OK
     apply_ros_defaults()
+    complaint = unknown_arguments_error(argv)
+    if complaint:
+        print(f"{name}: error: {complaint}", file=sys.stderr)
+        return EXIT_PARAMETER_ERROR
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
