@@ -6,7 +6,7 @@ controller:
     law: robust_adaptive_pid_known
     kp: [1000.0, 400.0]
     kd: [180.0, 150.0]
-    ki: [180.0, 150.0]
+    ki: []  # [] = K_I = K_D, the condition (28) of the PID laws
     gamma: 5.0
     phi: [5.0, 5.0, 5.0]
     bound: [2.0, 3.0, 6.0, 1.0]

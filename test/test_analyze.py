@@ -30,7 +30,7 @@ LAW = "robust_adaptive_pid_unknown"
 
 
 def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, reference=True,
-                        states_type=None, commands=True, config=True, law=LAW):
+                        states_type=None, commands=True, config=True, law=LAW, namespace=""):
     """A bag with q_d ≡ 0 (so e = q), e = A sin ωt, ė = B cos ωt, τ = C sin ωt at 1 kHz for 2 s.
 
     Like arm_sim: states k = 0..N (the last, at t = 2 s, is never answered) whose effort is the
@@ -44,7 +44,7 @@ def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, 
         if config:
             for node, parameters in (("arm_sim", {**PLANT, "joint_names": JOINTS}),
                                      ("controller", {"law": law, "joint_names": JOINTS})):
-                text = json.dumps({"node": node, "stamp_ns": 0, "parameters": parameters})
+                text = json.dumps({"node": f"{namespace}/{node}", "stamp_ns": 0, "parameters": parameters})
                 bag.write(interface.CONFIG_TOPIC, messages.string_cdr(text), 0, 0)
         if reference:
             zeros = np.zeros((3, 2))
@@ -203,3 +203,12 @@ def test_several_bags_are_compared_with_ratios_to_the_first(tmp_path, synthetic,
     assert "tracks as well" in verdict_lines(comparison)[0]
     assert analyze([str(synthetic), str(other), "--json"]) == 0
     assert len(json.loads(capsys.readouterr().out)) == 2
+
+
+def test_configuration_of_namespaced_nodes_is_found_by_node_name(tmp_path, synthetic):
+    # The nodes publish their fully qualified name ("/arm1/controller") in the config JSON.
+    run = load_run(write_synthetic_bag(tmp_path, "namespaced", namespace="/arm1"))
+    assert set(run.parameters) == {"arm_sim", "controller"}
+    assert run.parameter_true is not None
+    np.testing.assert_array_equal(run.parameter_true, load_run(synthetic).parameter_true)
+    assert not [w for w in run.warnings if "configuration" in w or "true parameters" in w]

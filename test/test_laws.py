@@ -339,6 +339,21 @@ def test_allow_kd_ne_ki_runs_with_a_warning(name):
     assert len(warnings) == 1 and "condition (28)" in warnings[0] and "running anyway" in warnings[0]
 
 
+@pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "robust_adaptive_pid_unknown"])
+def test_empty_ki_follows_kd_so_changing_kd_alone_keeps_condition_28(name):
+    kd = [100.0, 120.0]
+    follows = make_law(name, ARM, {"kd": kd})          # ki = [] (the default): K_I = K_D
+    explicit = make_law(name, ARM, {"kd": kd, "ki": kd})
+    other = make_law(name, ARM, {"kd": kd, "ki": [50.0, 60.0], "allow_kd_ne_ki": True}, warn=lambda m: None)
+    assert follows.ki.tolist() == kd
+    q, qd = np.array([0.6, 0.3]), np.array([0.0, 0.1])
+    reference = (np.array([0.1, -0.2]), np.array([0.3, 0.1]), np.array([-0.5, 0.2]))
+    for _ in range(4):  # from the 2nd step on ∫e ≠ 0, so the −K_I ∫e term of (7) shows K_I
+        taus = [law.update(q, qd, reference, 0.0005) for law in (follows, explicit, other)]
+        np.testing.assert_array_equal(taus[0], taus[1])
+    assert not np.array_equal(taus[0], taus[2]), "the comparison must be sensitive to K_I"
+
+
 def test_pd_laws_ignore_ki():
     warnings = []
     make_law("adaptive_pd_known", ARM, {"ki": [1.0, 1.0]}, warn=warnings.append)

@@ -80,3 +80,11 @@ def test_1kHz_with_a_huge_effort_limit_diverges_and_fails_cleanly(tmp_path):
 def test_a_control_rate_that_is_not_a_whole_number_of_ns_runs_at_the_nearest_period():
     parameters = experiment_parameters(control_rate_hz=1500.0)
     assert parameters["arm_sim"]["control_period"] == parameters["controller"]["control_period"] == 666_667e-9
+
+
+@pytest.mark.parametrize("command", ["simulate", "analyze", "experiment"])
+def test_help_is_plain_text_without_rest_backticks(command):
+    result = subprocess.run([sys.executable, "-m", f"robust_pid_control.cli.{command}", "--help"],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0 and f"usage: {command}" in result.stdout
+    assert "`" not in result.stdout, result.stdout

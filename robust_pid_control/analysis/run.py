@@ -100,7 +100,8 @@ def bag_parameters(contents):
 def _add_document(documents, text, only_new=False):
     try:
         document = json.loads(text)
-        node, parameters = str(document["node"]).lstrip("/"), dict(document["parameters"])
+        # Keyed by the node's own name: "/arm1/controller" (a namespaced node) is "controller".
+        node, parameters = str(document["node"]).rsplit("/", 1)[-1], dict(document["parameters"])
     except (ValueError, KeyError, TypeError, AttributeError):
         return
     if not (only_new and node in documents):

@@ -15,14 +15,14 @@ import sys
 from pathlib import Path
 
 from robust_pid_control.analysis.tables import format_comparison, format_summary
-from robust_pid_control.cli.common import CliError, require_plotting, run_cli
+from robust_pid_control.cli.common import CliError, require_plotting, run_cli, summary_line
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 
 NAME = "analyze"
 
 
 def parser():
-    p = argparse.ArgumentParser(prog=NAME, description=__doc__.split("\n")[0].strip("`"),
+    p = argparse.ArgumentParser(prog=NAME, description=summary_line(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory or .mcap file; the first is the "
                    "baseline of a comparison")

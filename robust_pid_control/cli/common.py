@@ -14,6 +14,11 @@ class CliError(Exception):
         self.status = status
 
 
+def summary_line(docstring):
+    """The first line of a module docstring as plain text for ``--help`` (reST ``code`` marks dropped)."""
+    return docstring.split("\n", 1)[0].replace("``", "")
+
+
 def require_plotting(alternative):
     """Fail fast, before any work starts, when figures are asked for but matplotlib (an optional
     dependency of the figures only) cannot be imported: one line naming the package and

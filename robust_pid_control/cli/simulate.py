@@ -14,7 +14,7 @@ import sys
 import warnings
 
 from robust_pid_control.analysis.tables import format_summary
-from robust_pid_control.cli.common import CliError, run_cli
+from robust_pid_control.cli.common import CliError, run_cli, summary_line
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
@@ -22,7 +22,7 @@ from robust_pid_control.core.simulation import DivergenceError
 
 
 def parser():
-    p = argparse.ArgumentParser(prog="simulate", description=__doc__.split("\n")[0].strip("`"),
+    p = argparse.ArgumentParser(prog="simulate", description=summary_line(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--law", choices=list(LAWS), help="control law (default: the config's, else "
                    "robust_adaptive_pid_known)")

@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
-from robust_pid_control.core.laws import DEFAULT_SETTINGS, GainError, law_class
+from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
 from robust_pid_control.core.simulation import period_ns_from_seconds
@@ -73,7 +73,8 @@ ARM_SIM = (
 
 _LAW_DESCRIPTIONS = {
     "kp": "K_P diagonal, one per joint (> 0)", "kd": "K_D diagonal (> 0)",
-    "ki": "K_I diagonal (> 0; the PID laws need K_I = K_D, condition (28))",
+    "ki": "K_I diagonal (> 0); [] = equal to kd, the PID laws' condition (28) (an explicit K_I ≠ K_D "
+          "needs allow_kd_ne_ki)",
     "gamma": "γ in x = ė + γe + ∫e (> 0)", "phi": "Φ adaptation gain: m diagonal entries or m×m row-major",
     "bound": "b1..b4 of the known bound (C2), used by the *_known laws",
     "lambda1": "λ1, adaptation rate of b̂ (eq. 33)", "lambda2": "λ2, decay rate of ε (eq. 34)",
@@ -86,7 +87,7 @@ _LAW_DESCRIPTIONS = {
 }
 
 CONTROLLER = (
-    Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)"),
+    Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)", tuple(LAWS)),
     JOINTS,
     *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),

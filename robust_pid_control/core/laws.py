@@ -64,7 +64,8 @@ def _gain_matrix(settings, key, size):
 
 DEFAULT_SETTINGS = {
     # The paper's gains, eq. (45), and Sec. 4.2.
-    "kp": [1000.0, 400.0], "kd": [180.0, 150.0], "ki": [180.0, 150.0], "gamma": 5.0,
+    # ki = [] (the default): K_I = K_D, the proof's condition (28); so changing kd alone retunes both.
+    "kp": [1000.0, 400.0], "kd": [180.0, 150.0], "ki": [], "gamma": 5.0,
     "phi": [5.0, 5.0, 5.0], "bound": [2.0, 3.0, 6.0, 1.0],
     "lambda1": 40.0, "lambda2": 40.0,
     # Not printed in the paper (NOTES.md): P̂(0) = 0, b̂(0) = 0 (eq. 33), ε(0) = 1.
@@ -234,12 +235,14 @@ class _AdaptiveLaw(ControlLaw):
         self._three_parameters = self.m == 3
         self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False)
         if self.integral:
-            self.ki = _vector(s, "ki", self.n)
+            # An empty ki follows kd: K_I = K_D, condition (28).
+            self.ki = _vector(s, "ki", self.n) if len(s["ki"]) else self.kd.copy()
             if not np.array_equal(self.ki, self.kd):
                 message = (f"kd = {self.kd.tolist()} and ki = {self.ki.tolist()} differ: the stability "
                            f"proof of {self.name} needs K_D = K_I (condition (28))")
                 if not bool(s["allow_kd_ne_ki"]):
-                    raise GainError(message + "; set allow_kd_ne_ki: true to run anyway")
+                    raise GainError(message + "; set allow_kd_ne_ki: true to run anyway, or ki: [] "
+                                    "for K_I = K_D")
                 self._warn(message + "; running anyway because allow_kd_ne_ki is set")
         bound = np.asarray(s["bound"], dtype=float).reshape(-1)
         if bound.shape != (4,) or not np.all(np.isfinite(bound)) or np.any(bound < 0):

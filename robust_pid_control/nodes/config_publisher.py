@@ -1,7 +1,8 @@
 """A node's parameters as JSON on ``interface.CONFIG_TOPIC`` (transient-local, reliable).
 
 Published at start and after every accepted parameter change:
-``{"node": "<node name>", "stamp_ns": <sim time of the change>, "parameters": {...}}``.
+``{"node": "<fully qualified node name>", "stamp_ns": <sim time of the change>, "parameters": {...}}``
+(``/controller``, ``/arm1/controller`` under a namespace).
 Each node's writer keeps its own last sample, so a late recorder gets every node's current
 configuration.
 """
@@ -21,6 +22,6 @@ class ConfigPublisher:
 
     def publish(self, parameters, stamp_ns=0):
         """Publish ``parameters`` (a {name: JSON-serializable value} dict) stamped ``stamp_ns``."""
-        document = {"node": self._node.get_name(), "stamp_ns": int(stamp_ns),
+        document = {"node": self._node.get_fully_qualified_name(), "stamp_ns": int(stamp_ns),
                     "parameters": dict(sorted(parameters.items()))}
         self._publisher.publish(String(data=json.dumps(document)))

@@ -158,8 +158,7 @@ class ControllerNode(Node):
         if state_ns == self._answered_ns:
             self._command_publisher.publish(command)
             return
-        if self._step is None:
-            self.get_logger().info(f"waiting for {interface.TRAJECTORY_TOPIC}", throttle_duration_sec=LOG_THROTTLE_S)
+        if self._step is None:  # "waiting for" the reference was logged once at start-up
             return
         if not self._subscribers_ready and not self._check_subscribers():
             return

@@ -18,6 +18,7 @@ name another node declares cannot be told apart from one meant for this node by 
 """
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.parameter import Parameter
 
 from robust_pid_control.core import config
 from robust_pid_control.nodes.runtime import ParameterError
@@ -57,6 +58,8 @@ def coerce(spec, value):
     default = spec.default
     try:
         if isinstance(default, list):
+            if value is None:  # rcl reads an empty YAML list (``ki: []``) as "not set"
+                return []
             if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
                 raise TypeError
             element = default[0] if default else 0.0
@@ -72,13 +75,19 @@ def declare(node, specs, read_only=()):
     values = {}
     for spec in specs:
         frozen = read_only is True or spec.name in read_only
+        # ``ros2 param describe`` shows additional_constraints as "Constraints:".
+        constraints = f"one of: {', '.join(spec.choices)}" if spec.choices else ""
         descriptor = ParameterDescriptor(description=spec.description, read_only=frozen,
-                                         dynamic_typing=True)
+                                         dynamic_typing=True, additional_constraints=constraints)
         parameter = node.declare_parameter(spec.name, spec.default, descriptor)
         try:
             values[spec.name] = coerce(spec, parameter.value)
         except ValueError as error:
             raise ParameterError(str(error)) from None
+        if values[spec.name] == [] and not frozen:
+            # An empty list has no type of its own (rclpy: byte[], rcl: not set): make it the
+            # double[] it stands for, so ``ros2 param get``/``describe`` show a double array.
+            node.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
     refuse_unknown_overrides(node, [spec.name for spec in specs])
     return values
 
