@@ -55,3 +55,27 @@ def reserve_domain_id():
             continue
         return domain_id, handle
     raise RuntimeError(f"all ROS domain ids {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are in use")
+
+
+# What rmw_fastrtps accepts as a domain id on Linux (its port mapping); ROS docs: 0..101 is safe.
+USER_DOMAIN_IDS = range(0, 233)
+
+
+def experiment_domain_id(environ=None):
+    """``(domain_id, lock, how)`` for an experiment's nodes: the user's ``ROS_DOMAIN_ID`` when set
+    (so ``ros2 topic echo`` in the user's shell sees the run; ``lock`` is None), else a free id
+    reserved with ``reserve_domain_id``. ``how`` says which, for the one line the CLI prints.
+    ValueError (one line) when the variable is not a valid domain id."""
+    environ = os.environ if environ is None else environ
+    text = environ.get("ROS_DOMAIN_ID", "").strip()
+    if text:
+        try:
+            domain_id = int(text)
+        except ValueError:
+            domain_id = None
+        if domain_id not in USER_DOMAIN_IDS:
+            raise ValueError(f"ROS_DOMAIN_ID={text!r}: must be an integer in {USER_DOMAIN_IDS.start}.."
+                             f"{USER_DOMAIN_IDS.stop - 1} (or unset for a free one)")
+        return domain_id, None, "yours, from the environment"
+    domain_id, lock = reserve_domain_id()
+    return domain_id, lock, "a free one; set ROS_DOMAIN_ID to choose"

@@ -5,7 +5,9 @@
     experiment --law adaptive_pd_known --config my_gains.yaml --mode realtime
 
 For each law it starts recorder, trajectory, controller and arm_sim as separate processes on
-an isolated ROS_DOMAIN_ID (loopback discovery unless you chose otherwise), shows progress,
+your ROS_DOMAIN_ID when it is set (so ``ros2 topic echo`` in your shell sees the run), else on
+a free one no other run of this project holds (loopback discovery unless you chose otherwise;
+the first line says which), shows progress,
 stops every process cleanly at the end (or on Ctrl-C: the bag is finalized either way), then
 analyzes the bags. Under --output DIR: one rosbag2 bag per law named after the law, figures/,
 report.md, report.json, params/ (the exact parameter files each run used) and logs/.
@@ -28,7 +30,7 @@ from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_pl
 from robust_pid_control.cli.processes import NodeProcess
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
-from robust_pid_control.ros_env import apply_ros_defaults, reserve_domain_id
+from robust_pid_control.ros_env import apply_ros_defaults, experiment_domain_id
 
 ALL_LAWS = (*PAPER_LAWS, "pd_gravity", "computed_torque")
 PROGRESS = r"sim time ([0-9.]+) s in ([0-9.]+) s wall: real-time factor ([0-9.]+)"
@@ -198,12 +200,12 @@ def experiment(argv):
         runs[law] = parameters
 
     env = dict(apply_ros_defaults(dict(os.environ)))
-    domain_id, domain_lock = reserve_domain_id()
+    domain_id, domain_lock, how = experiment_domain_id(env)
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env.setdefault("PYTHONUNBUFFERED", "1")
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    print(f"experiment: ROS_DOMAIN_ID={domain_id}, discovery {env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'as set')}, "
-          f"output {output}", flush=True)
+    print(f"experiment: ROS_DOMAIN_ID={domain_id} ({how}), discovery "
+          f"{env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', 'as set')}, output {output}", flush=True)
 
     stop = {"requested": False}
 
@@ -227,7 +229,8 @@ def experiment(argv):
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        domain_lock.close()
+        if domain_lock is not None:
+            domain_lock.close()
     from robust_pid_control.analysis.report import write_report
 
     existing = {law: bag for law, bag in bags.items() if (bag / "metadata.yaml").exists()}
