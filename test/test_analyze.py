@@ -10,11 +10,12 @@ import numpy as np
 import pytest
 
 from robust_pid_control import interface
-from robust_pid_control.analysis.compare import compare, verdict_lines
+from robust_pid_control.analysis.compare import comparable_summaries, compare, verdict_lines
 from robust_pid_control.analysis.run import load_run, summarize_run
 from robust_pid_control.bag import messages
 from robust_pid_control.bag.writer import BagWriter, offered_qos
 from robust_pid_control.cli.analyze import analyze
+from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S as DEFAULT_TRANSIENT
 from robust_pid_control.core.model import TwoLinkPlanarArm
 
 JOINTS = ["joint1", "joint2"]
@@ -30,12 +31,12 @@ LAW = "robust_adaptive_pid_unknown"
 
 
 def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, reference=True,
-                        states_type=None, commands=True, config=True, law=LAW, namespace=""):
+                        states_type=None, commands=True, config=True, law=LAW, namespace="", duration_s=DURATION_S):
     """A bag with q_d ≡ 0 (so e = q), e = A sin ωt, ė = B cos ωt, τ = C sin ωt at 1 kHz for 2 s.
 
     Like arm_sim: states k = 0..N (the last, at t = 2 s, is never answered) whose effort is the
     torque applied over the period before them; commands and internals for k = 0..N−1."""
-    steps = round(DURATION_S * 1e9 / PERIOD_NS)
+    steps = round(duration_s * 1e9 / PERIOD_NS)
     with BagWriter(directory, name, chunk_size=16384) as bag:
         for topic, type_name in interface.TOPIC_TYPES.items():
             if topic == interface.JOINT_STATES_TOPIC and states_type:
@@ -212,3 +213,29 @@ def test_configuration_of_namespaced_nodes_is_found_by_node_name(tmp_path, synth
     assert run.parameter_true is not None
     np.testing.assert_array_equal(run.parameter_true, load_run(synthetic).parameter_true)
     assert not [w for w in run.warnings if "configuration" in w or "true parameters" in w]
+
+
+def test_runs_of_unequal_length_are_compared_over_their_common_window_and_it_is_said(tmp_path, synthetic,
+                                                                                     capsys):
+    # The same signals for 1 s instead of 2 s: IAE grows with time, so over unequal windows the
+    # 2 s run would look twice as bad; over the common first second the two are identical.
+    short = write_synthetic_bag(tmp_path, name="short", duration_s=1.0)
+    long_run, short_run = load_run(synthetic), load_run(short)
+    full = [summarize_run(run)["metrics"]["iae"] for run in (long_run, short_run)]
+    np.testing.assert_allclose(full[0], 2 * np.array(full[1]), rtol=1e-3)  # the closed form: two periods vs one
+
+    summaries, note = comparable_summaries([long_run, short_run], DEFAULT_TRANSIENT)
+    assert note == ("the runs differ in length (last samples at 1.999 s, 0.999 s): compared over their common "
+                    "window t <= 0.999 s")
+    np.testing.assert_array_equal(compare(summaries).ratios["iae"][1], [1.0, 1.0])
+
+    assert analyze([str(synthetic), str(short)]) == 0
+    out = capsys.readouterr().out
+    assert note in out.split("comparison (ratios to")[1]
+    assert long_run.t_ns[-1] == 1_999_000_000  # cutting for the comparison left the run itself whole
+
+
+def test_runs_of_equal_length_are_compared_whole_without_a_note(synthetic, tmp_path):
+    other = write_synthetic_bag(tmp_path, name="same_length", law="adaptive_pd_unknown")
+    summaries, note = comparable_summaries([load_run(synthetic), load_run(other)], DEFAULT_TRANSIENT)
+    assert note is None and summaries[0] == summarize_run(load_run(synthetic), DEFAULT_TRANSIENT)

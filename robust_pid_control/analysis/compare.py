@@ -3,12 +3,19 @@
 ``compare(summaries)`` returns a ``Comparison`` (data only); ``format_comparison`` in
 ``analysis.tables`` renders the full table and ``verdict_lines`` answers the usual question in
 one line per run — "does it track better than the baseline, and at what torque cost".
+
+Runs of unequal length are compared over their common window (``comparable_summaries``): the
+metrics that grow with time (IAE, the time after the transient) would otherwise make the longer
+run look worse by its length alone. The caller prints the returned note, so it is never silent.
 """
 
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
+from robust_pid_control.analysis.run import summarize_run, truncated
 from robust_pid_control.core.metrics import METRIC_NAMES
 
 VERDICT_METRICS = ("rms_error_after_transient", "max_error_after_transient", "rms_torque",
@@ -64,6 +71,21 @@ def compare(summaries):
             per_run.append(row)
         ratios[name] = per_run
     return Comparison(list(summaries), run_labels(summaries), ratios)
+
+
+def comparable_summaries(runs, transient_s):
+    """(summaries, note) of ``RunSignals`` for a comparison: over the whole runs when they are
+    equally long (within one sample period), else each over the common window t <= the shortest
+    run's last sample, with ``note`` saying so (None when nothing was cut)."""
+    ends = [int(run.t_ns[-1]) for run in runs]
+    period = max(float(np.median(np.diff(run.t_ns))) if run.t_ns.size > 1 else 0.0 for run in runs)
+    end = min(ends)
+    if max(ends) - end <= period:
+        return [summarize_run(run, transient_s) for run in runs], None
+    lengths = ", ".join(f"{value * 1e-9:.4g} s" for value in ends)
+    note = (f"the runs differ in length (last samples at {lengths}): compared over their common window "
+            f"t <= {end * 1e-9:.4g} s")
+    return [summarize_run(truncated(run, end), transient_s) for run in runs], note
 
 
 def verdict_lines(comparison):

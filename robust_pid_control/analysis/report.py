@@ -7,7 +7,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
+from robust_pid_control.analysis.compare import comparable_summaries, compare, run_labels, verdict_lines
 from robust_pid_control.analysis.run import key_settings, load_run, summarize_run
 from robust_pid_control.analysis.tables import (
     METRIC_LABELS,
@@ -88,15 +88,17 @@ def write_report(bags, output, transient_s=1.0, plots=True, command=None):
         figure_paths = write_figures(list(runs.values()), list(runs), output / "figures")
     ordered = list(summaries.values())
     first_joints = ordered[0]["joints"]
-    paper = paper_comparison(summaries)
+    # Ratios (all laws and the paper's pairs) over the runs' common window; the note says when cut.
+    compared, note = comparable_summaries(list(runs.values()), transient_s) if len(runs) > 1 else (ordered, None)
+    paper = paper_comparison(dict(zip(runs, compared, strict=True)))
     blocks = [format_summary(s) for s in ordered]
     if len(ordered) > 1:
-        comparison = compare(ordered)
-        blocks.append(f"all laws (ratio to {comparison.labels[0]}):\n"
-                      + format_comparison(ordered, run_labels(ordered)) + "\n" + "\n".join(verdict_lines(comparison)))
+        comparison = compare(compared)
+        blocks.append(f"all laws (ratio to {comparison.labels[0]}):\n" + (f"{note}\n" if note else "")
+                      + format_comparison(compared, run_labels(compared)) + "\n" + "\n".join(verdict_lines(comparison)))
     if paper:
         blocks.append("the paper's comparison, PID law / adaptive PD law (< 1: the PID law is smaller):\n"
-                      + format_paper_comparison(paper, first_joints))
+                      + (f"{note}\n" if note else "") + format_paper_comparison(paper, first_joints))
     table = "\n\n".join(blocks)
 
     warnings = {law: s["warnings"] for law, s in summaries.items() if s.get("warnings")}
@@ -114,5 +116,5 @@ def write_report(bags, output, transient_s=1.0, plots=True, command=None):
     markdown_path, json_path = output / "report.md", output / "report.json"
     markdown_path.write_text("\n".join(lines))
     json_path.write_text(json.dumps(_json_safe({"transient_s": transient_s, "runs": summaries,
-                                                "paper_comparison": paper}), indent=2))
+                                                "paper_comparison": paper, "comparison_note": note}), indent=2))
     return Report(table, summaries, paper, markdown_path, json_path, figure_paths)

@@ -11,7 +11,7 @@ recomputed error and a difference above ``INTERNALS_TOLERANCE`` is reported.
 """
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -316,6 +316,14 @@ def _check_internals(run):
 
 
 # -- summary -----------------------------------------------------------------------------------
+
+def truncated(run, end_ns):
+    """``run`` restricted to the samples at t <= ``end_ns`` (the internals stay: the summary reads
+    them at or before the last sample kept)."""
+    keep = run.t_ns <= end_ns
+    return replace(run, t_ns=run.t_ns[keep], q=run.q[keep], qd=run.qd[keep], q_d=run.q_d[keep],
+                   qd_d=run.qd_d[keep], tau=run.tau[keep], warnings=list(run.warnings))
+
 
 def final_internals(run):
     """{label: last published value} at or before the last analyzed sample."""

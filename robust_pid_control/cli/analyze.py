@@ -7,6 +7,8 @@
 BAG is a rosbag2 directory (metadata.yaml + .mcap files, from the recorder, ``simulate --output``
 or ``ros2 bag record -s mcap``) or a single .mcap file. Errors are recomputed from
 /joint_states and /joint_trajectory; the torque is the applied /joint_command effort.
+Bags of unequal length are compared over their common window (the comparison says so); each
+bag's own table covers its whole run.
 """
 
 import argparse
@@ -65,7 +67,7 @@ def analyze(argv):
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
     if args.plots:
         require_plotting("leave out --plots")
-    from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
+    from robust_pid_control.analysis.compare import comparable_summaries, compare, run_labels, verdict_lines
     from robust_pid_control.analysis.run import summarize_run
 
     runs = [_load(path) for path in args.bags]
@@ -85,10 +87,11 @@ def analyze(argv):
         for run, summary in zip(runs, summaries, strict=True):
             blocks.append("\n".join([f"bag {run.bag} ({run.message_count} messages, {run.t_ns.size} samples)",
                                      _settings_line(run), format_summary(summary)]))
-        if len(summaries) > 1:
-            comparison = compare(summaries)
-            blocks.append(f"comparison (ratios to {comparison.labels[0]}):\n"
-                          + format_comparison(summaries, run_labels(summaries)) + "\n"
+        if len(runs) > 1:
+            compared, note = comparable_summaries(runs, args.transient)
+            comparison = compare(compared)
+            blocks.append(f"comparison (ratios to {comparison.labels[0]}):\n" + (f"{note}\n" if note else "")
+                          + format_comparison(compared, run_labels(compared)) + "\n"
                           + "\n".join(verdict_lines(comparison)))
         print("\n\n".join(blocks))
     if paths:
