@@ -88,7 +88,7 @@ def test_law_switch_and_rejected_changes_while_running(ros_domain):
             rejected = {
                 "law": ({"law": "nope"}, "unknown law"),
                 "kp": ({"kp": [-1.0, 400.0]}, "kp"),
-                "kd != ki": ({"law": "robust_adaptive_pid_known", "kd": [100.0, 150.0]}, "condition (28)"),
+                "ki != kd": ({"law": "robust_adaptive_pid_known", "ki": [100.0, 150.0]}, "condition (28)"),
                 "read-only": ({"control_period": 0.001}, "read-only"),
                 "type": ({"internals_decimation": "two"}, "internals_decimation"),
             }

@@ -1,5 +1,7 @@
 """A recorded run: bag -> ``RunSignals`` (time series in model order) -> summary (``core.metrics``).
 
+A loop run in a namespace (``/arm1/joint_states``, ...) is read as if it ran at the root; a bag
+with the loops of several namespaces is refused (record one loop per bag).
 Errors are recomputed here, not taken from the controller: e = q − q_d and ė = q̇ − q̇_d with q,
 q̇ from ``/joint_states`` and the reference from ``/joint_trajectory`` (a ``SampledTrajectory``)
 sampled at each state's stamp minus the trajectory's header stamp — the quintic Hermite
@@ -23,8 +25,9 @@ from robust_pid_control.core.reference import SampledTrajectory
 
 INTERNALS_TOLERANCE = 1e-9
 CONFIG_METADATA_NAME = "robust_pid_control"
-TOPICS = (interface.JOINT_STATES_TOPIC, interface.JOINT_COMMAND_TOPIC, interface.TRAJECTORY_TOPIC,
-          interface.INTERNALS_TOPIC, interface.CONFIG_TOPIC)
+# The loop's topics the analysis reads, in whichever namespace the loop ran (``interface``).
+LOOP_NAMES = (interface.JOINT_STATES, interface.JOINT_COMMAND, interface.TRAJECTORY, interface.INTERNALS,
+              interface.CONFIG)
 
 
 class RunError(BagReadError):
@@ -159,6 +162,25 @@ def reference_at(trajectories, t_ns, receive_ns):
 
 # -- loading -----------------------------------------------------------------------------------
 
+def _at_root(contents, path):
+    """``contents`` with the loop's topics renamed to their root-namespace names (the namespace
+    is the one of its joint_states topic); RunError when the bag holds several loops."""
+    namespaces = sorted({interface.namespace_of(topic, interface.JOINT_STATES) for topic in contents.topics} - {None})
+    if len(namespaces) > 1:
+        raise RunError(f"{path}: the bag holds the loops of several namespaces ({', '.join(namespaces)}); "
+                       "analyze a bag of one loop (record each namespace with its own recorder)")
+    if not namespaces or namespaces == ["/"]:
+        return contents
+    namespace = namespaces[0]
+    renamed = {}
+    for topic in contents.topics:
+        name = interface.loop_name(topic)
+        if name is not None and interface.namespace_of(topic, name) == namespace:
+            renamed[topic] = interface.in_namespace(name)
+    return replace(contents, topics={renamed[t]: v for t, v in contents.topics.items() if t in renamed},
+                   messages={renamed[t]: v for t, v in contents.messages.items() if t in renamed})
+
+
 def _series(contents, topic, path, required):
     type_name = contents.topics.get(topic)
     if type_name is None or contents.count(topic) == 0:
@@ -232,7 +254,7 @@ def _applied_torque(contents, path, names, states, rows, parameters, warnings):
 
 def load_run(path):
     """Read the bag at ``path`` into ``RunSignals``; ``RunError``/``BagReadError`` if it cannot be."""
-    contents = read_bag(path, topics=TOPICS)
+    contents = _at_root(read_bag(path, topics=lambda topic: interface.loop_name(topic) in LOOP_NAMES), path)
     warnings = list(contents.warnings)
     states = _series(contents, interface.JOINT_STATES_TOPIC, path, required=True)
     parameters = bag_parameters(contents)

@@ -510,7 +510,7 @@ class _FileScan:
 
     def wants(self, channel_id):
         channel = self.channels.get(channel_id)
-        return channel is not None and (self.wanted is None or channel[0] in self.wanted)
+        return channel is not None and (self.wanted is None or self.wanted(channel[0]))
 
     # Chunks ------------------------------------------------------------------------------------
     def chunk(self, data, pos, end, indexes):
@@ -712,9 +712,10 @@ def bag_files(path):
 
 
 def read_bag(path, topics=None):
-    """Read a bag (directory or .mcap file); ``topics`` limits the messages kept (None = all)."""
+    """Read a bag (directory or .mcap file); ``topics`` limits the messages kept: None = all, a
+    collection of names, or a predicate ``topics(name) -> bool``."""
     bag_path, files, has_metadata = bag_files(path)
-    wanted = None if topics is None else set(topics)
+    wanted = None if topics is None else topics if callable(topics) else set(topics).__contains__
     found_topics, message_sets, metadata, warnings = {}, {}, {}, []
     closed = True
     for file in files:
@@ -723,7 +724,7 @@ def read_bag(path, topics=None):
         for channel_id, (topic, schema_id, encoding) in scan.channels.items():
             type_name = scan.schemas.get(schema_id, "")
             found_topics.setdefault(topic, type_name)
-            if encoding != "cdr" and (wanted is None or topic in wanted):
+            if encoding != "cdr" and (wanted is None or wanted(topic)):
                 raise BagReadError(f"{file}: topic {topic} is encoded as {encoding!r}; only cdr is supported")
             if channel_id in scan.segments:
                 message_set = message_sets.setdefault(topic, MessageSet(topic, type_name))

@@ -109,11 +109,11 @@ class ArmSimNode(Node):
         self._start_wall = self._last_publish_wall = self._last_step_wall = now
         self._last_wait_log = self._last_rtf_log = now
 
-        self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES_TOPIC, LOOP_PUBLISHER_QOS)
-        self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK_TOPIC, LOOP_PUBLISHER_QOS)
-        self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS)
+        self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES, LOOP_PUBLISHER_QOS)
+        self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK, LOOP_PUBLISHER_QOS)
+        self.create_subscription(JointState, interface.JOINT_COMMAND, self._on_command, LOOP_SUBSCRIPTION_QOS)
         if self._needs_reference:
-            self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
+            self.create_subscription(JointTrajectory, interface.TRAJECTORY, self._on_trajectory, LATCHED_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)

@@ -18,7 +18,7 @@ from robust_pid_control.nodes.conversions import LATCHED_QOS
 class ConfigPublisher:
     def __init__(self, node):
         self._node = node
-        self._publisher = node.create_publisher(String, interface.CONFIG_TOPIC, LATCHED_QOS)
+        self._publisher = node.create_publisher(String, interface.CONFIG, LATCHED_QOS)
 
     def publish(self, parameters, stamp_ns=0):
         """Publish ``parameters`` (a {name: JSON-serializable value} dict) stamped ``stamp_ns``."""

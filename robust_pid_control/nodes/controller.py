@@ -89,13 +89,13 @@ class ControllerNode(Node):
         self._internals.name = list(self.law.labels)
         self._internals.header.frame_id = self.law.name
 
-        self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC,
+        self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND,
                                                         LOOP_PUBLISHER_QOS)
-        self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS_TOPIC,
+        self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS,
                                                           LOOP_PUBLISHER_QOS)
         self._config_publisher = ConfigPublisher(self)
-        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
-        self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS)
+        self.create_subscription(JointTrajectory, interface.TRAJECTORY, self._on_trajectory, LATCHED_QOS)
+        self.create_subscription(JointState, interface.JOINT_STATES, self._on_state, LOOP_SUBSCRIPTION_QOS)
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self._log_sampling()
         self._config_publisher.publish(self.values)

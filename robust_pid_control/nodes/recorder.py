@@ -1,7 +1,7 @@
 """``recorder`` node: records topics, as received (serialized CDR), to a rosbag2 MCAP bag.
 
 Subscribes at construction to every requested topic whose type is known — from the graph, or
-from ``interface.TOPIC_TYPES`` for the loop's topics, so it can start before their publishers —
+from ``interface.topic_type`` for the loop's topics (in any namespace), so it can start before their publishers —
 and logs ``recording N topics to <path>`` once ready. Topics that appear later are picked up by
 a timer that re-reads the graph.
 
@@ -21,7 +21,7 @@ import importlib
 import json
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from operator import itemgetter
 
 from robust_pid_control import interface
@@ -38,14 +38,8 @@ from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "recorder"
 CONFIG_METADATA_NAME = "robust_pid_control"
-DEFAULT_TOPICS = (
-    interface.JOINT_STATES_TOPIC,
-    interface.JOINT_COMMAND_TOPIC,
-    interface.TRAJECTORY_TOPIC,
-    interface.INTERNALS_TOPIC,
-    interface.CONFIG_TOPIC,
-    interface.CLOCK_TOPIC,
-)
+# Relative: resolved in the recorder's namespace, so `-r __ns:=/arm1` records /arm1's loop.
+DEFAULT_TOPICS = tuple(interface.relative_name(name) for name in interface.LOOP_NAMES)
 # Deep enough that a 2 kHz burst waits in the reader history instead of being dropped.
 DEFAULT_QUEUE_DEPTH = 10000
 DISCOVERY_PERIOD_S = 0.5
@@ -105,9 +99,9 @@ def default_bag_name(now=None):
 def validate_config(values):
     """Check raw parameter values (a dict); returns a RecorderConfig or raises ParameterError."""
     topics = values["topics"]
-    if not topics or not all(isinstance(t, str) and t.startswith("/") and " " not in t for t in topics):
-        raise ParameterError(f"topics={list(topics)!r}: must be a non-empty list of absolute topic "
-                             "names such as /joint_states")
+    if not topics or not all(isinstance(t, str) and t and " " not in t for t in topics):
+        raise ParameterError(f"topics={list(topics)!r}: must be a non-empty list of topic names such as "
+                             "/joint_states or joint_states (relative: in the recorder's namespace)")
     directory = values["output_directory"]
     if not directory:
         raise ParameterError(f"output_directory={directory!r}: must be a non-empty path")
@@ -168,7 +162,7 @@ class _Topic:
         self.type_name = type_name
         self.has_header = has_header
         self.is_clock = name == interface.CLOCK_TOPIC
-        self.is_config = name == interface.CONFIG_TOPIC
+        self.is_config = interface.loop_name(name) == interface.CONFIG  # in any namespace
         self.record = record  # False: /clock, read only to time the others under sim time
         self.subscription = None
         self.qos = None
@@ -251,7 +245,12 @@ def _make_node_class():
                 except InvalidParameterTypeException as error:
                     raise ParameterError(f"{name}: {error}; default is {default!r}") from None
             refuse_unknown_overrides(self, PARAMETERS)
-            return validate_config(values)
+            config = validate_config(values)
+            try:  # fully qualified, as the graph and the bag name them (namespace and remaps applied)
+                topics = tuple(dict.fromkeys(self.resolve_topic_name(name) for name in config.topics))
+            except Exception as error:  # rcl rejects an invalid topic name
+                raise ParameterError(f"topics={list(config.topics)!r}: {error}") from None
+            return replace(config, topics=topics)
 
         def _open_bag(self):
             config = self.config
@@ -272,7 +271,7 @@ def _make_node_class():
             if self._sim_time and interface.CLOCK_TOPIC not in wanted:
                 wanted.append(interface.CLOCK_TOPIC)  # read for the log times, not recorded
             for name in wanted:
-                types = graph.get(name) or [interface.TOPIC_TYPES.get(name)]
+                types = graph.get(name) or [interface.topic_type(name)]
                 type_name = types[0]
                 topic = self._topics.get(name)
                 if topic is None and type_name is not None and name not in self._unrecordable:
@@ -288,7 +287,7 @@ def _make_node_class():
                 latched = all(o.durability == DurabilityPolicy.TRANSIENT_LOCAL for o in offers)
             else:
                 # No publisher yet: the loop's publishers are reliable, latched ones transient-local.
-                reliable, latched = True, name in interface.LATCHED_TOPICS
+                reliable, latched = True, interface.is_latched(name)
             return QoSProfile(
                 history=HistoryPolicy.KEEP_LAST, depth=self.config.queue_depth,
                 reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,

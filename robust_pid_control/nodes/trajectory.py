@@ -37,7 +37,7 @@ class TrajectoryNode(Node):
         super().__init__(NODE_NAME)
         self.values = params.declare(self, config.TRAJECTORY, READ_ONLY)
         names, trajectory = params.build_or_fail(_build, self.values)
-        self._publisher = self.create_publisher(JointTrajectory, interface.TRAJECTORY_TOPIC, LATCHED_QOS)
+        self._publisher = self.create_publisher(JointTrajectory, interface.TRAJECTORY, LATCHED_QOS)
         self._config = ConfigPublisher(self)
         self._publish((names, trajectory))
         params.ParameterGuard(self, config.TRAJECTORY, self.values, _build,
