@@ -1,7 +1,7 @@
 # controller: adaptive PD baseline [25], known bound (same K_P, K_D as the PID laws: the paper gives none).
 # The paper's gains, eq. (45), and λ1 = λ2 = 40 (Sec. 4.2); P̂(0) = 0, b̂(0) = 0, ε(0) = 1 (not printed).
 # Use: ros2 run robust_pid_control controller --ros-args --params-file config/adaptive_pd_known.yaml
-controller:
+/**/controller:
   ros__parameters:
     law: adaptive_pd_known
     kp: [1000.0, 400.0]

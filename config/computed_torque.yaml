@@ -1,7 +1,7 @@
 # controller: classic reference: computed torque with the nominal model (kp, kd act as 1/s², 1/s).
 # The paper's gains, eq. (45), and λ1 = λ2 = 40 (Sec. 4.2); P̂(0) = 0, b̂(0) = 0, ε(0) = 1 (not printed).
 # Use: ros2 run robust_pid_control controller --ros-args --params-file config/computed_torque.yaml
-controller:
+/**/controller:
   ros__parameters:
     law: computed_torque
     kp: [1000.0, 400.0]

@@ -1,7 +1,7 @@
 # controller: classic reference: PD + gravity compensation with the nominal model.
 # The paper's gains, eq. (45), and λ1 = λ2 = 40 (Sec. 4.2); P̂(0) = 0, b̂(0) = 0, ε(0) = 1 (not printed).
 # Use: ros2 run robust_pid_control controller --ros-args --params-file config/pd_gravity.yaml
-controller:
+/**/controller:
   ros__parameters:
     law: pd_gravity
     kp: [1000.0, 400.0]

@@ -1,7 +1,7 @@
 # controller: robust adaptive PID, known disturbance bound (eqs. 3, 7-10).
 # The paper's gains, eq. (45), and λ1 = λ2 = 40 (Sec. 4.2); P̂(0) = 0, b̂(0) = 0, ε(0) = 1 (not printed).
 # Use: ros2 run robust_pid_control controller --ros-args --params-file config/robust_adaptive_pid_known.yaml
-controller:
+/**/controller:
   ros__parameters:
     law: robust_adaptive_pid_known
     kp: [1000.0, 400.0]

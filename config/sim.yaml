@@ -2,7 +2,7 @@
 # Plant r1 = 1 m, r2 = 0.8 m, m1 = m2 = 0.5 kg, g = 9.81 m/s² (g not printed in the paper);
 # disturbance u = [1, 1]ᵀ + 2e + 5ė; q(0) = (0.6, 0.3) rad, q̇(0) = 0; 2 kHz lockstep.
 # Use: ros2 run robust_pid_control arm_sim --ros-args --params-file config/sim.yaml
-arm_sim:
+/**/arm_sim:
   ros__parameters:
     joint_names: [joint1, joint2]
     plant: {r1: 1.0, r2: 0.8, m1: 0.5, m2: 0.5, g: 9.81}

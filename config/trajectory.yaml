@@ -1,6 +1,6 @@
 # trajectory: the paper's reference q1d = q2d = cos(πt), 10 s sampled every 1 ms.
 # Use: ros2 run robust_pid_control trajectory --ros-args --params-file config/trajectory.yaml
-trajectory:
+/**/trajectory:
   ros__parameters:
     joint_names: [joint1, joint2]
     reference: {type: cosine}

@@ -3,10 +3,11 @@ of leaving it running on defaults: the message is the CLIs' (``simulate --config
 own parameters pass, and ``/**:`` or node-name sections both configure the node."""
 
 import subprocess
+from pathlib import Path
 
 import pytest
 import yaml
-from node_helpers import node_command, start_node
+from node_helpers import NodeProcess, node_command, start_node
 
 from robust_pid_control.core import config
 
@@ -73,10 +74,20 @@ def test_standard_ros_parameters_and_another_nodes_shared_parameters_are_accepte
     assert "law pd_gravity" in process.stdout + process.stderr
 
 
-@pytest.mark.parametrize("section", ["controller", "/controller", "/**"])
+@pytest.mark.parametrize("section", ["controller", "/controller", "/**", "/**/controller"])
 def test_node_name_and_wildcard_sections_configure_the_node(ros_domain, tmp_path, section):
     path = params_file(tmp_path / "law.yaml", section, {"law": "computed_torque"})
     with start_node(NODES["controller"], params_file=path) as process:
+        process.wait_for_line("law computed_torque", 60)
+        assert process.stop() == 0, process.output()
+    assert config.node_parameters("controller", [path])["law"] == "computed_torque"  # the CLIs read it too
+
+
+def test_the_shipped_config_files_apply_to_a_namespaced_node(ros_domain):
+    # A "controller:" section would not reach /arm1/controller; config/ uses "/**/controller:".
+    path = Path(__file__).resolve().parents[1] / "config" / "computed_torque.yaml"
+    command = [*node_command(NODES["controller"], params_file=path), "-r", "__ns:=/arm1"]
+    with NodeProcess(command, name="controller") as process:
         process.wait_for_line("law computed_torque", 60)
         assert process.stop() == 0, process.output()
 

@@ -287,7 +287,8 @@ def _flatten(tree, prefix=""):
 def load_parameter_file(path):
     """{node_name: {dotted.parameter: value}} from a ``--params-file`` YAML (``node: ros__parameters:``).
 
-    ``/**`` (all nodes) sections apply to every node; a leading ``/`` in a node name is dropped."""
+    ``/**`` (all nodes) sections apply to every node; ``/controller``, ``controller`` and
+    ``/**/controller`` (the controller in any namespace, the form config/ uses) all mean ``controller``."""
     path = Path(path)
     try:
         document = yaml.safe_load(path.read_text())
@@ -301,7 +302,8 @@ def load_parameter_file(path):
     for node, body in document.items():
         if not isinstance(body, dict) or "ros__parameters" not in body:
             raise ValueError(f"parameter file {path}: section {node!r} has no 'ros__parameters' mapping")
-        result[str(node).lstrip("/")] = _flatten(body["ros__parameters"] or {})
+        name = str(node).lstrip("/")
+        result[name.removeprefix("**/") if name != "**" else name] = _flatten(body["ros__parameters"] or {})
     return result
 
 
