@@ -4,6 +4,7 @@ import time
 from itertools import pairwise
 
 import numpy as np
+import pytest
 from node_helpers import RosSession, start_node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -77,3 +78,41 @@ def test_trajectory_node_republishes_a_changed_reference_and_rejects_a_bad_one(r
             assert len(received) == 2, "a rejected change must not publish"
 
 
+
+
+def test_reset_moves_only_the_arm_the_controller_and_the_reference_carry_on(ros_domain):
+    """The documented meaning of ~/reset (not an experiment restart): after it the controller's
+    ∫e and P̂ continue from their values before it and the error is q(0) − q_d(t) at the CURRENT
+    time t (q_d = cos πt, the default reference), not q(0) − q_d(0)."""
+    period_ns = 500_000
+    with RosSession() as session:
+        internals = session.collect(JointState, interface.INTERNALS_TOPIC, QOS, lambda msg: (
+            stamp_ns(msg.header.stamp), dict(zip(msg.name, msg.position, strict=True))))
+        states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS,
+                                 lambda msg: (stamp_ns(msg.header.stamp), list(msg.position)))
+        reset = session.node.create_client(Trigger, "/arm_sim/reset")
+        with start_node("robust_pid_control.nodes.trajectory", {"duration": 60.0}), \
+                start_node("robust_pid_control.nodes.controller", {"min_command_subscribers": 1}), \
+                start_node("robust_pid_control.nodes.arm_sim", {"min_subscribers": 2}):
+            session.wait_until(lambda: len(internals) > 400, 60, "the loop running (internals)")
+            answer = call(session, reset)
+            assert answer.success and "not an experiment restart" in answer.message
+            session.wait_until(lambda: any(s[1] == INITIAL and s[0] > 0 for s in states), 30, "the reset state")
+            with session.lock:
+                reset_ns = next(s[0] for s in states if s[1] == INITIAL and s[0] > 0)
+            session.wait_until(lambda: any(t >= reset_ns + 10 * period_ns for t, _ in internals), 30,
+                               "internals after the reset")
+            with session.lock:
+                by_stamp = dict(internals)
+    before, after = by_stamp[reset_ns - period_ns], by_stamp[reset_ns]
+    t = reset_ns * 1e-9
+    for j, joint in enumerate(("joint1", "joint2")):
+        # the reference went on: e = q(0) − cos(π t), not q(0) − cos(0)
+        assert after[f"e/{joint}"] == pytest.approx(INITIAL[j] - np.cos(np.pi * t), abs=1e-9)
+        # ∫e went on by one Euler step e·T from its value before the reset, not restarted at 0
+        assert abs(before[f"ie/{joint}"]) > 1e-3
+        assert after[f"ie/{joint}"] == pytest.approx(before[f"ie/{joint}"] + before[f"e/{joint}"] * period_ns * 1e-9,
+                                                     rel=0, abs=1e-12)
+    p_hat = [f"p_hat/p{i}" for i in (1, 2, 3)]
+    assert max(abs(before[k]) for k in p_hat) > 1e-3
+    assert max(abs(after[k] - before[k]) for k in p_hat) < 0.1 * max(abs(before[k]) for k in p_hat)

@@ -30,9 +30,14 @@ order; an empty name list with exactly n efforts is taken in model order.
 Divergence (``DivergenceError`` from the plant) ends the node with a clear error and exit 1
 before anything non-finite is published. ``duration`` > 0 stops after that much sim time (the
 state at t = duration is published last), exit 0. The real-time factor (sim s per wall s) is
-logged every 5 s and at the end. Service ``~/reset`` (std_srvs/Trigger): the state after the
-next step is the initial (q, q̇) again; sim time keeps running (stamps stay monotonic, so the
-controller and recorders see one continuous run). All parameters are read-only at run time.
+logged every 5 s and at the end. All parameters are read-only at run time.
+
+Service ``~/reset`` (std_srvs/Trigger) moves the ARM back, nothing else: the state after the next
+step is the initial (q, q̇) again, while sim time, the reference and the controller's state (∫e,
+P̂, b̂, ε) carry on — a state jump the law must recover from, in one continuous run (monotonic
+stamps, one bag). It is not an experiment restart, by choice: restarting would need sim time to
+go back (the controller restarts its law on that, but the recorder's bag and every use_sim_time
+node would see time jump backwards). To repeat an experiment, start the nodes again.
 """
 
 import sys
@@ -255,7 +260,8 @@ class ArmSimNode(Node):
     def _on_reset(self, _request, response):
         self._reset_pending = True
         response.success = True
-        response.message = "the state after the next step is the initial state; sim time keeps running"
+        response.message = ("the arm is back at its initial state after the next step; sim time, the reference "
+                            "and the controller's state carry on (not an experiment restart)")
         return response
 
     def close(self):
