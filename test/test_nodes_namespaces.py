@@ -45,6 +45,8 @@ def test_two_namespaced_loops_run_side_by_side_and_record_only_their_own_topics(
         for key, process in processes.items():
             if key[1] != "arm_sim":
                 assert process.stop() == 0, process.output()
+        for namespace in LOOPS:  # the start-up lines name the namespaced topics
+            assert f"waiting for {namespace}/joint_trajectory" in processes[namespace, "controller"].stderr
     finally:
         for process in processes.values():
             process.kill()

@@ -129,11 +129,12 @@ class ArmSimNode(Node):
     # -- start-up -------------------------------------------------------------------------
     def _startup_blocker(self):
         if self._needs_reference and self.plant.trajectory is None:
-            return (f"waiting for {interface.TRAJECTORY_TOPIC} (the {self.values['disturbance.type']} "
-                    "disturbance depends on the tracking error)")
+            return (f"waiting for {self.resolve_topic_name(interface.TRAJECTORY)} (the "
+                    f"{self.values['disturbance.type']} disturbance depends on the tracking error)")
         have = self._state_publisher.get_subscription_count()
         if have < self.min_subscribers:
-            return f"waiting for {self.min_subscribers} subscribers on {interface.JOINT_STATES_TOPIC} (have {have})"
+            return (f"waiting for {self.min_subscribers} subscribers on {self._state_publisher.topic_name} "
+                    f"(have {have})")
         return None
 
     def _start(self):

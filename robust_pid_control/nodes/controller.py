@@ -99,7 +99,8 @@ class ControllerNode(Node):
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self._log_sampling()
         self._config_publisher.publish(self.values)
-        self.get_logger().info(f"law {self.law.name}; waiting for {interface.TRAJECTORY_TOPIC}")
+        # The resolved name: /arm1/joint_trajectory under a namespace.
+        self.get_logger().info(f"law {self.law.name}; waiting for {self.resolve_topic_name(interface.TRAJECTORY)}")
 
     # -- configuration --------------------------------------------------------------------
     def _build(self, values):
