@@ -20,6 +20,7 @@ from robust_pid_control.nodes.runtime import (
     EXIT_OK,
     EXIT_PARAMETER_ERROR,
     run_node,
+    unknown_arguments_error,
     wants_help,
 )
 
@@ -29,6 +30,7 @@ STOP_TIMEOUT_S = 15.0
 
 PROBE_NODE = textwrap.dedent('''
     """A node that reports when it spins and when it is closed, or fails on startup."""
+    import os
     import sys
     import time
 
@@ -55,7 +57,7 @@ PROBE_NODE = textwrap.dedent('''
 
 
     def make_node():
-        if "--fail-parameter" in sys.argv:
+        if os.environ.get("PROBE_FAIL_PARAMETER"):  # not an argument: the nodes refuse non-ROS ones
             raise ParameterError("gain_kp must be positive, got -1.0")
         return Probe()
 
@@ -185,9 +187,24 @@ def test_node_stops_cleanly_on_signals(ros_domain, probe_script, first, second,
 
 
 def test_parameter_error_exits_2_with_one_line_on_stderr(ros_domain, probe_script):
-    result = subprocess.run([sys.executable, str(probe_script), "--fail-parameter"],
-                            env=probe_env(), capture_output=True, text=True, timeout=60)
+    result = subprocess.run([sys.executable, str(probe_script)], env={**probe_env(), "PROBE_FAIL_PARAMETER": "1"},
+                            capture_output=True, text=True, timeout=60)
     assert result.returncode == EXIT_PARAMETER_ERROR, result.stderr
     assert result.stderr.splitlines() == [
         "runtime_probe: error: gain_kp must be positive, got -1.0"]
     assert "closed" not in result.stdout
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["node"], None),
+    (["node", "--ros-args", "-p", "kp:=[1.0, 2.0]", "--params-file", "f.yaml"], None),
+    (["node", "--ros-args", "-r", "__ns:=/arm1", "--", "--ros-args", "--log-level", "debug"], None),
+    (["node", "--params-file", "f.yaml"], "unknown argument '--params-file': did you mean --ros-args --params-file "
+                                          "f.yaml?"),
+    (["node", "-p", "kp:=1.0", "--ros-args", "-r", "__ns:=/a"], "unknown argument '-p': did you mean --ros-args -p "
+                                                                 "kp:=1.0?"),
+    (["node", "--verbose"], "unknown argument '--verbose': this node takes only ROS arguments (--ros-args -p "
+                            "NAME:=VALUE --params-file FILE); --help lists its parameters"),
+])
+def test_arguments_that_are_not_ros_arguments_are_named_with_a_hint(argv, expected):
+    assert unknown_arguments_error(argv) == expected
