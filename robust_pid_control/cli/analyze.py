@@ -7,6 +7,8 @@
 BAG is a rosbag2 directory (metadata.yaml + .mcap files, from the recorder, ``simulate --output``
 or ``ros2 bag record -s mcap``) or a single .mcap file. Errors are recomputed from
 /joint_states and /joint_trajectory; the torque is the applied /joint_command effort.
+Bags of unequal length are compared over their common window (the comparison says so); each
+bag's own table covers its whole run.
 """
 
 import argparse
@@ -15,14 +17,14 @@ import sys
 from pathlib import Path
 
 from robust_pid_control.analysis.tables import format_comparison, format_summary
-from robust_pid_control.cli.common import CliError, run_cli
+from robust_pid_control.cli.common import CliError, require_plotting, run_cli, summary_line
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 
 NAME = "analyze"
 
 
 def parser():
-    p = argparse.ArgumentParser(prog=NAME, description=__doc__.split("\n")[0].strip("`"),
+    p = argparse.ArgumentParser(prog=NAME, description=summary_line(__doc__),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("bags", nargs="+", metavar="BAG", help="bag directory or .mcap file; the first is the "
                    "baseline of a comparison")
@@ -52,17 +54,6 @@ def _prefixes(runs):
     return [name if names.count(name) == 1 else f"{index + 1}_{name}" for index, name in enumerate(names)]
 
 
-def _plots(runs, directory):
-    from robust_pid_control.analysis import figures
-
-    paths = []
-    for run, prefix in zip(runs, _prefixes(runs), strict=True):
-        paths += figures.save_figures(figures.run_figures(run), directory, prefix)
-    if len(runs) > 1:
-        paths += figures.save_figures(figures.comparison_figures(runs), directory, "comparison")
-    return paths
-
-
 def _settings_line(run):
     from robust_pid_control.analysis.run import key_settings
 
@@ -74,7 +65,9 @@ def analyze(argv):
     args = parser().parse_args(argv)
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
-    from robust_pid_control.analysis.compare import compare, run_labels, verdict_lines
+    if args.plots:
+        require_plotting("leave out --plots")
+    from robust_pid_control.analysis.compare import comparable_summaries, compare, run_labels, verdict_lines
     from robust_pid_control.analysis.run import summarize_run
 
     runs = [_load(path) for path in args.bags]
@@ -82,7 +75,11 @@ def analyze(argv):
         for warning in run.warnings:
             print(f"{NAME}: warning: {run.bag}: {warning}", file=sys.stderr, flush=True)
     summaries = [summarize_run(run, args.transient) for run in runs]
-    paths = _plots(runs, args.plots) if args.plots else []
+    paths = []
+    if args.plots:
+        from robust_pid_control.analysis.figures import write_figures
+
+        paths = write_figures(runs, _prefixes(runs), args.plots)
     if args.json:
         print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2))
     else:
@@ -90,10 +87,11 @@ def analyze(argv):
         for run, summary in zip(runs, summaries, strict=True):
             blocks.append("\n".join([f"bag {run.bag} ({run.message_count} messages, {run.t_ns.size} samples)",
                                      _settings_line(run), format_summary(summary)]))
-        if len(summaries) > 1:
-            comparison = compare(summaries)
-            blocks.append(f"comparison (ratios to {comparison.labels[0]}):\n"
-                          + format_comparison(summaries, run_labels(summaries)) + "\n"
+        if len(runs) > 1:
+            compared, note = comparable_summaries(runs, args.transient)
+            comparison = compare(compared)
+            blocks.append(f"comparison (ratios to {comparison.labels[0]}):\n" + (f"{note}\n" if note else "")
+                          + format_comparison(compared, run_labels(compared)) + "\n"
                           + "\n".join(verdict_lines(comparison)))
         print("\n\n".join(blocks))
     if paths:

@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
-from robust_pid_control.core.laws import DEFAULT_SETTINGS, GainError, law_class
+from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
 from robust_pid_control.core.simulation import period_ns_from_seconds
@@ -73,7 +73,8 @@ ARM_SIM = (
 
 _LAW_DESCRIPTIONS = {
     "kp": "K_P diagonal, one per joint (> 0)", "kd": "K_D diagonal (> 0)",
-    "ki": "K_I diagonal (> 0; the PID laws need K_I = K_D, condition (28))",
+    "ki": "K_I diagonal (> 0); [] = equal to kd, the PID laws' condition (28) (an explicit K_I ≠ K_D "
+          "needs allow_kd_ne_ki)",
     "gamma": "γ in x = ė + γe + ∫e (> 0)", "phi": "Φ adaptation gain: m diagonal entries or m×m row-major",
     "bound": "b1..b4 of the known bound (C2), used by the *_known laws",
     "lambda1": "λ1, adaptation rate of b̂ (eq. 33)", "lambda2": "λ2, decay rate of ε (eq. 34)",
@@ -86,7 +87,7 @@ _LAW_DESCRIPTIONS = {
 }
 
 CONTROLLER = (
-    Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)"),
+    Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)", tuple(LAWS)),
     JOINTS,
     *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),
@@ -286,7 +287,8 @@ def _flatten(tree, prefix=""):
 def load_parameter_file(path):
     """{node_name: {dotted.parameter: value}} from a ``--params-file`` YAML (``node: ros__parameters:``).
 
-    ``/**`` (all nodes) sections apply to every node; a leading ``/`` in a node name is dropped."""
+    ``/**`` (all nodes) sections apply to every node; ``/controller``, ``controller`` and
+    ``/**/controller`` (the controller in any namespace, the form config/ uses) all mean ``controller``."""
     path = Path(path)
     try:
         document = yaml.safe_load(path.read_text())
@@ -300,8 +302,24 @@ def load_parameter_file(path):
     for node, body in document.items():
         if not isinstance(body, dict) or "ros__parameters" not in body:
             raise ValueError(f"parameter file {path}: section {node!r} has no 'ros__parameters' mapping")
-        result[str(node).lstrip("/")] = _flatten(body["ros__parameters"] or {})
+        name = str(node).lstrip("/")
+        result[name.removeprefix("**/") if name != "**" else name] = _flatten(body["ros__parameters"] or {})
     return result
+
+
+# Parameters rclpy itself declares on every node, and the prefix of the QoS overrides
+# (``qos_overrides./topic.publisher.depth``, ...); the nodes accept them from any source.
+STANDARD_PARAMETERS = ("use_sim_time", "start_type_description_service")
+STANDARD_PARAMETER_PREFIX = "qos_overrides."
+
+
+def is_standard_parameter(name):
+    return name in STANDARD_PARAMETERS or name.startswith(STANDARD_PARAMETER_PREFIX)
+
+
+def unknown_parameter_message(node, name, valid):
+    """The one line every entry point (CLIs and nodes) uses for a parameter ``node`` lacks."""
+    return f"{node} has no parameter {name!r}; valid: {', '.join(sorted(valid))}"
 
 
 def node_parameters(node, files=(), overrides=None):
@@ -313,10 +331,9 @@ def node_parameters(node, files=(), overrides=None):
         for section in ("**", node):
             for name, value in sections.get(section, {}).items():
                 if name not in parameters:
-                    if section == "**" or name == "use_sim_time":
+                    if section == "**" or is_standard_parameter(name):
                         continue
-                    raise ValueError(f"parameter file {file}: {node} has no parameter {name!r}; "
-                                     f"valid: {', '.join(sorted(parameters))}")
+                    raise ValueError(f"parameter file {file}: {unknown_parameter_message(node, name, parameters)}")
                 parameters[name] = value
     parameters.update(overrides or {})
     return parameters

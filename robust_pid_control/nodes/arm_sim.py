@@ -30,9 +30,14 @@ order; an empty name list with exactly n efforts is taken in model order.
 Divergence (``DivergenceError`` from the plant) ends the node with a clear error and exit 1
 before anything non-finite is published. ``duration`` > 0 stops after that much sim time (the
 state at t = duration is published last), exit 0. The real-time factor (sim s per wall s) is
-logged every 5 s and at the end. Service ``~/reset`` (std_srvs/Trigger): the state after the
-next step is the initial (q, q̇) again; sim time keeps running (stamps stay monotonic, so the
-controller and recorders see one continuous run). All parameters are read-only at run time.
+logged every 5 s and at the end. All parameters are read-only at run time.
+
+Service ``~/reset`` (std_srvs/Trigger) moves the ARM back, nothing else: the state after the next
+step is the initial (q, q̇) again, while sim time, the reference and the controller's state (∫e,
+P̂, b̂, ε) carry on — a state jump the law must recover from, in one continuous run (monotonic
+stamps, one bag). It is not an experiment restart, by choice: restarting would need sim time to
+go back (the controller restarts its law on that, but the recorder's bag and every use_sim_time
+node would see time jump backwards). To repeat an experiment, start the nodes again.
 """
 
 import sys
@@ -109,12 +114,12 @@ class ArmSimNode(Node):
         self._start_wall = self._last_publish_wall = self._last_step_wall = now
         self._last_wait_log = self._last_rtf_log = now
 
-        self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES_TOPIC, LOOP_PUBLISHER_QOS)
-        self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK_TOPIC, LOOP_PUBLISHER_QOS)
-        self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS)
+        self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES, LOOP_PUBLISHER_QOS)
+        self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK, LOOP_PUBLISHER_QOS)
+        self.create_subscription(JointState, interface.JOINT_COMMAND, self._on_command, LOOP_SUBSCRIPTION_QOS)
         if self._needs_reference:
-            self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory,
-                                 LATCHED_SUBSCRIPTION_QOS)
+            self.create_subscription(JointTrajectory, interface.TRAJECTORY, self._on_trajectory,
+                                     LATCHED_SUBSCRIPTION_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
@@ -125,11 +130,12 @@ class ArmSimNode(Node):
     # -- start-up -------------------------------------------------------------------------
     def _startup_blocker(self):
         if self._needs_reference and self.plant.trajectory is None:
-            return (f"waiting for {interface.TRAJECTORY_TOPIC} (the {self.values['disturbance.type']} "
-                    "disturbance depends on the tracking error)")
+            return (f"waiting for {self.resolve_topic_name(interface.TRAJECTORY)} (the "
+                    f"{self.values['disturbance.type']} disturbance depends on the tracking error)")
         have = self._state_publisher.get_subscription_count()
         if have < self.min_subscribers:
-            return f"waiting for {self.min_subscribers} subscribers on {interface.JOINT_STATES_TOPIC} (have {have})"
+            return (f"waiting for {self.min_subscribers} subscribers on {self._state_publisher.topic_name} "
+                    f"(have {have})")
         return None
 
     def _start(self):
@@ -256,7 +262,8 @@ class ArmSimNode(Node):
     def _on_reset(self, _request, response):
         self._reset_pending = True
         response.success = True
-        response.message = "the state after the next step is the initial state; sim time keeps running"
+        response.message = ("the arm is back at its initial state after the next step; sim time, the reference "
+                            "and the controller's state carry on (not an experiment restart)")
         return response
 
     def close(self):

@@ -89,18 +89,19 @@ class ControllerNode(Node):
         self._internals.name = list(self.law.labels)
         self._internals.header.frame_id = self.law.name
 
-        self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC,
+        self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND,
                                                         LOOP_PUBLISHER_QOS)
-        self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS_TOPIC,
+        self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS,
                                                           LOOP_PUBLISHER_QOS)
         self._config_publisher = ConfigPublisher(self)
-        self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory,
+        self.create_subscription(JointTrajectory, interface.TRAJECTORY, self._on_trajectory,
                                  LATCHED_SUBSCRIPTION_QOS)
-        self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS)
+        self.create_subscription(JointState, interface.JOINT_STATES, self._on_state, LOOP_SUBSCRIPTION_QOS)
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self._log_sampling()
         self._config_publisher.publish(self.values)
-        self.get_logger().info(f"law {self.law.name}; waiting for {interface.TRAJECTORY_TOPIC}")
+        # The resolved name: /arm1/joint_trajectory under a namespace.
+        self.get_logger().info(f"law {self.law.name}; waiting for {self.resolve_topic_name(interface.TRAJECTORY)}")
 
     # -- configuration --------------------------------------------------------------------
     def _build(self, values):
@@ -159,8 +160,7 @@ class ControllerNode(Node):
         if state_ns == self._answered_ns:
             self._command_publisher.publish(command)
             return
-        if self._step is None:
-            self.get_logger().info(f"waiting for {interface.TRAJECTORY_TOPIC}", throttle_duration_sec=LOG_THROTTLE_S)
+        if self._step is None:  # "waiting for" the reference was logged once at start-up
             return
         if not self._subscribers_ready and not self._check_subscribers():
             return
