@@ -18,17 +18,32 @@ DEMO_ARGS ?=
 .PHONY: venv test lint demo bench clean
 venv: $(STAMP)
 
-# Re-installs only when the pinned lists or the package metadata change.
-$(STAMP): requirements-ros.txt requirements-dev.txt setup.py setup.cfg package.xml
+# This package's ament prefix inside the venv, as `colcon build --symlink-install` lays it out:
+# executables in lib/<pkg>/ (`ros2 run`, launch_ros), launch and config files linked one by one
+# under share/<pkg>/ (ros2launch does not follow symlinked directories).
+PACKAGE_SHARE := $(VENV)/share/robust_pid_control
+PACKAGE_LIB   := $(VENV)/lib/robust_pid_control
+# The ROS 2 command line (ros2 run/launch/topic/param) built as wheels for tests, when this
+# workplace has them next to the checkout; a user's clone has none and the CLI tests skip.
+ROS2_CLI_WHEELS := $(wildcard $(CURDIR)/../shared/ros2-cli-wheels/*.whl)
+
+# Re-installs only when the pinned lists, the package metadata, this recipe or the CLI wheels change.
+$(STAMP): requirements-ros.txt requirements-dev.txt requirements-ros-cli.txt setup.py setup.cfg package.xml Makefile $(ROS2_CLI_WHEELS)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip setuptools wheel
 	$(BIN)/python -m pip install --quiet -r requirements-ros.txt -r requirements-dev.txt
 	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
-	# An editable install skips setup.py's data_files: link them into the venv's share/ the
-	# way `colcon build --symlink-install` would, so the ament index finds this package.
-	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(VENV)/share/robust_pid_control
+	$(if $(ROS2_CLI_WHEELS),$(BIN)/python -m pip install --quiet --no-deps $(ROS2_CLI_WHEELS))
+	$(if $(ROS2_CLI_WHEELS),$(BIN)/python -m pip install --quiet -r requirements-ros-cli.txt)
+	# An editable install skips setup.py's data_files and puts the executables in bin/: link
+	# them into the venv's prefix (rebuilt from scratch: older venvs had directory links here).
+	rm -rf $(PACKAGE_SHARE) $(PACKAGE_LIB)
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(PACKAGE_SHARE)/config $(PACKAGE_SHARE)/launch $(PACKAGE_LIB)
 	ln -sfn $(CURDIR)/resource/robust_pid_control $(VENV)/share/ament_index/resource_index/packages/
-	for item in package.xml config launch; do ln -sfn $(CURDIR)/$$item $(VENV)/share/robust_pid_control/; done
+	ln -sfn $(CURDIR)/package.xml $(PACKAGE_SHARE)/
+	for file in config/*.yaml launch/*.launch.py; do ln -sfn $(CURDIR)/$$file $(PACKAGE_SHARE)/$$file; done
+	for name in $$($(BIN)/python -c 'from importlib.metadata import entry_points; print(*(e.name for e in entry_points(group="console_scripts") if e.value.startswith("robust_pid_control.")))'); \
+	do ln -sfn $(abspath $(BIN))/$$name $(PACKAGE_LIB)/$$name; done
 	touch $@
 
 lint: venv
