@@ -8,10 +8,10 @@ PACKAGE = "robust_pid_control"
 
 # Executable name -> entry point; `ros2 run robust_pid_control <name>` on a ROS install.
 EXECUTABLES = {
-    "arm_sim": "robust_pid_control.nodes.arm_sim:main",
-    "controller": "robust_pid_control.nodes.controller:main",
-    "trajectory": "robust_pid_control.nodes.trajectory:main",
-    "recorder": "robust_pid_control.nodes.recorder:main",
+    "arm_sim": "robust_pid_control.entry_points:arm_sim",
+    "controller": "robust_pid_control.entry_points:controller",
+    "trajectory": "robust_pid_control.entry_points:trajectory",
+    "recorder": "robust_pid_control.entry_points:recorder",
     "simulate": "robust_pid_control.cli.simulate:main",
     "analyze": "robust_pid_control.cli.analyze:main",
     "experiment": "robust_pid_control.cli.experiment:main",

@@ -2,17 +2,30 @@
 
     ros2 launch robust_pid_control experiment.launch.py law:=adaptive_pd_known duration:=10.0
     ros2 launch robust_pid_control experiment.launch.py params_file:=/path/my_gains.yaml record:=false
+    ros2 launch robust_pid_control experiment.launch.py --show-args
 
 A thin mirror of the ``experiment`` command, sharing its parameter files in ``config/``:
 sim.yaml (arm_sim), trajectory.yaml (trajectory), <law>.yaml (controller). ``params_file``
 (optional) is applied after them to every node, so one YAML with ``arm_sim:``,
-``controller:``, ``trajectory:`` sections can retune anything. trajectory and recorder run on
-sim time from arm_sim's /clock; the controller needs none (it times its law by the state
-stamps). With ``duration`` > 0 arm_sim stops after that much sim time and the launch ends (the
-recorder finalizes its bag on the shutdown signal).
+``controller:``, ``trajectory:`` sections can retune anything. The recorder runs on sim time
+from arm_sim's /clock; trajectory and controller need none (trajectory publishes one reference
+anchored at sim time 0, the controller times its law by the state stamps).
+
+Arguments are checked before any node starts (``core.config.launch_arguments``: one line
+naming the argument and what is valid; a ``params_file`` that is missing or not a parameter
+file is refused). Each run records a new bag, ``<output_directory>/rosbag2_YYYY_MM_DD-HH_MM_SS``
+as ``ros2 bag record`` names it, unless ``bag_name`` is given; an existing bag of that name is
+replaced only with ``overwrite:=true`` (otherwise the recorder refuses and the launch fails).
+
+Ending: with ``duration`` > 0 arm_sim stops after that much sim time and the launch ends (the
+recorder finalizes its bag on the shutdown signal). Any node that exits ends the launch; one
+that exits with an error (a bad parameter, a refused bag, arm_sim's ``start_timeout``) stops
+every node and ``ros2 launch`` exits 1 (launch's return code is 0 or 1: the node's own status
+is in the ``process has died`` line and in this file's one-line error).
 """
 
 import os
+import signal
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -22,58 +35,66 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments
+
 PACKAGE = "robust_pid_control"
-LAW_FILES = ("robust_adaptive_pid_known", "robust_adaptive_pid_unknown", "adaptive_pd_known",
-             "adaptive_pd_unknown", "pd_gravity", "computed_torque")
 NODE_FILES = ("sim.yaml", "trajectory.yaml")
+# Deaths by launch's own stop signals (a node signalled before its handlers existed): no failure.
+STOPPED_BY_LAUNCH = (-signal.SIGINT, -signal.SIGTERM)
+
+
+class NodeFailed(RuntimeError):
+    """A node exited with an error. Raised from the exit handler: launch logs it as one line,
+    shuts every node down and makes ``ros2 launch`` exit 1."""
+
+
+def _on_node_exit(event, context):
+    """Any node ending ends the experiment; a failed one makes the whole launch fail."""
+    status = event.returncode
+    if status == 0 or (context.is_shutdown and status in STOPPED_BY_LAUNCH):
+        if context.is_shutdown:
+            return None
+        return [EmitEvent(event=Shutdown(reason=f"{event.process_name} finished"))]
+    raise NodeFailed(f"{event.process_name} exited with status {status} (its error is above): "
+                     "stopped every node, the experiment failed")
 
 
 def _nodes(context):
+    args = launch_arguments({spec.name: LaunchConfiguration(spec.name).perform(context)
+                             for spec in LAUNCH_ARGUMENTS})
     share = get_package_share_directory(PACKAGE)
-    law = LaunchConfiguration("law").perform(context)
-    if law not in LAW_FILES:
-        raise ValueError(f"law:={law}: must be one of {', '.join(LAW_FILES)}")
-    duration = float(LaunchConfiguration("duration").perform(context))
-    mode = LaunchConfiguration("mode").perform(context)
-    extra = LaunchConfiguration("params_file").perform(context)
-    extra_files = [extra] if extra else []
+    extra_files = [args["params_file"]] if args["params_file"] else []
     sim_file, trajectory_file = (os.path.join(share, "config", name) for name in NODE_FILES)
-    law_file = os.path.join(share, "config", f"{law}.yaml")
-    record = LaunchConfiguration("record").perform(context).lower() in ("true", "1", "yes")
+    law_file = os.path.join(share, "config", f"{args['law']}.yaml")
+    duration = args["duration"]
     # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost).
-    listeners = 2 if record else 1
-    arm_sim = Node(package=PACKAGE, executable="arm_sim", name="arm_sim", output="screen",
-                   parameters=[sim_file, *extra_files,
-                               {"mode": mode, "duration": duration, "min_subscribers": listeners}])
+    listeners = 2 if args["record"] else 1
     nodes = [
-        arm_sim,
+        Node(package=PACKAGE, executable="arm_sim", name="arm_sim", output="screen",
+             parameters=[sim_file, *extra_files,
+                         {"mode": args["mode"], "duration": duration, "min_subscribers": listeners,
+                          "start_timeout": args["start_timeout"]}]),
         Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
-             parameters=[trajectory_file, *extra_files,
-                         {"duration": duration} if duration > 0 else {}]),
+             parameters=[trajectory_file, *extra_files, {"duration": duration} if duration > 0 else {}]),
         # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
              parameters=[law_file, *extra_files, {"min_command_subscribers": listeners}]),
     ]
-    if record:
+    if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",
-                          parameters=[{"use_sim_time": True, "bag_name": law,
-                                       "output_directory": LaunchConfiguration("output_directory")}]))
-    if duration > 0:
-        nodes.append(RegisterEventHandler(OnProcessExit(target_action=arm_sim,
-                                                        on_exit=[EmitEvent(event=Shutdown())])))
-    return nodes
+                          parameters=[{"use_sim_time": True, "bag_name": args["bag_name"],
+                                       "output_directory": args["output_directory"],
+                                       "overwrite": args["overwrite"]}]))
+    handlers = [RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_node_exit)) for node in nodes]
+    return [*handlers, *nodes]
 
 
 def generate_launch_description():
     return LaunchDescription([
-        DeclareLaunchArgument("law", default_value="robust_adaptive_pid_known",
-                              description=f"control law: {', '.join(LAW_FILES)}"),
-        DeclareLaunchArgument("params_file", default_value="",
-                              description="extra --params-file YAML applied after config/"),
-        DeclareLaunchArgument("mode", default_value="lockstep", description="lockstep or realtime"),
-        DeclareLaunchArgument("duration", default_value="10.0", description="sim time to run, s (0 = forever)"),
-        DeclareLaunchArgument("record", default_value="true", description="record an MCAP bag"),
-        DeclareLaunchArgument("output_directory", default_value="runs",
-                              description="where the recorder writes its bag"),
+        *(DeclareLaunchArgument(spec.name, default_value=str(spec.default).lower()
+                                if isinstance(spec.default, bool) else str(spec.default),
+                                description=spec.description + (f"; one of {', '.join(spec.choices)}"
+                                                                if spec.choices else ""))
+          for spec in LAUNCH_ARGUMENTS),
         OpaqueFunction(function=_nodes),
     ])

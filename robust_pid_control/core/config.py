@@ -13,7 +13,7 @@ from pathlib import Path
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
-from robust_pid_control.core.laws import DEFAULT_SETTINGS, GainError, law_class
+from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
 from robust_pid_control.core.simulation import period_ns_from_seconds
@@ -69,6 +69,8 @@ ARM_SIM = (
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
     Param("min_subscribers", 1, "node only: publish state 0 once /joint_states has this many "
           "subscribers (controller + recorder = 2)"),
+    Param("start_timeout", 30.0, "node only: give up (error, exit 1) when the start-up conditions "
+          "are not met after this many s of wall time (0 = wait forever)"),
 )
 
 _LAW_DESCRIPTIONS = {
@@ -120,6 +122,60 @@ TRAJECTORY = (
 )
 
 NODE_PARAMETERS = {"arm_sim": ARM_SIM, "controller": CONTROLLER, "trajectory": TRAJECTORY}
+
+
+def _spec(specs, name):
+    return next(p for p in specs if p.name == name)
+
+
+# launch/experiment.launch.py's arguments (name:=value strings), checked by launch_arguments().
+LAUNCH_ARGUMENTS = (
+    Param("law", "robust_adaptive_pid_known", "control law (config/<law>.yaml)", tuple(LAWS)),
+    Param("params_file", "", "extra --params-file YAML applied after config/ to every node"),
+    Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
+    Param("duration", 10.0, "sim time to run, s (0 = run until stopped)"),
+    Param("start_timeout", _spec(ARM_SIM, "start_timeout").default,
+          "arm_sim gives up, and the launch fails, when the loop has not started after this many s (0 = wait forever)"),
+    Param("record", True, "record an MCAP bag"),
+    Param("output_directory", "runs", "where the recorder creates its bag directory"),
+    Param("bag_name", "", "bag directory name (empty: rosbag2_YYYY_MM_DD-HH_MM_SS, like ros2 bag record)"),
+    Param("overwrite", False, "replace an existing bag of the same name"),
+)
+_TRUE, _FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
+
+
+def _launch_value(spec, text):
+    if isinstance(spec.default, bool):
+        if text.lower() in _TRUE + _FALSE:
+            return text.lower() in _TRUE
+        raise ValueError("must be true or false")
+    if isinstance(spec.default, float):
+        try:
+            return seconds_or_zero(spec.name, float(text), ZERO_MEANS[spec.name])
+        except ValueError:
+            raise ValueError(f"must be a number of seconds >= 0 (0 = {ZERO_MEANS[spec.name]})") from None
+    if spec.choices and text not in spec.choices:
+        raise ValueError(f"must be one of {', '.join(spec.choices)}")
+    return text
+
+
+def launch_arguments(texts):
+    """The launch file's arguments {name: value} from their strings, checked against
+    ``LAUNCH_ARGUMENTS``; ``ValueError`` 'name:=value: rule' for the first bad one. A
+    ``params_file`` must exist and be a valid parameter file (``load_parameter_file``)."""
+    values = {}
+    for spec in LAUNCH_ARGUMENTS:
+        text = texts.get(spec.name, str(spec.default))
+        try:
+            values[spec.name] = _launch_value(spec, text)
+        except ValueError as error:
+            raise ValueError(f"{spec.name}:={text}: {error}") from None
+    if values["params_file"]:
+        try:
+            load_parameter_file(values["params_file"])
+        except ValueError as error:
+            raise ValueError(f"params_file:={values['params_file']}: {' '.join(str(error).split())}") from None
+    return values
 
 
 def defaults(specs):
@@ -201,6 +257,7 @@ class ArmSetup:
     mode: str
     command_timeout_s: float
     duration_ns: int
+    start_timeout_s: float
 
 
 def arm_setup(parameters):
@@ -210,16 +267,28 @@ def arm_setup(parameters):
     substeps = int(parameters["rk4_substeps"])
     if substeps < 1:
         raise ValueError(f"rk4_substeps = {substeps}: must be an integer >= 1")
-    timeout, duration = float(parameters["command_timeout"]), float(parameters["duration"])
+    timeout = float(parameters["command_timeout"])
     if not timeout > 0:
         raise ValueError(f"command_timeout = {timeout!r}: must be > 0 s")
-    if not (math.isfinite(duration) and duration >= 0):
-        raise ValueError(f"duration = {duration!r}: must be >= 0 s (0 = run until stopped)")
+    duration = seconds_or_zero("duration", parameters["duration"], ZERO_MEANS["duration"])
+    start_timeout = seconds_or_zero("start_timeout", parameters["start_timeout"], ZERO_MEANS["start_timeout"])
     return ArmSetup(model_from(parameters, "plant"), disturbance_from(parameters), names,
                     _joint_vector(parameters, "initial_position", len(names)),
                     _joint_vector(parameters, "initial_velocity", len(names)),
                     control_period_ns(parameters), substeps, effort_limit(parameters),
-                    parameters["mode"], timeout, round(duration * 1e9))
+                    parameters["mode"], timeout, round(duration * 1e9), start_timeout)
+
+
+# What 0 s means for the times where 0 is a special value.
+ZERO_MEANS = {"duration": "run until stopped", "start_timeout": "wait forever"}
+
+
+def seconds_or_zero(name, value, zero_means):
+    """``value`` (s) as a float that is finite and >= 0, where 0 means ``zero_means``."""
+    seconds = float(value)
+    if not (math.isfinite(seconds) and seconds >= 0):
+        raise ValueError(f"{name} = {value!r}: must be >= 0 s (0 = {zero_means})")
+    return seconds
 
 
 def law_settings(parameters):

@@ -9,7 +9,9 @@ lockstep run reproduces ``run_offline`` bit for bit.
 Start-up: state 0 is published only when (a) the reference has arrived on /joint_trajectory,
 if the disturbance depends on the tracking error (paper/affine/constant types evaluate u(e, ė)
 with the sampled reference), and (b) /joint_states has >= ``min_subscribers`` matched
-subscribers (controller + recorder: 2). Until then it logs what it waits for every few seconds.
+subscribers (controller + recorder: 2). Until then it logs what it waits for every few seconds;
+after ``start_timeout`` s of wall time (0 = forever) it gives up: error naming what it waited
+for, exit 1.
 
 Modes:
 * ``lockstep`` (default): publish state k, wait for the command stamped t_k, step once with
@@ -131,6 +133,17 @@ class ArmSimNode(Node):
             return f"waiting for {self.min_subscribers} subscribers on {interface.JOINT_STATES_TOPIC} (have {have})"
         return None
 
+    def _waited_too_long(self, now, blocker):
+        """After ``start_timeout`` s (wall, since construction; 0 = never) of ``blocker``, end the
+        node with a failure naming what it waited for; True then."""
+        timeout = self.setup.start_timeout_s
+        if not timeout or now - self._start_wall < timeout:
+            return False
+        self.failure = (f"not started after start_timeout = {timeout:g} s: still {blocker} "
+                        "(are the other nodes running? start_timeout = 0 waits forever)")
+        self.finished = True
+        return True
+
     def _start(self):
         self.started = True
         self._start_wall = self._last_step_wall = self._last_rtf_log = time.monotonic()
@@ -227,6 +240,8 @@ class ArmSimNode(Node):
             blocker = self._startup_blocker()
             if blocker is None:
                 self._start()
+            elif self._waited_too_long(now, blocker):
+                return
             elif now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
                 self._last_wait_log = now
                 self.get_logger().info(blocker)
