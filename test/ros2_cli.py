@@ -1,0 +1,59 @@
+"""The real ROS 2 command line (``ros2 run/launch/param/topic``) for tests, from the wheels in
+``<repo>/../shared/ros2-cli-wheels`` that ``make venv`` installs into the venv when they exist.
+
+* Folder absent (a user's clone): the tests that need the CLI skip, saying why.
+* Folder present but the CLI not installed (``make venv`` skipped or failed that step): they
+  FAIL — CI runs next to ``../shared`` and must run them, not skip them silently.
+
+Every command runs with the current environment: conftest's loopback-only discovery and the
+``ros_domain`` fixture's ROS_DOMAIN_ID. The commands used never start the ros2 daemon
+(``--no-daemon``); ``stop_daemon`` stops one anyway if something started it on that domain.
+"""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+WHEELS = REPO.parent / "shared" / "ros2-cli-wheels"
+ROS2 = Path(sys.executable).with_name("ros2")
+PACKAGE = "robust_pid_control"
+# Generous: the machine is shared and loaded; a run that ends sooner returns sooner.
+COMMAND_TIMEOUT_S = 300.0
+
+
+def require_ros2_cli():
+    """Skip when the wheels are absent; fail when they are present but not installed."""
+    if not WHEELS.is_dir():
+        pytest.skip(f"the real ROS 2 CLI tests need {WHEELS} (ros2cli, launch, launch_ros wheels); "
+                    "a clone without ../shared has none")
+    probe = subprocess.run([sys.executable, "-c", "import ros2cli, ros2launch, ros2run, ros2param, ros2topic"],
+                           capture_output=True, text=True, timeout=120)
+    if not ROS2.is_file() or probe.returncode != 0:
+        pytest.fail(f"{WHEELS} exists but the ROS 2 CLI is not installed in {sys.prefix} "
+                    f"(run `make venv`): {probe.stderr.strip().splitlines()[-1:] or ROS2}")
+
+
+def ros2_env(log_dir):
+    """The current environment (domain id, loopback discovery, AMENT_PREFIX_PATH) with the
+    ROS logs in ``log_dir`` and unbuffered node output."""
+    env = dict(os.environ, ROS_LOG_DIR=str(log_dir), PYTHONUNBUFFERED="1", RCUTILS_LOGGING_BUFFERED_STREAM="0")
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST" and env.get("ROS_DOMAIN_ID")
+    return env
+
+
+def ros2(args, cwd, log_dir, timeout=COMMAND_TIMEOUT_S):
+    """Run ``ros2 <args>`` to its end; the CompletedProcess (stdout and stderr merged)."""
+    return subprocess.run([str(ROS2), *args], cwd=cwd, env=ros2_env(log_dir), stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True, timeout=timeout)
+
+
+def ros2_launch(args, cwd, log_dir, timeout=COMMAND_TIMEOUT_S):
+    return ros2(["launch", PACKAGE, "experiment.launch.py", *args], cwd, log_dir, timeout)
+
+
+def stop_daemon(log_dir):
+    subprocess.run([str(ROS2), "daemon", "stop"], env=ros2_env(log_dir), capture_output=True, timeout=120)

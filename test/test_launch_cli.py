@@ -1,0 +1,117 @@
+"""launch/experiment.launch.py under the real ``ros2 launch`` (skipped without the CLI wheels,
+failed when they exist but are not installed: see ros2_cli.py).
+
+What a ROS user does: re-run the README's command in the same directory (a new bag each time,
+never a hang), re-use a bag name (refused fast unless ``overwrite:=true``), mistype an argument
+or a parameter (one line naming it, non-zero exit, no traceback from any node).
+"""
+
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+from ros2_cli import require_ros2_cli, ros2_launch, stop_daemon
+
+from robust_pid_control import interface
+
+BAG_NAME = re.compile(r"^rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}$")
+DURATION_S = 0.5
+# arm_sim's states of a DURATION_S run: t_k = k · control_period for k = 0 .. duration / period.
+SIM_YAML = Path(__file__).resolve().parents[1] / "config" / "sim.yaml"
+PERIOD_S = yaml.safe_load(SIM_YAML.read_text())["arm_sim"]["ros__parameters"]["control_period"]
+EXPECTED_STAMPS_NS = {k * round(PERIOD_S * 1e9) for k in range(round(DURATION_S / PERIOD_S) + 1)}
+
+
+@pytest.fixture
+def workdir(tmp_path, ros_domain):
+    require_ros2_cli()
+    (tmp_path / "log").mkdir()
+    yield tmp_path
+    stop_daemon(tmp_path / "log")
+
+
+def launch(workdir, *args):
+    return ros2_launch(list(args), workdir, workdir / "log")
+
+
+def joint_state_stamps(bag):
+    """header.stamp (ns) of every /joint_states message, read with rosbags (not our reader)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(bag) as reader:
+        connections = [c for c in reader.connections if c.topic == interface.JOINT_STATES_TOPIC]
+        stamps = [store.deserialize_cdr(raw, c.msgtype).header.stamp
+                  for c, _t, raw in reader.messages(connections=connections)]
+    return [stamp.sec * 10**9 + stamp.nanosec for stamp in stamps]
+
+
+def assert_no_traceback(output):
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
+
+
+def test_running_the_launch_twice_in_one_directory_records_two_complete_bags(workdir):
+    for _ in range(2):
+        run = launch(workdir, f"duration:={DURATION_S}")
+        assert run.returncode == 0, run.stdout
+        assert_no_traceback(run.stdout)
+    bags = sorted((workdir / "runs").iterdir())
+    assert len(bags) == 2 and all(BAG_NAME.match(bag.name) for bag in bags), bags
+    for bag in bags:
+        assert set(joint_state_stamps(bag)) == EXPECTED_STAMPS_NS, bag
+
+
+def test_an_existing_bag_name_fails_the_launch_unless_overwrite(workdir):
+    first = launch(workdir, f"duration:={DURATION_S}", "bag_name:=same")
+    assert first.returncode == 0, first.stdout
+    again = launch(workdir, f"duration:={DURATION_S}", "bag_name:=same")
+    assert again.returncode == 1, again.stdout
+    assert re.search(r"recorder: error: .*already exists", again.stdout), again.stdout
+    assert re.search(r"recorder-\d+ exited with status 2", again.stdout), again.stdout
+    assert_no_traceback(again.stdout)
+    replaced = launch(workdir, f"duration:={DURATION_S}", "bag_name:=same", "overwrite:=true")
+    assert replaced.returncode == 0, replaced.stdout
+    assert set(joint_state_stamps(workdir / "runs" / "same")) == EXPECTED_STAMPS_NS
+
+
+def test_a_failing_node_stops_every_node_and_the_launch_exits_non_zero(workdir):
+    params = workdir / "typo.yaml"
+    params.write_text("controller:\n  ros__parameters:\n    kp: not-a-list\n")
+    run = launch(workdir, f"duration:={DURATION_S}", f"params_file:={params}")
+    assert run.returncode == 1, run.stdout
+    assert "controller: error: kp = 'not-a-list'" in run.stdout
+    assert re.search(r"controller-\d+ exited with status 2", run.stdout), run.stdout
+    # every node's process ended (the others stopped by launch whenever the signal reached
+    # them: while importing or running), quietly
+    ended = re.findall(r"\[(arm_sim|trajectory|controller|recorder)-\d+\]: process has (?:finished|died)", run.stdout)
+    assert sorted(ended) == ["arm_sim", "controller", "recorder", "trajectory"], run.stdout
+    assert_no_traceback(run.stdout)
+
+
+@pytest.mark.parametrize(("argument", "named"), [
+    ("duration:=abc", r"duration:=abc: must be a number of seconds >= 0"),
+    ("mode:=real", r"mode:=real: must be one of lockstep, realtime"),
+    ("law:=pid", r"law:=pid: must be one of robust_adaptive_pid_known, "),
+    ("record:=maybe", r"record:=maybe: must be true or false"),
+    ("start_timeout:=-1", r"start_timeout:=-1: must be a number of seconds >= 0 \(0 = wait forever\)"),
+    ("params_file:=missing.yaml", r"params_file:=missing.yaml: cannot read parameter file missing.yaml: No such file"),
+])
+def test_a_bad_argument_is_one_line_naming_it_and_no_node_starts(workdir, argument, named):
+    run = launch(workdir, argument)
+    assert run.returncode == 1, run.stdout
+    errors = [line for line in run.stdout.splitlines() if "ERROR" in line or "error" in line]
+    assert len(errors) == 1 and re.search(named, errors[0]), run.stdout
+    assert "process started" not in run.stdout
+    assert_no_traceback(run.stdout)
+
+
+def test_a_params_file_that_is_not_yaml_is_refused_before_any_node_starts(workdir):
+    params = workdir / "broken.yaml"
+    params.write_text("arm_sim:\n  ros__parameters:\n    duration: [1\n")
+    run = launch(workdir, f"params_file:={params}")
+    assert run.returncode == 1, run.stdout
+    assert f"params_file:={params}: parameter file {params} is not valid YAML" in run.stdout
+    assert "process started" not in run.stdout
+    assert_no_traceback(run.stdout)
