@@ -11,6 +11,7 @@ Every command runs with the current environment: conftest's loopback-only discov
 """
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -57,3 +58,45 @@ def ros2_launch(args, cwd, log_dir, timeout=COMMAND_TIMEOUT_S):
 
 def stop_daemon(log_dir):
     subprocess.run([str(ROS2), "daemon", "stop"], env=ros2_env(log_dir), capture_output=True, timeout=120)
+
+
+class Ros2Run:
+    """``ros2 run robust_pid_control <executable> <args>`` kept running (a ``NodeProcess``).
+
+    ``ros2 run`` relies on the terminal delivering Ctrl-C to the whole foreground process group;
+    ``interrupt()`` does the same by hand: SIGINT to ``ros2 run`` and to the node it started.
+    Leaving the context kills both if they are still running."""
+
+    def __init__(self, executable, args, log_dir):
+        from node_helpers import NodeProcess
+
+        self.process = NodeProcess([str(ROS2), "run", PACKAGE, executable, *args], env=ros2_env(log_dir),
+                                   name=f"ros2 run {executable}")
+
+    def _group(self):
+        import psutil
+
+        try:
+            parent = psutil.Process(self.process.process.pid)
+            return [parent, *parent.children(recursive=True)]
+        except psutil.NoSuchProcess:
+            return []
+
+    def interrupt(self, timeout=60.0):
+        """SIGINT to the group as a terminal sends it; the exit status of ``ros2 run``."""
+        import psutil
+
+        for member in self._group():
+            try:
+                member.send_signal(signal.SIGINT)
+            except psutil.NoSuchProcess:
+                pass
+        return self.process.wait(timeout)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *_exc):
+        for member in reversed(self._group()):
+            member.kill()
+        self.process.kill()
