@@ -1,10 +1,14 @@
-"""launch/experiment.launch.py (no launch package here): it compiles, declares the documented
-arguments, names only parameter files that exist, and mirrors experiment's wiring."""
+"""launch/experiment.launch.py without the launch package: it compiles, declares exactly the
+arguments ``core.config.LAUNCH_ARGUMENTS`` checks, names only parameter files that exist, and
+mirrors experiment's wiring. (Under the real ``ros2 launch``: test_launch_cli.py.)"""
 
 import ast
 import py_compile
 from pathlib import Path
 
+import pytest
+
+from robust_pid_control.core import config
 from robust_pid_control.core.laws import LAWS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -26,15 +30,19 @@ def test_launch_file_compiles(tmp_path):
     py_compile.compile(str(LAUNCH), cfile=str(tmp_path / "launch.pyc"), doraise=True)
 
 
-def test_launch_file_declares_the_documented_arguments():
-    declared = {node.args[0].value for node in ast.walk(module())
-                if isinstance(node, ast.Call) and getattr(node.func, "id", None) == "DeclareLaunchArgument"}
-    assert declared == {"law", "params_file", "mode", "duration", "record", "output_directory"}
+def test_launch_file_declares_and_checks_the_arguments_of_config():
+    source = LAUNCH.read_text()
+    assert "DeclareLaunchArgument(spec.name" in source and "for spec in LAUNCH_ARGUMENTS" in source
+    assert "launch_arguments(" in source
+    assert {spec.name for spec in config.LAUNCH_ARGUMENTS} == {
+        "law", "params_file", "mode", "duration", "start_timeout", "record", "output_directory", "bag_name",
+        "overwrite"}
 
 
 def test_every_parameter_file_the_launch_file_names_exists():
-    assert set(literal("LAW_FILES")) == set(LAWS)
-    for name in [*(f"{law}.yaml" for law in literal("LAW_FILES")), *literal("NODE_FILES")]:
+    law = next(spec for spec in config.LAUNCH_ARGUMENTS if spec.name == "law")
+    assert set(law.choices) == set(LAWS)
+    for name in [*(f"{law}.yaml" for law in law.choices), *literal("NODE_FILES")]:
         assert (ROOT / "config" / name).is_file(), name
 
 
@@ -44,3 +52,29 @@ def test_launch_file_starts_the_four_nodes_with_experiments_start_up_rule():
         assert f'executable="{executable}"' in source
     # the recorder must be listening before t = 0, as experiment arranges it
     assert '"min_subscribers": listeners' in source and '"min_command_subscribers": listeners' in source
+
+
+def test_launch_argument_defaults_are_valid_and_give_a_fresh_bag_name():
+    values = config.launch_arguments({})
+    assert values["bag_name"] == "" and values["overwrite"] is False  # the recorder's timestamped name
+    assert values["start_timeout"] == next(p.default for p in config.ARM_SIM if p.name == "start_timeout") > 0
+
+
+@pytest.mark.parametrize(("texts", "message"), [
+    ({"duration": "abc"}, "duration:=abc: must be a number of seconds >= 0 (0 = run until stopped)"),
+    ({"duration": "inf"}, "duration:=inf: must be a number of seconds >= 0 (0 = run until stopped)"),
+    ({"start_timeout": "-2"}, "start_timeout:=-2: must be a number of seconds >= 0 (0 = wait forever)"),
+    ({"mode": "real"}, "mode:=real: must be one of lockstep, realtime"),
+    ({"overwrite": "maybe"}, "overwrite:=maybe: must be true or false"),
+    ({"params_file": "/nonexistent/x.yaml"},
+     "params_file:=/nonexistent/x.yaml: cannot read parameter file /nonexistent/x.yaml: No such file or directory"),
+])
+def test_a_bad_launch_argument_is_refused_naming_it_and_the_rule(texts, message):
+    with pytest.raises(ValueError) as refused:
+        config.launch_arguments(texts)
+    assert str(refused.value) == message
+
+
+@pytest.mark.parametrize(("text", "value"), [("true", True), ("False", False), ("1", True), ("no", False)])
+def test_launch_booleans_read_as_ros_users_write_them(text, value):
+    assert config.launch_arguments({"record": text})["record"] is value

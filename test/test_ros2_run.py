@@ -1,13 +1,13 @@
 """The nodes under the real ``ros2 run``, ``ros2 param`` and ``ros2 topic`` (skipped without the
 CLI wheels, failed when they exist but are not installed: see ros2_cli.py)."""
 
-import ast
 import re
 from pathlib import Path
 
 import pytest
 import yaml
 from ros2_cli import Ros2Run, require_ros2_cli, ros2, stop_daemon
+from test_packaging import EXECUTABLES
 
 from robust_pid_control import interface
 
@@ -15,11 +15,6 @@ REPO = Path(__file__).resolve().parents[1]
 SIM = yaml.safe_load((REPO / "config" / "sim.yaml").read_text())["arm_sim"]["ros__parameters"]
 READY_TIMEOUT_S = 120.0
 
-
-def executables():
-    tree = ast.parse((REPO / "setup.py").read_text())
-    return sorted(next(ast.literal_eval(node.value) for node in tree.body if isinstance(node, ast.Assign)
-                       and any(getattr(t, "id", None) == "EXECUTABLES" for t in node.targets)))
 
 
 @pytest.fixture
@@ -29,7 +24,7 @@ def log_dir(tmp_path, ros_domain):
     stop_daemon(tmp_path)
 
 
-@pytest.mark.parametrize("name", executables())
+@pytest.mark.parametrize("name", sorted(EXECUTABLES))
 def test_ros2_run_finds_every_executable(log_dir, name):
     result = ros2(["run", "robust_pid_control", name, "--help"], log_dir, log_dir)
     assert result.returncode == 0, result.stdout

@@ -400,8 +400,10 @@ def markdown_reference():
              "Generated from `robust_pid_control/core/config.py` (the nodes declare exactly these):",
              "`python -m robust_pid_control.core.config > docs/parameters.md`. "
              "The recorder's parameters are in its `--help`.", ""]
-    for node, specs in NODE_PARAMETERS.items():
-        lines += [f"## {node}", "", "| parameter | default | description |", "|---|---|---|"]
+    tables = [*((f"## {node}", specs) for node, specs in NODE_PARAMETERS.items()),
+              ("## launch/experiment.launch.py arguments (`name:=value`)", LAUNCH_ARGUMENTS)]
+    for title, specs in tables:
+        lines += [title, "", "| parameter | default | description |", "|---|---|---|"]
         for p in specs:
             choices = f" One of: {', '.join(p.choices)}." if p.choices else ""
             lines.append(f"| `{p.name}` | `{p.default!r}` | {p.description}.{choices} |".replace(".. |", ". |"))
