@@ -7,11 +7,13 @@ or a parameter (one line naming it, non-zero exit, no traceback from any node).
 """
 
 import re
+import signal
 from pathlib import Path
 
 import pytest
 import yaml
-from ros2_cli import require_ros2_cli, ros2_launch, stop_daemon
+from node_helpers import NodeProcess
+from ros2_cli import ROS2, require_ros2_cli, ros2_env, ros2_launch, stop_daemon
 
 from robust_pid_control import interface
 
@@ -115,3 +117,21 @@ def test_a_params_file_that_is_not_yaml_is_refused_before_any_node_starts(workdi
     assert f"params_file:={params}: parameter file {params} is not valid YAML" in run.stdout
     assert "process started" not in run.stdout
     assert_no_traceback(run.stdout)
+
+
+def test_stopping_the_launch_while_its_nodes_import_ends_it_quietly_with_status_0(workdir):
+    # -X importtime (PYTHONPROFILEIMPORTTIME) makes each node report every import as it completes:
+    # once every node has imported rclpy its entry point's handlers are in place and the rest of
+    # its imports (numpy, messages, core) is under way — or, on a fast machine, its node is
+    # starting. SIGINT to launch then: launch signals each node; any of those moments must do.
+    # (A signal in the interpreter's own start-up, before any code of the package runs, cannot be
+    # handled by it: see entry_points.py.)
+    command = [str(ROS2), "launch", "robust_pid_control", "experiment.launch.py", "duration:=0", "record:=false"]
+    env = dict(ros2_env(workdir / "log"), PYTHONPROFILEIMPORTTIME="1")
+    with NodeProcess(command, env=env, name="ros2 launch") as run:
+        for node in ("arm_sim", "trajectory", "controller"):
+            run.wait_for_line(rf"^\[{node}-\d+\] import time:.*\|\s+rclpy$", timeout=120)
+        run.process.send_signal(signal.SIGINT)
+        assert run.wait(timeout=120) == 0, run.output()
+    assert_no_traceback(run.output())
+    assert "process has died" not in run.output()
