@@ -74,29 +74,45 @@ class Ros2Run:
                                    name=f"ros2 run {executable}")
 
     def _group(self):
-        import psutil
-
-        try:
-            parent = psutil.Process(self.process.process.pid)
-            return [parent, *parent.children(recursive=True)]
-        except psutil.NoSuchProcess:
-            return []
+        """Pids of ``ros2 run`` and of the processes it started (Linux /proc)."""
+        pids, pending = [], [self.process.process.pid]
+        while pending:
+            pid = pending.pop()
+            pids.append(pid)
+            pending += [child for child in _pids() if _parent(child) == pid]
+        return pids
 
     def interrupt(self, timeout=60.0):
         """SIGINT to the group as a terminal sends it; the exit status of ``ros2 run``."""
-        import psutil
-
-        for member in self._group():
-            try:
-                member.send_signal(signal.SIGINT)
-            except psutil.NoSuchProcess:
-                pass
+        assert self.process.running(), self.process.output()
+        for pid in self._group():
+            _signal(pid, signal.SIGINT)
         return self.process.wait(timeout)
 
     def __enter__(self):
         return self
 
     def __exit__(self, *_exc):
-        for member in reversed(self._group()):
-            member.kill()
+        if self.process.running():  # not yet reaped: its pid and its children's are still ours
+            for pid in reversed(self._group()):
+                _signal(pid, signal.SIGKILL)
         self.process.kill()
+
+
+def _pids():
+    return [int(name) for name in os.listdir("/proc") if name.isdigit()]
+
+
+def _parent(pid):
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return int(stat.rpartition(")")[2].split()[1])  # fields after "(comm)": state, ppid, ...
+
+
+def _signal(pid, signum):
+    try:
+        os.kill(pid, signum)
+    except ProcessLookupError:
+        pass
