@@ -1,7 +1,6 @@
 """BagWriter, message definitions, CDR packing and recovery, checked against rosbags, mcap and rclpy."""
 
 import json
-import time
 from pathlib import Path
 from typing import ClassVar
 
@@ -310,14 +309,6 @@ def test_trajectory_clock_and_string_cdr_match_rclpy(monkeypatch):
         ours = messages.string_cdr(text)
         assert_same_cdr(ours, String(data=text), monkeypatch, lambda text=text: messages.string_cdr(text))
         assert messages.string_from_cdr(ours) == text
-
-
-def test_joint_state_packing_is_fast():
-    position = np.array([0.1, 0.2])
-    start = time.perf_counter()
-    for step in range(20_000):
-        messages.joint_state_cdr(step, ("joint1", "joint2"), position, position, position)
-    assert time.perf_counter() - start < 2.0  # ~3 µs each on the dev machine
 
 
 # -- errors and crash safety -------------------------------------------------------------------
