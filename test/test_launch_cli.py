@@ -11,17 +11,17 @@ import signal
 from pathlib import Path
 
 import pytest
-import yaml
 from node_helpers import NodeProcess
 from ros2_cli import ROS2, require_ros2_cli, ros2_env, ros2_launch, stop_daemon
 
 from robust_pid_control import interface
+from robust_pid_control.core.config import load_parameter_file
 
 BAG_NAME = re.compile(r"^rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}$")
 DURATION_S = 0.5
 # arm_sim's states of a DURATION_S run: t_k = k · control_period for k = 0 .. duration / period.
 SIM_YAML = Path(__file__).resolve().parents[1] / "config" / "sim.yaml"
-PERIOD_S = yaml.safe_load(SIM_YAML.read_text())["arm_sim"]["ros__parameters"]["control_period"]
+PERIOD_S = load_parameter_file(SIM_YAML)["arm_sim"]["control_period"]
 EXPECTED_STAMPS_NS = {k * round(PERIOD_S * 1e9) for k in range(round(DURATION_S / PERIOD_S) + 1)}
 
 

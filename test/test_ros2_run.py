@@ -10,9 +10,10 @@ from ros2_cli import Ros2Run, require_ros2_cli, ros2, stop_daemon
 from test_packaging import EXECUTABLES
 
 from robust_pid_control import interface
+from robust_pid_control.core.config import load_parameter_file
 
 REPO = Path(__file__).resolve().parents[1]
-SIM = yaml.safe_load((REPO / "config" / "sim.yaml").read_text())["arm_sim"]["ros__parameters"]
+SIM = load_parameter_file(REPO / "config" / "sim.yaml")["arm_sim"]
 READY_TIMEOUT_S = 120.0
 
 
