@@ -39,14 +39,20 @@ _LOCK_DIR = Path(tempfile.gettempdir()) / "robust_pid_control_domain_locks"
 
 
 def reserve_domain_id():
-    """Reserve a ROS_DOMAIN_ID no other process of this project holds; ``(domain_id, lock)``.
+    """Reserve a ROS_DOMAIN_ID no other process of this project holds and no DDS participant on
+    this machine uses; ``(domain_id, lock)``.
 
     The reservation is an ``flock`` on a file per id, so concurrent experiments and test runs
-    on one machine never share a domain; it lasts until ``lock`` is closed (or the process ends)."""
+    on one machine never share a domain; it lasts until ``lock`` is closed (or the process ends).
+    An id whose DDS ports are bound is skipped too: nodes that outlived their run (or the user's
+    own) would otherwise talk to the next run on it."""
     _LOCK_DIR.mkdir(exist_ok=True)
     start = os.getpid() % len(DOMAIN_IDS)
+    bound = bound_udp_ports()
     for offset in range(len(DOMAIN_IDS)):
         domain_id = DOMAIN_IDS[(start + offset) % len(DOMAIN_IDS)]
+        if any(port in bound for port in domain_ports(domain_id)):
+            continue  # DDS participants live there (someone's nodes, or a run that outlived its lock)
         handle = open(_LOCK_DIR / f"{domain_id}.lock", "w")  # the open handle is the lock
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -55,6 +61,27 @@ def reserve_domain_id():
             continue
         return domain_id, handle
     raise RuntimeError(f"all ROS domain ids {DOMAIN_IDS.start}..{DOMAIN_IDS.stop - 1} are in use")
+
+
+def domain_ports(domain_id):
+    """The UDP ports DDS participants of ``domain_id`` bind (RTPS port mapping: PB 7400 + DG 250·d,
+    up to the next domain's base), discovery and user traffic alike."""
+    base = 7400 + 250 * domain_id
+    return range(base, base + 250)
+
+
+def bound_udp_ports():
+    """Local UDP ports bound on this machine (from /proc/net/udp{,6}; empty where unreadable)."""
+    ports = set()
+    for table in ("/proc/net/udp", "/proc/net/udp6"):
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local = line.split()[1]                  # "0100007F:1CE8" = address:port, hex
+            ports.add(int(local.rsplit(":", 1)[1], 16))
+    return ports
 
 
 # What rmw_fastrtps accepts as a domain id on Linux (its port mapping); ROS docs: 0..101 is safe.

@@ -10,6 +10,7 @@
   parameter calls.
 """
 
+import ctypes
 import os
 import re
 import signal
@@ -19,6 +20,12 @@ import threading
 import time
 
 STOP_TIMEOUT_S = 15.0
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def die_with_parent():
+    """preexec_fn: SIGKILL this child when the process that started it ends."""
+    ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)
 
 
 def format_value(value):
@@ -49,8 +56,11 @@ class NodeProcess:
         environment = dict(os.environ if env is None else env)
         environment.setdefault("PYTHONUNBUFFERED", "1")
         environment.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
+        # Its own process group, killed as a whole (``ros2 launch`` leaves its nodes behind when
+        # only it is killed), and killed with this process if the test run dies.
         self.process = subprocess.Popen(command, env=environment, stdout=subprocess.PIPE,
-                                        stderr=subprocess.PIPE, text=True, bufsize=1)
+                                        stderr=subprocess.PIPE, text=True, bufsize=1,
+                                        start_new_session=True, preexec_fn=die_with_parent)
         self.lines = {"stdout": [], "stderr": []}
         self._changed = threading.Condition()
         self._readers = [threading.Thread(target=self._read, args=(stream, key), daemon=True)
@@ -127,8 +137,11 @@ class NodeProcess:
         return self.wait(timeout)
 
     def kill(self):
-        if self.process.poll() is None:
-            self.process.kill()
+        """SIGKILL to the process and everything it started (its process group)."""
+        try:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
         self.wait()
 
     def __enter__(self):

@@ -1,6 +1,7 @@
 """ros_env.apply_ros_defaults: loopback-only discovery unless the user chose, and the ament index."""
 
 import os
+import socket
 import subprocess
 import sys
 
@@ -99,3 +100,17 @@ def test_importing_ros_env_does_not_import_rclpy():
     probe = ("import sys, robust_pid_control.ros_env\n"
              "sys.exit(int(any(m.split('.')[0] == 'rclpy' for m in sys.modules)))\n")
     assert subprocess.run([sys.executable, "-c", probe], timeout=60).returncode == 0
+
+
+def test_a_domain_whose_dds_ports_are_bound_is_not_reserved():
+    # A DDS participant of domain d binds ports 7400 + 250 d + ...: nodes that outlived their
+    # run keep them bound, and the next run must not land on their domain.
+    first, lock = ros_env.reserve_domain_id()
+    lock.close()                              # the id this process would be given now
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as occupant:
+        occupant.bind(("127.0.0.1", 7400 + 250 * first + 10))   # participant 0's unicast discovery port
+        second, second_lock = ros_env.reserve_domain_id()
+        second_lock.close()
+    assert second != first
+    assert 7400 + 250 * first + 10 in ros_env.domain_ports(first)
+    assert not set(ros_env.domain_ports(first)) & set(ros_env.domain_ports(first + 1))
