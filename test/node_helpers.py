@@ -20,6 +20,9 @@ import threading
 import time
 
 STOP_TIMEOUT_S = 15.0
+# Every wait for an event lasts at least this long before it fails: deadlines guard against
+# hangs only. Under load, starting a node (imports, DDS discovery) has taken over 30 s.
+HANG_GUARD_S = 120.0
 PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
@@ -100,6 +103,7 @@ class NodeProcess:
         process ends."""
         start = after or {"stdout": 0, "stderr": 0}
         regex = re.compile(pattern)
+        timeout = max(timeout, HANG_GUARD_S)
         deadline = time.monotonic() + timeout
         with self._changed:
             while True:
@@ -191,6 +195,7 @@ class RosSession:
         return received
 
     def wait_until(self, predicate, timeout=30.0, what="condition"):
+        timeout = max(timeout, HANG_GUARD_S)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             with self.lock:

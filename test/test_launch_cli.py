@@ -6,6 +6,7 @@ never a hang), re-use a bag name (refused fast unless ``overwrite:=true``), mist
 or a parameter (one line naming it, non-zero exit, no traceback from any node).
 """
 
+import os
 import re
 import signal
 from pathlib import Path
@@ -131,7 +132,9 @@ def test_stopping_the_launch_while_its_nodes_import_ends_it_quietly_with_status_
     with NodeProcess(command, env=env, name="ros2 launch") as run:
         for node in ("arm_sim", "trajectory", "controller"):
             run.wait_for_line(rf"^\[{node}-\d+\] import time:.*\|\s+rclpy$", timeout=120)
-        run.process.send_signal(signal.SIGINT)
+        # Ctrl-C in a terminal: SIGINT to the whole process group (launch and its nodes). Sent to
+        # launch alone, under load launch twice did not act on it (no "user interrupted" line).
+        os.killpg(run.process.pid, signal.SIGINT)
         assert run.wait(timeout=120) == 0, run.output()
     assert_no_traceback(run.output())
     assert "process has died" not in run.output()

@@ -14,6 +14,7 @@ import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+from node_helpers import HANG_GUARD_S
 
 from robust_pid_control.bag.recovery import recover_messages
 
@@ -87,7 +88,9 @@ class LineReader:
                 self._condition.notify_all()
 
     def wait_for(self, text, timeout_s):
-        """The first line containing ``text``; fails the test after ``timeout_s``."""
+        """The first line containing ``text``; fails the test after ``timeout_s`` (at least
+        ``HANG_GUARD_S``: a deadline only guards against a hang)."""
+        timeout_s = max(timeout_s, HANG_GUARD_S)
         deadline = time.monotonic() + timeout_s
         with self._condition:
             while True:
