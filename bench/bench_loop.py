@@ -5,8 +5,10 @@ and as the same loop recorded by the ``recorder`` (the recording overhead, goal 
 
     .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--repeats 5] [--law NAME]
 
-The plain and the recorded loop run alternately ``--repeats`` times each; prints the medians,
-their ratios and each process's CPU time per step. Uses ROS_DOMAIN_ID from the environment (default 47) and
+The ping-pong, the plain and the recorded loop run in turn ``--repeats`` times each (so drifts of
+a shared machine hit all three alike); prints the medians, the ratios of the medians — recorded
+loop / ping-pong (goal >= 2) and the recording overhead (goal <= 10 %) — and each process's CPU
+time per step. Uses ROS_DOMAIN_ID from the environment (default 47) and
 loopback-only discovery.
 """
 
@@ -149,11 +151,11 @@ def main():
     env.setdefault("ROS_DOMAIN_ID", "47")
     apply_ros_defaults(env)
     start = time.monotonic()
-    pings = ping_pong(options.pingpong_seconds, env)
-    plain, recorded, plain_cpu, recorded_cpu = [], [], [], []
+    pings, plain, recorded, plain_cpu, recorded_cpu = [], [], [], [], []
     with tempfile.TemporaryDirectory() as directory:
-        # Interleaved, so that drifts of a shared machine hit both loops alike.
+        # Interleaved, so that drifts of a shared machine hit all three alike.
         for run in range(options.repeats):
+            pings.append(ping_pong(options.pingpong_seconds, env))
             steps, cpu = lockstep_loop(options.sim_seconds, options.law, env)
             plain.append(steps)
             plain_cpu.append(cpu)
@@ -161,14 +163,16 @@ def main():
             recorded.append(steps)
             recorded_cpu.append(cpu)
     steps_total = options.sim_seconds * 2000
-    print(f"naive rclpy JointState ping-pong (2 processes): {pings:.0f} round trips/s")
+    print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
     print(f"lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
           f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
     print(f"same loop recorded by the recorder (use_sim_time, as in experiment): {_summary(recorded)} steps/s")
     ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
     print(f"recording overhead: median {100 * (1 - statistics.median(recorded) / statistics.median(plain)):+.1f} % "
           f"(pairwise {min(ratios) * 100:+.1f} to {max(ratios) * 100:+.1f} %; goal <= 10 %)")
-    print(f"ratio loop / ping-pong: {statistics.median(plain) / pings:.2f}")
+    ping = statistics.median(pings)
+    print(f"ratio loop / ping-pong: {statistics.median(plain) / ping:.2f}")
+    print(f"ratio recorded loop / ping-pong: {statistics.median(recorded) / ping:.2f} (goal >= 2)")
     # CPU time includes each process's start-up; the difference between the loops does not.
     print(f"CPU seconds per run, median (user + system, {steps_total:.0f} steps):")
     for name in ("arm_sim", "controller", "trajectory", "recorder"):

@@ -7,6 +7,7 @@ controller), so every rule is exercised with a known stamp.
 import math
 import time
 
+import pytest
 from builtin_interfaces.msg import Duration
 from node_helpers import RosSession, start_node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -19,11 +20,17 @@ from robust_pid_control.nodes.conversions import LATCHED_QOS, set_stamp, stamp_n
 QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 PERIOD_NS = 500_000
 NAN = float("nan")
+JOINTS = ["joint1", "joint2"]
 
 
-def joint_state(t_ns, names, position=(), velocity=(), effort=()):
+# frame_id "" with the model's names in order and the loop's value counts is the layout the nodes
+# decode on their fast path (one struct call); any other frame_id takes the general parser.
+LAYOUTS = pytest.mark.parametrize("frame_id", ["", "test"], ids=["fast path layout", "general parser"])
+
+
+def joint_state(t_ns, names, position=(), velocity=(), effort=(), frame_id="test"):
     msg = JointState(name=list(names), position=list(position), velocity=list(velocity), effort=list(effort))
-    msg.header.frame_id = "test"
+    msg.header.frame_id = frame_id
     set_stamp(msg.header.stamp, t_ns)
     return msg
 
@@ -40,7 +47,8 @@ def all_finite(records):
     return all(math.isfinite(v) for record in records for values in record[1:] for v in values)
 
 
-def test_arm_sim_ignores_invalid_and_stale_commands(ros_domain):
+@LAYOUTS
+def test_arm_sim_ignores_invalid_and_stale_commands(ros_domain, frame_id):
     with RosSession() as session:
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
         commands = session.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, QOS)
@@ -48,12 +56,12 @@ def test_arm_sim_ignores_invalid_and_stale_commands(ros_domain):
             session.wait_until(lambda: 0 in stamps(states), 30, "state 0")
             session.wait_until(lambda: commands.get_subscription_count() > 0, 10, "arm_sim's command subscription")
             invalid = [
-                joint_state(0, ["joint1", "joint2"], effort=[NAN, 0.0]),
-                joint_state(0, ["joint1", "joint2"], effort=[1.0]),
-                joint_state(0, ["joint1", "elbow"], effort=[1.0, 2.0]),
-                joint_state(0, ["joint1"], effort=[1.0, 2.0]),
-                joint_state(0, [], effort=[1.0, 2.0, 3.0]),
-                joint_state(0, ["joint1", "joint2"], effort=[float("inf"), 0.0]),
+                joint_state(0, ["joint1", "joint2"], effort=[NAN, 0.0], frame_id=frame_id),
+                joint_state(0, ["joint1", "joint2"], effort=[1.0], frame_id=frame_id),
+                joint_state(0, ["joint1", "elbow"], effort=[1.0, 2.0], frame_id=frame_id),
+                joint_state(0, ["joint1"], effort=[1.0, 2.0], frame_id=frame_id),
+                joint_state(0, [], effort=[1.0, 2.0, 3.0], frame_id=frame_id),
+                joint_state(0, ["joint1", "joint2"], effort=[float("inf"), 0.0], frame_id=frame_id),
             ]
             for msg in invalid:
                 commands.publish(msg)
@@ -67,7 +75,7 @@ def test_arm_sim_ignores_invalid_and_stale_commands(ros_domain):
             session.wait_until(lambda: PERIOD_NS in stamps(states), 10, "state 1")
             commands.publish(joint_state(PERIOD_NS, [], effort=[1.0, 2.0]))          # empty names: model order
             session.wait_until(lambda: 2 * PERIOD_NS in stamps(states), 10, "state 2")
-            commands.publish(joint_state(PERIOD_NS, [], effort=[1.0, 2.0]))          # stale stamp: no step
+            commands.publish(joint_state(PERIOD_NS, JOINTS, effort=[1.0, 2.0], frame_id=frame_id))  # stale: no step
             time.sleep(0.5)
             with session.lock:
                 assert stamps(states) == {0, PERIOD_NS, 2 * PERIOD_NS}
@@ -103,7 +111,8 @@ MALFORMED_TRAJECTORIES = {
 }
 
 
-def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
+@LAYOUTS
+def test_controller_rules_for_invalid_states_and_trajectories(ros_domain, frame_id):
     with RosSession() as session:
         commands = session.collect(JointState, interface.JOINT_COMMAND_TOPIC, QOS, as_tuple)
         internals = session.collect(JointState, interface.INTERNALS_TOPIC, QOS, as_tuple)
@@ -119,13 +128,16 @@ def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
                 with session.lock:
                     return [record for record in commands if record[0] == t_ns]
 
-            states.publish(joint_state(0, names, [0.6, 0.3], [0.0, 0.0]))
+            def state(t_ns, position, velocity):  # as arm_sim sends it: with the applied effort
+                return joint_state(t_ns, names, position, velocity, [0.0, 0.0], frame_id=frame_id)
+
+            states.publish(state(0, [0.6, 0.3], [0.0, 0.0]))
             first = answer(0)[0][3]
             assert all(math.isfinite(v) for v in first) and first != [0.0, 0.0]
-            states.publish(joint_state(0, names, [0.6, 0.3], [0.0, 0.0]))        # republished: cached
+            states.publish(state(0, [0.6, 0.3], [0.0, 0.0]))                         # republished: cached
             session.wait_until(lambda: [record[0] for record in commands].count(0) == 2, 10, "the cached command")
             assert answer(0)[1][3] == first
-            states.publish(joint_state(PERIOD_NS, names, [NAN, 0.3], [0.0, 0.0]))
+            states.publish(state(PERIOD_NS, [NAN, 0.3], [0.0, 0.0]))
             assert answer(PERIOD_NS)[0][3] == first, "NaN state: the last valid command"
             states.publish(joint_state(2 * PERIOD_NS, ["a", "b"], [0.6, 0.3], [0.0, 0.0]))
             assert answer(2 * PERIOD_NS)[0][3] == first, "unknown names: the last valid command"
@@ -139,7 +151,9 @@ def test_controller_rules_for_invalid_states_and_trajectories(ros_domain):
                 mark = controller.mark()
                 rogue.publish(msg)
                 controller.wait_for_line(f"rejected trajectory .*{reason}.*keeping the previous reference", 10, mark)
-            states.publish(joint_state(4 * PERIOD_NS, names, [0.6, 0.3], [0.0, 0.0]))
-            assert all(math.isfinite(v) for v in answer(4 * PERIOD_NS)[0][3])
+            states.publish(state(4 * PERIOD_NS, [0.6, 0.3], [math.inf, 0.0]))
+            assert answer(4 * PERIOD_NS)[0][3] == answer(3 * PERIOD_NS)[0][3], "Inf velocity: the last valid command"
+            states.publish(state(5 * PERIOD_NS, [0.6, 0.3], [0.0, 0.0]))
+            assert all(math.isfinite(v) for v in answer(5 * PERIOD_NS)[0][3])
             assert controller.running()
     assert all_finite(commands) and all_finite(internals)

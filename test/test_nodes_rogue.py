@@ -36,8 +36,15 @@ def malformed_trajectories():
     return [JointTrajectory(joint_names=names, points=points) for names, points in cases]
 
 
+def genuine_stamps(commands):
+    """Stamps of the finite 2-joint commands that are not the rogue's [1.0, 2.0]."""
+    return {record[0] for record in commands
+            if len(record[3]) == 2 and all(map(math.isfinite, record[3])) and record[3] != [1.0, 2.0]}
+
+
 def test_rogue_commands_and_trajectories_change_nothing(ros_domain):
     duration = 1.0
+    every_step = {k * PERIOD_NS for k in range(2000)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         log = run_offline(experiment_parameters(law=LAW, duration_s=duration))
@@ -74,6 +81,10 @@ def test_rogue_commands_and_trajectories_change_nothing(ros_domain):
             assert arm.wait(timeout=120) == 0, arm.output()
             session.wait_until(lambda: any(s[0] == 2000 * PERIOD_NS for s in seen[interface.JOINT_STATES_TOPIC]),
                                10, "the last state")
+            # This process also receives the rogue's 4 commands per step and may lag behind the loop:
+            # let DDS deliver (and repair) the controller's answers before the controller stops.
+            session.wait_until(lambda: genuine_stamps(seen[interface.JOINT_COMMAND_TOPIC]) >= every_step, 60,
+                               "the controller's answer to every state")
             assert "ignored command" in arm.stderr and "rejected trajectory" in arm.stderr
             assert controller.running(), controller.output()
             assert trajectory.stop() == 0 and controller.stop() == 0
@@ -82,9 +93,7 @@ def test_rogue_commands_and_trajectories_change_nothing(ros_domain):
     for topic in (interface.JOINT_STATES_TOPIC, interface.INTERNALS_TOPIC):
         assert all(math.isfinite(v) for record in records[topic] for values in record[1:] for v in values), topic
     # The controller's own answer to every state is there and finite (the rogue's sit beside it).
-    genuine = {record[0] for record in records[interface.JOINT_COMMAND_TOPIC]
-               if len(record[3]) == 2 and all(map(math.isfinite, record[3])) and record[3] != [1.0, 2.0]}
-    assert genuine >= {k * PERIOD_NS for k in range(2000)}
+    assert genuine_stamps(records[interface.JOINT_COMMAND_TOPIC]) >= every_step
     first = {}
     for record in records[interface.JOINT_STATES_TOPIC]:
         first.setdefault(record[0], record)

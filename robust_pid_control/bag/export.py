@@ -63,18 +63,22 @@ def write_simulation_bag(log, parameters, directory, name=None, overwrite=False,
 
 
 def _write_steps(bag, log, names):
-    labels, law = list(log.labels), log.law
+    """The loop's messages in the layouts (and with the codec) the nodes publish them."""
+    n = len(names)
+    state = messages.FixedJointState(names, (n, n, n)).encode
+    command = messages.FixedJointState(names, (0, 0, n)).encode
+    internals = messages.FixedJointState(log.labels, (len(log.labels), 0, 0), frame_id=log.law).encode
     write = bag.write
-    previous = [0.0] * len(names)
+    q, qd, taus, snapshots = (array.tolist() for array in (log.q, log.qd, log.tau, log.internals))
+    previous = [0.0] * n
     for k, t in enumerate(log.t_ns.tolist()):
-        tau = log.tau[k]
+        tau = taus[k]
         write(interface.CLOCK_TOPIC, messages.clock_cdr(t), t, t)
-        write(interface.JOINT_STATES_TOPIC, messages.joint_state_cdr(t, names, log.q[k], log.qd[k], previous), t, t)
-        write(interface.JOINT_COMMAND_TOPIC, messages.joint_state_cdr(t, names, (), (), tau), t, t)
-        write(interface.INTERNALS_TOPIC, messages.joint_state_cdr(t, labels, log.internals[k], frame_id=law), t, t)
+        write(interface.JOINT_STATES_TOPIC, state(t, q[k], qd[k], previous), t, t)
+        write(interface.JOINT_COMMAND_TOPIC, command(t, (), (), tau), t, t)
+        write(interface.INTERNALS_TOPIC, internals(t, snapshots[k]), t, t)
         previous = tau
     if log.final_q is not None and log.t_ns.size:
         t = int(log.t_ns[-1]) + (int(log.t_ns[1] - log.t_ns[0]) if log.t_ns.size > 1 else 0)
         write(interface.CLOCK_TOPIC, messages.clock_cdr(t), t, t)
-        write(interface.JOINT_STATES_TOPIC, messages.joint_state_cdr(t, names, log.final_q, log.final_qd, previous),
-              t, t)
+        write(interface.JOINT_STATES_TOPIC, state(t, log.final_q.tolist(), log.final_qd.tolist(), previous), t, t)

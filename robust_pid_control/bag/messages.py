@@ -92,6 +92,62 @@ def joint_state_cdr(stamp_ns, names, position, velocity=(), effort=(), frame_id=
     return bytes(writer.buffer)
 
 
+class FixedJointState:
+    """sensor_msgs/msg/JointState of one fixed layout — these ``names`` and ``frame_id``, and
+    ``counts`` = (number of positions, velocities, efforts) — encoded and decoded with one
+    ``struct`` call: the loop's hot path. The bytes are ``joint_state_cdr``'s (the bags' codec),
+    so nodes and bags write the same messages.
+
+    ``decode`` returns None for any message of another layout (other names, frame_id or
+    counts, another encapsulation): the caller falls back to a general parser for those."""
+
+    __slots__ = ("_constant", "_count_indices", "_struct", "counts", "frame_id", "names", "size")
+
+    def __init__(self, names, counts, frame_id=""):
+        self.names, self.counts, self.frame_id = tuple(names), tuple(int(c) for c in counts), frame_id
+        prefix = _joint_state_prefix(frame_id, self.names)
+        self._constant = prefix[12:]        # frame_id and names: everything after the stamp
+        layout = [f"<iI{len(self._constant)}s"]
+        offset = len(prefix) - len(ENCAPSULATION_HEADER)   # CDR offsets exclude the header
+        self._count_indices = []
+        index = 3
+        for count in self.counts:
+            layout.append(f"{-offset % 4}xI")
+            offset += -offset % 4 + 4
+            self._count_indices.append(index)
+            index += 1 + count
+            if count:
+                layout.append(f"{-offset % 8}x{count}d")
+                offset += -offset % 8 + 8 * count
+        self._struct = struct.Struct("".join(layout))
+        self.size = len(ENCAPSULATION_HEADER) + self._struct.size
+
+    def encode(self, stamp_ns, position=(), velocity=(), effort=()):
+        """The message as CDR bytes; each sequence must have its layout's count."""
+        values = [*split_stamp(stamp_ns), self._constant]
+        for count, field in zip(self.counts, (position, velocity, effort), strict=True):
+            if len(field) != count:
+                raise ValueError(f"{len(field)} values where the layout has {count}")
+            values.append(count)
+            values.extend(field)
+        return ENCAPSULATION_HEADER + self._struct.pack(*values)
+
+    def decode(self, cdr):
+        """(stamp_ns, position, velocity, effort) as float tuples, or None if ``cdr`` is not
+        a JointState of this layout."""
+        if len(cdr) != self.size or cdr[:4] != ENCAPSULATION_HEADER:
+            return None
+        values = self._struct.unpack_from(cdr, len(ENCAPSULATION_HEADER))
+        if values[2] != self._constant:
+            return None
+        fields = []
+        for index, count in zip(self._count_indices, self.counts, strict=True):
+            if values[index] != count:
+                return None
+            fields.append(values[index + 1:index + 1 + count])
+        return values[0] * _NS_PER_S + values[1], *fields
+
+
 def joint_trajectory_cdr(stamp_ns, joint_names, times_ns, positions, velocities=None,
                          accelerations=None, frame_id=""):
     """trajectory_msgs/msg/JointTrajectory as CDR bytes.

@@ -48,9 +48,9 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from robust_pid_control import interface
+from robust_pid_control.bag.messages import FixedJointState, clock_cdr
 from robust_pid_control.core import config
 from robust_pid_control.core.disturbance import AffineDisturbance
-from robust_pid_control.core.reference import NS_PER_S
 from robust_pid_control.core.simulation import ArmPlant, DivergenceError
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
@@ -59,9 +59,8 @@ from robust_pid_control.nodes.conversions import (
     LOOP_PUBLISHER_QOS,
     LOOP_SUBSCRIPTION_QOS,
     InvalidMessage,
-    JointMatcher,
+    JointStateInput,
     ShiftedTrajectory,
-    joint_state_message,
     trajectory_from_message,
 )
 from robust_pid_control.nodes.runtime import ParameterError, run_node
@@ -90,7 +89,10 @@ class ArmSimNode(Node):
         self._needs_reference = isinstance(setup.disturbance, AffineDisturbance)
         self._lockstep = setup.mode == "lockstep"
         self._period_ns = setup.period_ns
-        self._matcher = JointMatcher(setup.joint_names)
+        n = len(setup.joint_names)
+        # Raw CDR on the loop topics: states out, commands in (effort only, as the controller sends).
+        self._state_codec = FixedJointState(setup.joint_names, (n, n, n))
+        self._commands = JointStateInput(setup.joint_names, (0, 0, n), ("effort",))
         self._initial = (np.array(setup.initial_position, dtype=float), np.array(setup.initial_velocity, dtype=float))
         self.q, self.qd = self._initial[0].copy(), self._initial[1].copy()
         self.t_ns = 0
@@ -101,17 +103,17 @@ class ArmSimNode(Node):
         self._held_wall = 0.0
         self.late_steps = 0
         self.timeout_steps = 0
-        self._state = joint_state_message(setup.joint_names)
-        self._state.effort = [0.0] * len(setup.joint_names)
-        self._clock = ClockMessage()
-        self._zero = np.zeros(len(setup.joint_names))
+        self._zero = np.zeros(n)
+        self._applied = self._zero.tolist()  # the torque applied over the last period
+        self._state_bytes = b""
         now = time.monotonic()
         self._start_wall = self._last_publish_wall = self._last_step_wall = now
         self._last_wait_log = self._last_rtf_log = now
 
         self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES_TOPIC, LOOP_PUBLISHER_QOS)
         self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK_TOPIC, LOOP_PUBLISHER_QOS)
-        self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS)
+        self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS,
+                                 raw=True)
         if self._needs_reference:
             self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
@@ -150,20 +152,18 @@ class ArmSimNode(Node):
         self.get_logger().info(f"reference for the disturbance: {trajectory.times_ns.size} points")
 
     # -- the loop -------------------------------------------------------------------------
-    def _on_command(self, msg):
+    def _on_command(self, cdr):
         if not self.started:
             return
-        if self._lockstep:
-            stamp = msg.header.stamp
-            if stamp.sec * NS_PER_S + stamp.nanosec != self.t_ns:
-                return  # answers an earlier (republished) state: never step twice
-        try:
-            tau = self._matcher.values(msg.name, msg.effort, "effort")
-        except InvalidMessage as error:
+        stamp_ns, values, problem = self._commands.read(cdr)
+        if self._lockstep and stamp_ns != self.t_ns and stamp_ns is not None:
+            return  # answers an earlier (republished) state: never step twice
+        if problem is not None:
             rule = "still waiting for a valid command" if self._lockstep else "holding the last valid command"
-            self.get_logger().warning(f"ignored command on {interface.JOINT_COMMAND_TOPIC}: {error}; {rule}",
+            self.get_logger().warning(f"ignored command on {interface.JOINT_COMMAND_TOPIC}: {problem}; {rule}",
                                       throttle_duration_sec=LOG_THROTTLE_S)
             return
+        tau = np.array(values[0])
         if self._lockstep:
             self._advance(tau)
         else:
@@ -202,7 +202,7 @@ class ArmSimNode(Node):
         self.q, self.qd = q, qd
         self.t_ns += self._period_ns
         self.steps += 1
-        self._state.effort = applied.tolist()
+        self._applied = applied.tolist()
         self._publish_state()
         duration_ns = self.setup.duration_ns
         if duration_ns and self.t_ns >= duration_ns:
@@ -210,14 +210,9 @@ class ArmSimNode(Node):
 
     def _publish_state(self):
         t_ns = self.t_ns
-        state, clock = self._state, self._clock
-        sec, nanosec = divmod(t_ns, NS_PER_S)
-        clock.clock.sec = state.header.stamp.sec = sec
-        clock.clock.nanosec = state.header.stamp.nanosec = nanosec
-        state.position = self.q.tolist()
-        state.velocity = self.qd.tolist()
-        self._clock_publisher.publish(clock)
-        self._state_publisher.publish(state)
+        self._state_bytes = self._state_codec.encode(t_ns, self.q.tolist(), self.qd.tolist(), self._applied)
+        self._clock_publisher.publish(clock_cdr(t_ns))
+        self._state_publisher.publish(self._state_bytes)
         self._last_publish_wall = self._last_step_wall = time.monotonic()
 
     # -- housekeeping ---------------------------------------------------------------------
@@ -232,7 +227,7 @@ class ArmSimNode(Node):
                 self.get_logger().info(blocker)
             return
         if self._lockstep and not self.finished and now - self._last_publish_wall >= REPUBLISH_AFTER_S:
-            self._state_publisher.publish(self._state)
+            self._state_publisher.publish(self._state_bytes)
             self._last_publish_wall = now
             if now - self._last_step_wall >= WAIT_LOG_PERIOD_S and now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
                 self._last_wait_log = now

@@ -30,14 +30,15 @@ import sys
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from robust_pid_control import interface
+from robust_pid_control.bag.messages import FixedJointState
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import sampling_warning
-from robust_pid_control.core.reference import NS_PER_S
 from robust_pid_control.core.simulation import ControllerStep, DivergenceError
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
@@ -46,8 +47,7 @@ from robust_pid_control.nodes.conversions import (
     LOOP_PUBLISHER_QOS,
     LOOP_SUBSCRIPTION_QOS,
     InvalidMessage,
-    JointMatcher,
-    joint_state_message,
+    JointStateInput,
     trajectory_from_message,
 )
 from robust_pid_control.nodes.runtime import run_node
@@ -57,6 +57,7 @@ READ_ONLY = ("joint_names", "control_period")
 # Changing only these keeps the running law object.
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers"})
 LOG_THROTTLE_S = 2.0
+FLUSH_TIMEOUT_S = 1.0
 
 
 @dataclass
@@ -74,7 +75,10 @@ class ControllerNode(Node):
         self.values = params.declare(self, config.CONTROLLER, READ_ONLY)
         built = params.build_or_fail(self._build, self.values)
         self.joint_names = config.joint_names(self.values)
-        self._matcher = JointMatcher(self.joint_names)
+        n = len(self.joint_names)
+        # Raw CDR on the loop topics: states in (q, q̇, applied τ, as arm_sim sends), commands out.
+        self._states = JointStateInput(self.joint_names, (n, n, n), ("position", "velocity"))
+        self._command_codec = FixedJointState(self.joint_names, (0, 0, n))
         self._config = built
         self.law = built.law
         self._step = None           # a ControllerStep once a valid reference exists
@@ -83,11 +87,9 @@ class ControllerNode(Node):
         self._last_state_ns = 0
         self._steps = 0
         self._subscribers_ready = False
-        self._command = joint_state_message(self.joint_names)
-        self._command.effort = [0.0] * len(self.joint_names)
-        self._internals = JointState()
-        self._internals.name = list(self.law.labels)
-        self._internals.header.frame_id = self.law.name
+        self._effort = [0.0] * n      # the last valid command (zero before the first)
+        self._command_bytes = b""    # the answer to state _answered_ns
+        self._internals_codec = self._internals_layout(self.law)
 
         self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC,
                                                         LOOP_PUBLISHER_QOS)
@@ -95,7 +97,8 @@ class ControllerNode(Node):
                                                           LOOP_PUBLISHER_QOS)
         self._config_publisher = ConfigPublisher(self)
         self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
-        self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS)
+        self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS,
+                                 raw=True)
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self._log_sampling()
         self._config_publisher.publish(self.values)
@@ -116,8 +119,7 @@ class ControllerNode(Node):
             self.law = built.law
             if self._step is not None:
                 self._step.law = built.law
-            self._internals.name = list(built.law.labels)
-            self._internals.header.frame_id = built.law.name
+            self._internals_codec = self._internals_layout(built.law)
             self.get_logger().info(f"now running law {built.law.name} (changed: {', '.join(changed)})")
             self._log_sampling()
         else:
@@ -126,6 +128,11 @@ class ControllerNode(Node):
             self._step.effort_limit = np.asarray(built.effort_limit, dtype=float)
         self._config = built
         self._config_publisher.publish(values, self._last_state_ns)
+
+    @staticmethod
+    def _internals_layout(law):
+        """/controller/internals: name = the law's labels, position = its snapshot, frame_id = the law."""
+        return FixedJointState(law.labels, (len(law.labels), 0, 0), frame_id=law.name)
 
     def _log_sampling(self):
         message = sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9)
@@ -151,28 +158,27 @@ class ControllerNode(Node):
                                f"{trajectory.duration_ns * 1e-9:g} s, anchored at {anchor_ns * 1e-9:g} s")
 
     # -- the loop -------------------------------------------------------------------------
-    def _on_state(self, msg):
-        stamp = msg.header.stamp
-        state_ns = stamp.sec * NS_PER_S + stamp.nanosec
-        command = self._command
+    def _on_state(self, cdr):
+        state_ns, values, problem = self._states.read(cdr)
+        if state_ns is None:
+            self.get_logger().warning(f"ignored message on {interface.JOINT_STATES_TOPIC}: {problem}",
+                                      throttle_duration_sec=LOG_THROTTLE_S)
+            return
         if state_ns == self._answered_ns:
-            self._command_publisher.publish(command)
+            self._command_publisher.publish(self._command_bytes)
             return
         if self._step is None:
             self.get_logger().info(f"waiting for {interface.TRAJECTORY_TOPIC}", throttle_duration_sec=LOG_THROTTLE_S)
             return
         if not self._subscribers_ready and not self._check_subscribers():
             return
-        command.header.stamp = stamp
         self._answered_ns = self._last_state_ns = state_ns
-        try:
-            q = self._matcher.values(msg.name, msg.position, "position")
-            qd = self._matcher.values(msg.name, msg.velocity, "velocity")
-        except InvalidMessage as error:
-            self.get_logger().warning(f"invalid state at {state_ns * 1e-9:.4f} s: {error}; answering with "
+        if values is None:
+            self.get_logger().warning(f"invalid state at {state_ns * 1e-9:.4f} s: {problem}; answering with "
                                       "the last valid command", throttle_duration_sec=LOG_THROTTLE_S)
-            self._command_publisher.publish(command)
+            self._publish_command(state_ns)
             return
+        q, qd = values
         t_ns = state_ns - self._anchor_ns
         step = self._step
         if step.last_t_ns is not None and t_ns <= step.last_t_ns:
@@ -185,14 +191,21 @@ class ControllerNode(Node):
             # Never a non-finite command: stop, and run_node prints the reason.
             self.failure, self.finished = str(error), True
             return
-        command.effort = tau.tolist()
-        self._command_publisher.publish(command)
+        self._effort = tau.tolist()
+        self._publish_command(state_ns)
         if self._steps % self._config.decimation == 0:
-            internals = self._internals
-            internals.header.stamp = stamp
-            internals.position = self.law.snapshot().tolist()
-            self._internals_publisher.publish(internals)
+            self._internals_publisher.publish(self._internals_codec.encode(state_ns, self.law.snapshot().tolist()))
         self._steps += 1
+
+    def _publish_command(self, state_ns):
+        """The last valid effort, stamped with the state it answers (kept for repeats of it)."""
+        self._command_bytes = self._command_codec.encode(state_ns, (), (), self._effort)
+        self._command_publisher.publish(self._command_bytes)
+
+    def close(self):
+        """Give reliable subscribers a moment to receive (or repair) the last answers."""
+        for publisher in (self._command_publisher, self._internals_publisher):
+            publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
 
     def _check_subscribers(self):
         have, need = self._command_publisher.get_subscription_count(), self._config.min_command_subscribers

@@ -12,13 +12,16 @@ values, strictly increasing ``time_from_start``.
 """
 
 import math
+import struct
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from robust_pid_control.bag.messages import FixedJointState, header_stamp_ns
 from robust_pid_control.core.reference import NS_PER_S, SampledTrajectory
 
 # State, command, clock and internals: reliable and volatile. The writer keeps 1000 samples
@@ -86,6 +89,46 @@ class JointMatcher:
         if not np.isfinite(array).all():
             raise InvalidMessage(f"{field} contains NaN or Inf: {array.tolist()}")
         return array if order is None else array[order]
+
+
+_FIELDS = ("position", "velocity", "effort")
+
+
+class JointStateInput:
+    """Raw CDR JointState messages of a loop topic (``raw=True`` subscriptions) -> stamp and
+    finite values in model order, with ``JointMatcher``'s rules.
+
+    The loop's own layout (the model's joint names in order, empty frame_id, ``fixed_counts``
+    values) is decoded by one ``FixedJointState`` struct call; any other message (names in
+    another order or empty, a frame_id, other fields filled — a foreign publisher) goes through
+    rclpy's deserializer and ``JointMatcher``, so interoperability never depends on the fast path."""
+
+    def __init__(self, joint_names, fixed_counts, fields):
+        self.fixed = FixedJointState(joint_names, fixed_counts)
+        self.matcher = JointMatcher(joint_names)
+        self.fields = tuple(fields)
+        self._indices = tuple(1 + _FIELDS.index(field) for field in self.fields)
+
+    def read(self, cdr):
+        """(stamp_ns, values, problem): ``values`` a tuple of float sequences, one per field in
+        model order, or None with ``problem`` saying why the message is invalid (stamp_ns is
+        None when not even the header is readable)."""
+        decoded = self.fixed.decode(cdr)
+        if decoded is not None:
+            values = tuple(decoded[i] for i in self._indices)
+            for field, array in zip(self.fields, values, strict=True):
+                if not all_finite(array):
+                    return decoded[0], None, f"{field} contains NaN or Inf: {list(array)}"
+            return decoded[0], values, None
+        try:
+            stamp = header_stamp_ns(cdr)
+            msg = deserialize_message(cdr, JointState)
+        except (struct.error, RuntimeError):   # too short for a header; rclpy's RMWError
+            return None, None, f"not a valid sensor_msgs/JointState ({len(cdr)} bytes)"
+        try:
+            return stamp, tuple(self.matcher.values(msg.name, getattr(msg, f), f) for f in self.fields), None
+        except InvalidMessage as error:
+            return stamp, None, str(error)
 
 
 def joint_state_message(joint_names):
