@@ -177,8 +177,10 @@ def test_sixty_seconds_of_the_2khz_loop_are_recorded_without_loss(tmp_path):
 
 def test_a_failing_node_stops_the_others_and_is_named(tmp_path):
     unstable = tmp_path / "unstable.yaml"  # the paper's gains at 1 kHz without saturation diverge
-    unstable.write_text(yaml.safe_dump({node: {"ros__parameters": {"effort_limit": [1e12, 1e12]}}
-                                        for node in ("arm_sim", "controller")}))
+    sections = {node: {"ros__parameters": {"effort_limit": [1e12, 1e12]}} for node in ("arm_sim", "controller")}
+    # With the safety envelope off, until the state leaves the plant's range (test_safety_envelope.py: on).
+    sections["arm_sim"]["ros__parameters"].update(max_tracking_error=0.0, max_velocity=0.0, max_saturated_time=0.0)
+    unstable.write_text(yaml.safe_dump(sections))
     process = subprocess.Popen([str(BIN / "experiment"), "--law", LAW, "--duration", "2", "--control-rate", "1000",
                                 "--config", str(unstable), "--output", str(tmp_path / "runs"), "--no-plots"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

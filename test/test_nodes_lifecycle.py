@@ -50,7 +50,8 @@ def test_divergence_stops_arm_sim_with_an_error_and_no_nan(ros_domain):
     with RosSession() as session:
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
         with start_node(NODES["trajectory"], {"duration": 1.0}), start_node(NODES["controller"], unstable), \
-                start_node(NODES["arm_sim"], {**unstable, "min_subscribers": 2}) as arm:
+                start_node(NODES["arm_sim"], {**unstable, "min_subscribers": 2, "max_tracking_error": 0.0,
+                                              "max_velocity": 0.0, "max_saturated_time": 0.0}) as arm:  # no envelope
             assert arm.wait(timeout=60) == 1, arm.output()
             assert "arm_sim: error: the arm's state diverged" in arm.stderr
             assert "Traceback" not in arm.stderr and "Error occurred at" not in arm.stderr  # no stack trace
@@ -83,8 +84,11 @@ def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
         with start_node(NODES["trajectory"], {"duration": 5.0}), \
                 start_node(NODES["controller"], {"control_period": 0.001}) as controller, \
-                start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001,
-                                              "min_subscribers": 2}) as arm:
+                start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001, "min_subscribers": 2,
+                                              # 1 kHz is unstable for these gains and the unpowered arm falls:
+                                              # without the envelope (test_safety_envelope.py) it runs on
+                                              "max_tracking_error": 0.0, "max_velocity": 0.0,
+                                              "max_saturated_time": 0.0}) as arm:
             arm.wait_for_line("starting at sim time 0", 30)
             # The clock does not wait for the controller in realtime mode: under load its
             # discovery of the trajectory can take a while, and the arm runs with zero torque.

@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
+from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, GainError, law_class
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
@@ -67,6 +68,12 @@ ARM_SIM = (
           "realtime: step on a wall-clock timer", ("lockstep", "realtime")),
     Param("command_timeout", 0.01, "realtime: a command older than this (s) means zero torque"),
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
+    Param("max_tracking_error", 3.0, "safety envelope: stop the run (exit 1) when any joint's |q − q_d| "
+          "exceeds this, rad (checked once /joint_trajectory has arrived; 0 = off)"),
+    Param("max_velocity", 30.0, "safety envelope: stop the run when any joint's |q̇| exceeds this, rad/s "
+          "(0 = off)"),
+    Param("max_saturated_time", 0.25, "safety envelope: stop the run when a joint's applied torque stays "
+          "at effort_limit this long, s (0 = off)"),
     Param("min_subscribers", 1, "node only: publish state 0 once /joint_states has this many "
           "subscribers (controller + recorder = 2)"),
 )
@@ -201,6 +208,7 @@ class ArmSetup:
     mode: str
     command_timeout_s: float
     duration_ns: int
+    envelope: SafetyEnvelope
 
 
 def arm_setup(parameters):
@@ -215,11 +223,14 @@ def arm_setup(parameters):
         raise ValueError(f"command_timeout = {timeout!r}: must be > 0 s")
     if not (math.isfinite(duration) and duration >= 0):
         raise ValueError(f"duration = {duration!r}: must be >= 0 s (0 = run until stopped)")
+    limits = effort_limit(parameters)
+    envelope = envelope_from(*(float(parameters[name]) for name in ("max_tracking_error", "max_velocity",
+                                                                    "max_saturated_time")), limits, names)
     return ArmSetup(model_from(parameters, "plant"), disturbance_from(parameters), names,
                     _joint_vector(parameters, "initial_position", len(names)),
                     _joint_vector(parameters, "initial_velocity", len(names)),
-                    control_period_ns(parameters), substeps, effort_limit(parameters),
-                    parameters["mode"], timeout, round(duration * 1e9))
+                    control_period_ns(parameters), substeps, limits,
+                    parameters["mode"], timeout, round(duration * 1e9), envelope)
 
 
 def law_settings(parameters):

@@ -87,6 +87,8 @@ class ArmSimNode(Node):
         self.exit_code = 0
         self.plant = ArmPlant(setup.model, setup.disturbance, None, setup.substeps, setup.effort_limit)
         self._needs_reference = isinstance(setup.disturbance, AffineDisturbance)
+        self._envelope = setup.envelope
+        self._reference = None      # the reference the envelope's tracking error is measured against
         self._lockstep = setup.mode == "lockstep"
         self._period_ns = setup.period_ns
         n = len(setup.joint_names)
@@ -114,7 +116,7 @@ class ArmSimNode(Node):
         self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK_TOPIC, LOOP_PUBLISHER_QOS)
         self.create_subscription(JointState, interface.JOINT_COMMAND_TOPIC, self._on_command, LOOP_SUBSCRIPTION_QOS,
                                  raw=True)
-        if self._needs_reference:
+        if self._needs_reference or self._envelope.max_tracking_error:
             self.create_subscription(JointTrajectory, interface.TRAJECTORY_TOPIC, self._on_trajectory, LATCHED_QOS)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -148,8 +150,12 @@ class ArmSimNode(Node):
         except InvalidMessage as error:
             self.get_logger().error(f"rejected trajectory on {interface.TRAJECTORY_TOPIC}: {error}")
             return
-        self.plant.trajectory = trajectory if anchor_ns == 0 else ShiftedTrajectory(trajectory, anchor_ns)
-        self.get_logger().info(f"reference for the disturbance: {trajectory.times_ns.size} points")
+        self._reference = trajectory if anchor_ns == 0 else ShiftedTrajectory(trajectory, anchor_ns)
+        if self._needs_reference:
+            self.plant.trajectory = self._reference
+        uses = [use for use, on in (("the disturbance", self._needs_reference),
+                                    ("the safety envelope", self._envelope.max_tracking_error)) if on]
+        self.get_logger().info(f"reference for {' and '.join(uses)}: {trajectory.times_ns.size} points")
 
     # -- the loop -------------------------------------------------------------------------
     def _on_command(self, cdr):
@@ -204,6 +210,12 @@ class ArmSimNode(Node):
         self.steps += 1
         self._applied = applied.tolist()
         self._publish_state()
+        reference = self._reference
+        q_d = None if reference is None else reference.sample_floats_ns(self.t_ns)[0]
+        broken = self._envelope.check(self.t_ns, self._period_ns, q.tolist(), qd.tolist(), self._applied, q_d)
+        if broken:
+            self.failure, self.finished = broken, True
+            return
         duration_ns = self.setup.duration_ns
         if duration_ns and self.t_ns >= duration_ns:
             self.finished = True

@@ -202,6 +202,9 @@ class ShiftedTrajectory:
     def sample_ns(self, t_ns):
         return self.inner.sample_ns(t_ns - self.anchor_ns)
 
+    def sample_floats_ns(self, t_ns):
+        return self.inner.sample_floats_ns(t_ns - self.anchor_ns)
+
 
 def all_finite(values):
     """True when every entry of a short float sequence is finite."""
