@@ -85,19 +85,21 @@ def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros
         with start_node(NODES["trajectory"], {"duration": 5.0}), \
                 start_node(NODES["controller"], {"control_period": 0.001}) as controller, \
                 start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001, "min_subscribers": 2,
-                                              # 1 kHz is unstable for these gains and the unpowered arm falls:
-                                              # without the envelope (test_safety_envelope.py) it runs on
+                                              # 1 kHz is unstable for these gains, the unpowered arm falls and a
+                                              # loaded machine is slow: without the envelope and the late-step
+                                              # rule (test_realtime.py, test_safety_envelope.py) it runs on
                                               "max_tracking_error": 0.0, "max_velocity": 0.0,
-                                              "max_saturated_time": 0.0}) as arm:
+                                              "max_saturated_time": 0.0, "realtime.max_late_fraction": 0.0}) as arm:
             arm.wait_for_line("starting at sim time 0", 30)
-            # The clock does not wait for the controller in realtime mode: under load its
-            # discovery of the trajectory can take a while, and the arm runs with zero torque.
+            # The clock starts with the controller's answer to state 0 (republished until then).
             controller.wait_for_line("reference: ", 30)
             session.wait_until(lambda: len(states) > 300 and any(state[3] != [0.0, 0.0] for state in states),
                                30, "realtime states carrying the controller's torque")
             with session.lock:
                 stamps = [state[0] for state in states]
-                assert stamps == sorted(set(stamps)), "one state per tick, increasing stamps"
+                assert stamps == sorted(stamps) and stamps[0] == 0, stamps[:10]
+                running = stamps[stamps.count(0) - 1:]
+                assert running == sorted(set(running)), "after state 0: one state per tick, increasing stamps"
             assert controller.stop() == 0
             mark = arm.mark()
             arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)

@@ -67,6 +67,14 @@ ARM_SIM = (
     Param("mode", "lockstep", "lockstep: step on each command (deterministic, sim time); "
           "realtime: step on a wall-clock timer", ("lockstep", "realtime")),
     Param("command_timeout", 0.01, "realtime: a command older than this (s) means zero torque"),
+    Param("realtime.max_late_fraction", 0.01, "realtime: stop the run (exit 1) when more than this fraction "
+          "of the steps in 0.5 s are late — woke over half a period after the deadline, or the controller's "
+          "answer came after it (0 = off)"),
+    Param("realtime.spin_wait", 0.0002, "realtime: wait out the last this-many seconds before each deadline "
+          "spinning instead of sleeping, s"),
+    Param("realtime.priority", 0, "realtime: SCHED_FIFO priority 1..99 of the stepping thread (0 = normal "
+          "scheduling; a refusal by the OS is a warning)"),
+    Param("realtime.lock_memory", False, "realtime: mlockall the process's memory (a refusal is a warning)"),
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
     Param("max_tracking_error", 3.0, "safety envelope: stop the run (exit 1) when any joint's |q − q_d| "
           "exceeds this, rad (checked once /joint_trajectory has arrived; 0 = off)"),
@@ -196,6 +204,27 @@ def effort_limit(parameters):
 
 
 @dataclass
+class RealtimeSetup:
+    max_late_fraction: float
+    spin_wait_s: float
+    priority: int
+    lock_memory: bool
+
+
+def realtime_setup(parameters, period_ns):
+    """arm_sim's real-time mode settings, validated."""
+    fraction, spin = float(parameters["realtime.max_late_fraction"]), float(parameters["realtime.spin_wait"])
+    priority = int(parameters["realtime.priority"])
+    if not 0 <= fraction <= 1:
+        raise ValueError(f"realtime.max_late_fraction = {fraction!r}: must be in [0, 1] (0 = off)")
+    if not 0 <= spin < period_ns * 1e-9:
+        raise ValueError(f"realtime.spin_wait = {spin!r}: must be >= 0 s and shorter than control_period")
+    if not 0 <= priority <= 99:
+        raise ValueError(f"realtime.priority = {priority}: must be 0 (off) or a SCHED_FIFO priority 1..99")
+    return RealtimeSetup(fraction, spin, priority, bool(parameters["realtime.lock_memory"]))
+
+
+@dataclass
 class ArmSetup:
     model: TwoLinkPlanarArm
     disturbance: object
@@ -209,6 +238,7 @@ class ArmSetup:
     command_timeout_s: float
     duration_ns: int
     envelope: SafetyEnvelope
+    realtime: RealtimeSetup
 
 
 def arm_setup(parameters):
@@ -230,7 +260,8 @@ def arm_setup(parameters):
                     _joint_vector(parameters, "initial_position", len(names)),
                     _joint_vector(parameters, "initial_velocity", len(names)),
                     control_period_ns(parameters), substeps, limits,
-                    parameters["mode"], timeout, round(duration * 1e9), envelope)
+                    parameters["mode"], timeout, round(duration * 1e9), envelope,
+                    realtime_setup(parameters, control_period_ns(parameters)))
 
 
 def law_settings(parameters):

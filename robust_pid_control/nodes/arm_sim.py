@@ -17,10 +17,16 @@ Modes:
   command). While waiting, state k is republished every 0.1 s wall (so a controller that joins
   late, or a lost sample, cannot deadlock the loop; consumers dedupe by stamp) and "waiting for
   controller on /joint_command" is logged every few seconds.
-* ``realtime``: a steady wall-clock timer steps every control period with the latest valid
-  command held; a command older than ``command_timeout`` (or none yet) means zero torque and a
-  throttled warning. Ticks that come more than 1.5 periods after the previous one are counted
-  as late steps (one step per tick: a late tick loses sim time, visible in the real-time factor).
+* ``realtime``: state 0 is published (and republished) until the controller answers it; from
+  then a stepping thread steps at absolute wall-clock deadlines (``nodes/realtime.py``) with the
+  newest valid command held; a command older than ``command_timeout`` means zero torque and a
+  throttled warning. Late steps, jitter, state→command latency and command ages are measured and
+  reported; more than ``realtime.max_late_fraction`` slow steps in 0.5 s stop the run (exit 1).
+
+The safety envelope (``max_tracking_error``, ``max_velocity``, ``max_saturated_time``; 0 = off)
+is checked on every state in both modes; a broken one stops the run with one line and exit 1.
+The loop topics travel as raw CDR (``FixedJointState``, the bags' codec); commands of any other
+layout go through the general parser (``conversions.JointStateInput``).
 
 Invalid commands (NaN/Inf, wrong number of joints, unknown or missing names) are ignored with a
 throttled log: lockstep keeps waiting for a valid command for the current state (republishing
@@ -63,6 +69,7 @@ from robust_pid_control.nodes.conversions import (
     ShiftedTrajectory,
     trajectory_from_message,
 )
+from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
 from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "arm_sim"
@@ -70,7 +77,6 @@ HOUSEKEEPING_PERIOD_S = 0.1   # republish / start-up checks / reports
 REPUBLISH_AFTER_S = 0.1
 WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
-LATE_TICK_FACTOR = 1.5
 LOG_THROTTLE_S = 2.0
 FLUSH_TIMEOUT_S = 1.0
 
@@ -101,9 +107,12 @@ class ArmSimNode(Node):
         self.steps = 0
         self.started = False
         self._reset_pending = False
-        self._held = None               # realtime: last valid command and its wall arrival time
-        self._held_wall = 0.0
-        self.late_steps = 0
+        # realtime: the newest valid command (τ, stamp ns, wall arrival ns); the clock starts when
+        # the controller has answered state 0 (state 0 is republished until then, as in lockstep)
+        self._held = None
+        self._awaiting_first = not self._lockstep
+        self._timing = TimingLog(self._period_ns, setup.realtime.max_late_fraction)
+        self._stepper = None
         self.timeout_steps = 0
         self._zero = np.zeros(n)
         self._applied = self._zero.tolist()  # the torque applied over the last period
@@ -140,9 +149,16 @@ class ArmSimNode(Node):
         self._start_wall = self._last_step_wall = self._last_rtf_log = time.monotonic()
         self.get_logger().info(f"starting at sim time 0: publishing {interface.JOINT_STATES_TOPIC}")
         self._publish_state()
-        if not self._lockstep:
-            self._last_tick_wall = self._start_wall
-            self.create_timer(self._period_ns * 1e-9, self._realtime_tick, clock=self._steady)
+
+    def _start_clock(self):
+        """Realtime: step 1 is due one period after the controller's answer to state 0."""
+        rt = self.setup.realtime
+        logger = self.get_logger()
+        self._stepper = DeadlineStepper(self._period_ns, rt.spin_wait_s, self._realtime_step,
+                                        lambda: apply_os_settings(rt.priority, rt.lock_memory, logger.warning))
+        self._awaiting_first = False
+        self._start_wall = self._last_rtf_log = time.monotonic()
+        self._stepper.start(time.monotonic_ns())
 
     def _on_trajectory(self, msg):
         try:
@@ -162,7 +178,7 @@ class ArmSimNode(Node):
         if not self.started:
             return
         stamp_ns, values, problem = self._commands.read(cdr)
-        if self._lockstep and stamp_ns != self.t_ns and stamp_ns is not None:
+        if (self._lockstep or self._awaiting_first) and stamp_ns != self.t_ns and stamp_ns is not None:
             return  # answers an earlier (republished) state: never step twice
         if problem is not None:
             rule = "still waiting for a valid command" if self._lockstep else "holding the last valid command"
@@ -172,24 +188,33 @@ class ArmSimNode(Node):
         tau = np.array(values[0])
         if self._lockstep:
             self._advance(tau)
-        else:
-            self._held, self._held_wall = tau, time.monotonic()
-
-    def _realtime_tick(self):
-        if self.finished:
             return
-        now = time.monotonic()
-        if now - self._last_tick_wall > LATE_TICK_FACTOR * self._period_ns * 1e-9:
-            self.late_steps += 1
-        self._last_tick_wall = now
-        tau = self._held
-        if tau is None or now - self._held_wall > self.setup.command_timeout_s:
-            tau = self._zero
+        held, now = self._held, time.monotonic_ns()
+        if held is not None and stamp_ns < held[1]:
+            return  # overtaken by a newer answer
+        self._held = (tau, stamp_ns, now)
+        self._timing.answered(stamp_ns, now, self.t_ns)
+        if self._awaiting_first:
+            self._start_clock()
+
+    def _realtime_step(self, lateness_ns):
+        """One deadline of the real-time clock (stepping thread); False ends the clock."""
+        if self.finished:
+            return False
+        held = self._held
+        if held is None or time.monotonic_ns() - held[2] > self.setup.command_timeout_s * 1e9:
+            tau, age = self._zero, None
             self.timeout_steps += 1
             self.get_logger().warning(f"no command newer than {self.setup.command_timeout_s:g} s on "
                                       f"{interface.JOINT_COMMAND_TOPIC}: applying zero torque",
                                       throttle_duration_sec=LOG_THROTTLE_S)
+        else:
+            tau, age = held[0], (self.t_ns - held[1]) // self._period_ns
         self._advance(tau)
+        late = self._timing.step(lateness_ns, age)
+        if late and not self.finished:
+            self.failure, self.finished = late, True
+        return not self.finished
 
     def _advance(self, tau):
         """One control period with command τ, then publish the new state."""
@@ -225,6 +250,8 @@ class ArmSimNode(Node):
         self._state_bytes = self._state_codec.encode(t_ns, self.q.tolist(), self.qd.tolist(), self._applied)
         self._clock_publisher.publish(clock_cdr(t_ns))
         self._state_publisher.publish(self._state_bytes)
+        if not self._lockstep:
+            self._timing.published(t_ns, time.monotonic_ns())
         self._last_publish_wall = self._last_step_wall = time.monotonic()
 
     # -- housekeeping ---------------------------------------------------------------------
@@ -238,7 +265,8 @@ class ArmSimNode(Node):
                 self._last_wait_log = now
                 self.get_logger().info(blocker)
             return
-        if self._lockstep and not self.finished and now - self._last_publish_wall >= REPUBLISH_AFTER_S:
+        waiting = self._lockstep or self._awaiting_first
+        if waiting and not self.finished and now - self._last_publish_wall >= REPUBLISH_AFTER_S:
             self._state_publisher.publish(self._state_bytes)
             self._last_publish_wall = now
             if now - self._last_step_wall >= WAIT_LOG_PERIOD_S and now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
@@ -256,7 +284,8 @@ class ArmSimNode(Node):
         text = (f"sim time {sim:.3f} s in {wall:.3f} s wall: real-time factor {sim / wall if wall else 0.0:.3f} "
                 f"({self.steps / wall if wall else 0.0:.0f} steps/s, {self.steps} steps)")
         if not self._lockstep:
-            text += f", {self.late_steps} late steps, {self.timeout_steps} zero-torque steps"
+            self._timing.skipped_deadlines = self._stepper.skipped if self._stepper else 0
+            text += f", {self.timeout_steps} zero-torque steps; {self._timing.summary()}"
         return text
 
     def _on_reset(self, _request, response):
@@ -267,6 +296,8 @@ class ArmSimNode(Node):
 
     def close(self):
         """Final report; give reliable subscribers a moment to receive the last state."""
+        if self._stepper is not None:
+            self._stepper.stop()
         done = self.finished and not getattr(self, "failure", None)
         self.get_logger().info(("finished: " if done else "stopped: ") + self.report())
         for publisher in (self._state_publisher, self._clock_publisher):

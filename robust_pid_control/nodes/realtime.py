@@ -1,0 +1,188 @@
+"""arm_sim's real-time mode: a stepping thread driven by the wall clock, not an rclpy timer.
+
+Step k is due at the absolute deadline start + k·T on CLOCK_MONOTONIC (``time.sleep`` is
+clock_nanosleep on it; the last ``spin_wait`` seconds are waited out yielding the GIL, so the
+wake-up does not depend on the sleep's granularity). At each deadline the plant steps once with
+the command held at that moment. A deadline missed by a whole period is skipped (sim time then
+falls behind the wall clock: the real-time factor shows it).
+
+Why every period matters: with the paper's gains at 2 kHz, applying each command one period late
+makes all four laws diverge within 0.43 s (issue 11; NOTES.md "Sampling matters"). A step is
+**late** when it woke more than half a period after its deadline, or when the command it applies
+does not answer the state just before it (age ≥ 1 period: the controller's answer came too late,
+or none came). When the applied command answers the previous state at every step, the run is the
+lockstep run, bit for bit. More than ``max_late_fraction`` late steps in a window of
+``LATE_WINDOW_S`` of sim time stop the run with one line (exit 1); a step counts as late for this
+rule when it woke late or an answer arrived after its state was already stepped past — a slow
+loop. A controller that stopped answering is another fault: its last command is held until
+``command_timeout``, then the torque is zero (the safety envelope stops the run if the arm
+leaves it), and a restarted controller resumes.
+
+Measured per run and reported at the end: late steps, wake-up lateness (period jitter)
+p50/p99/max, state→command latency p50/p99/max (a state's publication to the arrival of the
+command answering it) and the age of the commands applied.
+
+Optional, behind parameters: SCHED_FIFO priority for the stepping thread and mlockall; when the
+OS refuses either, one warning line and the run goes on without it.
+"""
+
+import collections
+import ctypes
+import os
+import sys
+import threading
+import time
+
+import numpy as np
+
+LATE_WINDOW_S = 0.5
+MCL_CURRENT, MCL_FUTURE = 1, 2          # <sys/mman.h> on Linux
+SWITCH_INTERVAL_S = 0.0001              # the stepping thread gets the GIL within ~0.1 ms
+PUBLISH_HISTORY = 64                    # states whose publication times are kept for the latency
+
+
+def apply_os_settings(priority, lock_memory, warn):
+    """SCHED_FIFO ``priority`` (0 = leave the scheduling alone) for the calling thread and
+    mlockall; a refusal is one ``warn`` line, never an exception."""
+    if priority:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as error:
+            reason = getattr(error, "strerror", None) or str(error)
+            warn(f"realtime.priority = {priority}: SCHED_FIFO refused by the OS ({reason}; it needs "
+                 "CAP_SYS_NICE or an rtprio limit); stepping with normal scheduling")
+    if lock_memory:
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            failed = libc.mlockall(MCL_CURRENT | MCL_FUTURE) != 0
+            reason = os.strerror(ctypes.get_errno()) if failed else ""
+        except (OSError, AttributeError) as error:
+            failed, reason = True, str(error)
+        if failed:
+            warn(f"realtime.lock_memory: mlockall refused by the OS ({reason}; raise RLIMIT_MEMLOCK or run "
+                 "with CAP_IPC_LOCK); memory stays pageable")
+
+
+def percentiles_us(values_ns):
+    """(p50, p99, max) of nanosecond samples, in µs (NaN when there are none)."""
+    if not values_ns:
+        return (float("nan"),) * 3
+    array = np.asarray(values_ns, dtype=float) * 1e-3
+    p50, p99 = np.percentile(array, [50, 99])
+    return float(p50), float(p99), float(array.max())
+
+
+class TimingLog:
+    """What the stepping loop measured: per step the wake-up lateness and the applied command's
+    age, per answered state the latency; the window of late steps for the stop rule."""
+
+    def __init__(self, period_ns, max_late_fraction):
+        self.period_ns = period_ns
+        self.max_late_fraction = max_late_fraction
+        self.window = collections.deque(maxlen=max(1, round(LATE_WINDOW_S * 1e9 / period_ns)))
+        self.late_in_window = 0
+        self.lateness_ns, self.latency_ns = [], []
+        self.ages = collections.Counter()      # periods -> steps (None: no command at all)
+        self.steps = self.late_steps = self.late_answers = self.skipped_deadlines = 0
+        self._late_answer = False          # an answer came after its state was stepped past
+        self._published = collections.OrderedDict()   # state stamp -> wall ns of its publication
+        self._lock = threading.Lock()      # published: stepping thread; answered: executor thread
+
+    def published(self, stamp_ns, wall_ns):
+        with self._lock:
+            self._published[stamp_ns] = wall_ns
+            if len(self._published) > PUBLISH_HISTORY:
+                self._published.popitem(last=False)
+
+    def answered(self, stamp_ns, wall_ns, current_ns):
+        """A valid command for state ``stamp_ns`` arrived at ``wall_ns``; the arm is at state
+        ``current_ns`` (later: the answer missed its deadline)."""
+        with self._lock:
+            sent = self._published.pop(stamp_ns, None)
+        if sent is not None:
+            self.latency_ns.append(wall_ns - sent)
+            if stamp_ns < current_ns:
+                self.late_answers += 1
+                self._late_answer = True
+
+    def step(self, lateness_ns, age_periods):
+        """Record one step (``age_periods``: of the applied command, None without one); returns
+        the stop reason when the slow steps exceed the limit."""
+        woke_late = lateness_ns > self.period_ns // 2
+        self.steps += 1
+        self.late_steps += woke_late or age_periods is None or age_periods >= 1
+        self.lateness_ns.append(lateness_ns)
+        self.ages[age_periods] += 1
+        slow, self._late_answer = woke_late or self._late_answer, False
+        if len(self.window) == self.window.maxlen:
+            self.late_in_window -= self.window[0]
+        self.window.append(slow)
+        self.late_in_window += slow
+        # Judged on a full window's size from the first step: the count in a filling window only grows.
+        if self.max_late_fraction and self.late_in_window > self.max_late_fraction * self.window.maxlen:
+            return (f"real-time mode cannot hold {1e9 / self.period_ns:g} Hz: {self.late_in_window} of the last "
+                    f"{self.window.maxlen} steps were late (> max_late_fraction = {self.max_late_fraction:g}: woke "
+                    "over half a period after the deadline, or the controller's answer came after it) — stopping "
+                    "the run")
+        return None
+
+    def summary(self):
+        """One line: late steps, jitter, latency, command ages."""
+        fresh = self.ages.get(0, 0)
+        stale = sum(count for age, count in self.ages.items() if age)
+        missing = self.ages.get(None, 0)
+        jitter, latency = percentiles_us(self.lateness_ns), percentiles_us(self.latency_ns)
+        share = 100.0 * self.late_steps / self.steps if self.steps else 0.0
+        return (f"timing: {self.late_steps} late steps of {self.steps} ({share:.2f} %), {self.late_answers} "
+                f"answers after their deadline, {self.skipped_deadlines} deadlines skipped; wake-up lateness "
+                "p50/p99/max "
+                f"{jitter[0]:.0f}/{jitter[1]:.0f}/{jitter[2]:.0f} µs; state→command latency p50/p99/max "
+                f"{latency[0]:.0f}/{latency[1]:.0f}/{latency[2]:.0f} µs; commands applied: {fresh} answering "
+                f"the previous state, {stale} older, {missing} steps without a command")
+
+
+class DeadlineStepper:
+    """Calls ``step(lateness_ns)`` at every deadline start + k·T (``deadline`` while it runs) from
+    a thread of its own until ``step`` returns False or ``stop()``; ``setup()`` runs first in that
+    thread (priority)."""
+
+    def __init__(self, period_ns, spin_wait_s, step, setup=lambda: None):
+        self.period_ns = period_ns
+        self.spin_wait_ns = round(spin_wait_s * 1e9)
+        self._step, self._setup = step, setup
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="realtime-stepper", daemon=True)
+        self.skipped = 0
+        self.deadline = None        # the deadline of the step being run (ns)
+
+    def start(self, start_ns):
+        self._start_ns = start_ns
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        self._thread.start()
+
+    def stop(self, timeout_s=5.0):
+        self._stop.set()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout_s)
+
+    def _run(self):
+        self._setup()
+        period, spin = self.period_ns, self.spin_wait_ns
+        deadline = self._start_ns + period
+        monotonic_ns, sleep = time.monotonic_ns, time.sleep
+        while not self._stop.is_set():
+            remaining = deadline - monotonic_ns()
+            if remaining > spin:
+                sleep((remaining - spin) * 1e-9)
+            while monotonic_ns() < deadline:
+                sleep(0)                                  # yield the GIL to the executor thread
+            self.deadline = deadline
+            lateness = monotonic_ns() - deadline
+            if not self._step(lateness):
+                return
+            deadline += period
+            behind = monotonic_ns() - deadline
+            if behind >= period:                          # skip the deadlines already missed
+                missed = behind // period
+                self.skipped += missed
+                deadline += missed * period

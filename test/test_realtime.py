@@ -1,0 +1,137 @@
+"""Real-time mode: deadlines on the wall clock, late steps counted by rule, and a run that cannot
+hold its rate stops loudly. No verdict here depends on the machine's speed: the experiment tests
+accept "holds" or "fails loudly" — never exit 0 with an arm that is not tracking."""
+
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
+from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
+
+BIN = Path(sys.executable).parent
+PERIOD_NS = 500_000
+LAW = "adaptive_pd_known"
+
+
+def test_a_step_is_late_when_it_wakes_half_a_period_late_or_applies_an_old_command():
+    log = TimingLog(PERIOD_NS, max_late_fraction=0.0)
+    for lateness, age in [(0, 0), (PERIOD_NS // 2, 0), (PERIOD_NS // 2 + 1, 0), (0, 1), (0, None), (10, 3)]:
+        assert log.step(lateness, age) is None          # fraction 0: never stops
+    assert (log.steps, log.late_steps) == (6, 4)
+    assert "4 late steps of 6 (66.67 %)" in log.summary()
+    assert "3 answering the previous state, 2 older, 1 steps without a command" in log.summary()
+
+
+def slow_step(log, k):
+    """Step k of a loop whose answer to the previous state arrives after the deadline."""
+    log.published(k * PERIOD_NS, k)
+    log.answered(k * PERIOD_NS, k + 1, (k + 1) * PERIOD_NS)      # the arm is one state further already
+    return log.step(0, 1)
+
+
+def test_slow_steps_beyond_the_fraction_of_half_a_second_stop_the_run():
+    log = TimingLog(PERIOD_NS, max_late_fraction=0.01)     # window: 1000 steps, at most 10 slow ones
+    assert log.window.maxlen == 1000
+    results = [slow_step(log, k) if k % 100 == 0 else log.step(0, 0) for k in range(5000)]  # 1 %: the limit
+    assert results == [None] * 5000 and log.late_answers == 50
+    results = [slow_step(log, 5000 + k) for k in range(2)]
+    assert results[0] is None and results[1].startswith("real-time mode cannot hold 2000 Hz: 11 of the last 1000")
+    early = TimingLog(PERIOD_NS, max_late_fraction=0.01)   # no need to wait for a full window
+    assert [early.step(PERIOD_NS, 0) for _ in range(11)][-2:] == [None, results[1]]
+
+
+def test_a_controller_that_stopped_answering_is_not_a_slow_loop():
+    """Held and zero-torque steps are late steps, but only slow ones stop the run: a dead
+    controller is handled by command_timeout (zero torque) and the safety envelope."""
+    log = TimingLog(PERIOD_NS, max_late_fraction=0.01)
+    assert [log.step(0, age) for age in [*range(1, 21), *[None] * 2000]] == [None] * 2020
+    assert log.late_steps == 2020 and log.late_in_window == 0
+
+
+def test_latency_is_publication_to_the_answer_of_the_same_state():
+    log = TimingLog(PERIOD_NS, 0.0)
+    log.published(0, 1_000)
+    log.published(PERIOD_NS, 501_000)
+    log.answered(PERIOD_NS, 601_000, PERIOD_NS)
+    log.answered(0, 700_000, PERIOD_NS)
+    log.answered(0, 900_000, PERIOD_NS)    # a repeated answer is not measured twice
+    assert sorted(log.latency_ns) == [100_000, 699_000]
+    assert log.late_answers == 1            # the answer to state 0 came when the arm was at state 1
+
+
+def test_deadlines_are_absolute_and_missed_ones_are_skipped():
+    calls = []
+
+    def step(lateness_ns):
+        calls.append((time.monotonic_ns(), lateness_ns, stepper.deadline))
+        if len(calls) == 3:
+            time.sleep(5 * PERIOD_NS * 1e-9)  # overrun: at least 4 deadlines pass meanwhile
+        return len(calls) < 8
+
+    stepper = DeadlineStepper(PERIOD_NS, 0.0001, step)
+    start = time.monotonic_ns()
+    stepper.start(start)
+    stepper._thread.join(30)
+    assert len(calls) == 8 and stepper.skipped >= 4
+    deadlines = []
+    for wall, lateness, deadline in calls:
+        assert lateness >= 0 and wall >= deadline       # never called before its deadline ...
+        assert deadline > start and (deadline - start) % PERIOD_NS == 0     # ... on the grid start + k·T
+        deadlines.append((deadline - start) // PERIOD_NS)
+    # Strictly increasing; a loaded machine may skip some anywhere, the overrun of call 3 always skips >= 4.
+    assert deadlines == sorted(set(deadlines)) and deadlines[3] >= deadlines[2] + 5
+
+
+def test_refused_os_settings_are_one_warning_each_never_an_exception():
+    warnings, errors = [], []
+
+    def in_a_thread():  # SCHED_FIFO, if granted, applies to this short-lived thread only
+        try:
+            apply_os_settings(1, False, warnings.append)
+            fifo = os.sched_getscheduler(0) == os.SCHED_FIFO
+            errors.append(fifo or (len(warnings) == 1 and "SCHED_FIFO refused by the OS" in warnings[0]))
+        except Exception as error:  # the point: nothing may escape
+            errors.append(error)
+
+    thread = threading.Thread(target=in_a_thread)
+    thread.start()
+    thread.join(10)
+    assert errors == [True], warnings
+
+
+def _burners(count):
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
+
+
+@pytest.mark.parametrize("burners", [0, 2], ids=["idle", "two CPU burners"])
+def test_realtime_experiment_holds_or_fails_loudly(tmp_path, burners):
+    """Holding means what lockstep means: tracking within 25 % of the lockstep (= offline) run."""
+    lockstep = summarize(run_offline(experiment_parameters(law=LAW, duration_s=3)))
+    hogs = _burners(burners)
+    try:
+        result = subprocess.run([str(BIN / "experiment"), "--law", LAW, "--duration", "3", "--mode", "realtime",
+                                 "--output", str(tmp_path / "runs"), "--no-plots"],
+                                capture_output=True, text=True, timeout=240)
+    finally:
+        for hog in hogs:
+            hog.kill()
+            hog.wait()
+    assert "Traceback" not in result.stderr
+    if result.returncode == 0:
+        measured = json.loads((tmp_path / "runs" / "report.json").read_text())["runs"][LAW]["metrics"]
+        for joint, (rms, reference) in enumerate(zip(measured["rms_error_after_transient"],
+                                                     lockstep["metrics"]["rms_error_after_transient"], strict=True)):
+            assert rms <= 1.25 * reference, f"exit 0 but joint {joint + 1} tracks at {rms} rad vs {reference}"
+    else:
+        assert result.returncode == 1, result.stdout + result.stderr
+        reasons = [line for line in result.stderr.splitlines() if line.strip().startswith("arm_sim: error:")]
+        assert len(reasons) == 1, result.stderr
+        assert "real-time mode cannot hold 2000 Hz" in reasons[0] or "safety envelope broken" in reasons[0]
+        assert not (tmp_path / "runs" / "report.md").exists()
