@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 
+from robust_pid_control.analysis.run import load_run, summarize_run
 from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
 from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
 
@@ -135,3 +136,6 @@ def test_realtime_experiment_holds_or_fails_loudly(tmp_path, burners):
         assert len(reasons) == 1, result.stderr
         assert "real-time mode cannot hold 2000 Hz" in reasons[0] or "safety envelope broken" in reasons[0]
         assert not (tmp_path / "runs" / "report.md").exists()
+    # Either way the bag was closed, and it carries the run's timing (wall-clock receive times).
+    timing = summarize_run(load_run(tmp_path / "runs" / LAW))["timing"]
+    assert timing["states"] >= 2 and timing["latency_us"]["max"] > 0

@@ -135,10 +135,33 @@ def lyapunov_figure(run):
     return figure
 
 
+def timing_figure(run):
+    """Real-time runs: state→command latency over time and its histogram, with the period."""
+    if run.timing is None:
+        return None
+    series, period_us = run.timing["series"], run.parameters["arm_sim"]["control_period"] * 1e6
+    t, latency = series["t_s"], series["latency_us"]
+    answered = np.isfinite(latency)
+    figure = Figure(figsize=(FIGURE_WIDTH, 5.5), layout="constrained")
+    over_time, histogram = figure.subplots(2, 1)
+    figure.suptitle(f"{run.law}: state→command latency (recorder receive times)")
+    over_time.plot(t[answered], latency[answered], ".", markersize=1.5, alpha=0.6)
+    over_time.axhline(period_us, color="tab:red", linewidth=1, label=f"control period {period_us:g} µs")
+    over_time.set(xlabel="time t [s]", ylabel="latency [µs]", yscale="log")
+    over_time.legend(loc="upper right")
+    histogram.hist(latency[answered], bins=100, log=True)
+    histogram.axvline(period_us, color="tab:red", linewidth=1)
+    histogram.set(xlabel="latency [µs]", ylabel="states")
+    for ax in (over_time, histogram):
+        ax.grid(True, alpha=0.3)
+    return figure
+
+
 def run_figures(run):
     """{name: Figure} of one run (the figures that apply to its law)."""
     figures = {"tracking": tracking_figure(run), "errors": error_figure(run), "torques": torque_figure(run),
-               "estimates": estimate_figure(run), "bound": bound_figure(run), "lyapunov": lyapunov_figure(run)}
+               "estimates": estimate_figure(run), "bound": bound_figure(run), "lyapunov": lyapunov_figure(run),
+               "timing": timing_figure(run)}
     return {name: figure for name, figure in figures.items() if figure is not None}
 
 

@@ -55,6 +55,7 @@ class RunSignals:
     warnings: list = field(default_factory=list)
     internals_difference: float = None  # max |e_internals − e| over matched samples (rad)
     message_count: int = 0
+    timing: dict = None                 # real-time runs: analysis.timing.run_timing's block
 
     @property
     def t(self):
@@ -269,7 +270,22 @@ def load_run(path):
     if run.parameter_true is None:
         warnings.append("true parameters unknown: the bag has no arm_sim configuration")
     _check_internals(run)
+    run.timing = _timing(contents, path, names, states, parameters, warnings)
     return run
+
+
+def _timing(contents, path, names, states, parameters, warnings):
+    """The timing block of a real-time run (None for lockstep runs and bags without commands)."""
+    from robust_pid_control.analysis.timing import has_wall_log_times, run_timing
+
+    arm = parameters.get("arm_sim", {})
+    commands = _series(contents, interface.JOINT_COMMAND_TOPIC, path, required=False)
+    if arm.get("mode") != "realtime" or commands is None:
+        return None
+    if not has_wall_log_times(states):
+        warnings.append("real-time run recorded with sim-time log times: no timing (record without use_sim_time)")
+        return None
+    return run_timing(states, commands, names, config.control_period_ns(arm), arm.get("effort_limit"))
 
 
 def _internals(contents, path, warnings):
@@ -341,6 +357,8 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
     if run.internals_difference is not None and run.internals_difference > INTERNALS_TOLERANCE:
         summary["internals_disagreement"] = {"max_abs_error_difference": run.internals_difference,
                                              "tolerance": INTERNALS_TOLERANCE}
+    if run.timing is not None:
+        summary["timing"] = {key: value for key, value in run.timing.items() if key != "series"}
     if run.warnings:
         summary["warnings"] = list(run.warnings)
     return summary

@@ -45,7 +45,25 @@ def format_summary(summary):
         lines.append(f"final P̂: {pairs}")
     for label, value in summary.get("final_estimates", {}).items():
         lines.append(f"final {label}: {format_number(value)}")
+    timing = summary.get("timing")
+    if timing:
+        lines.append(format_timing(timing))
     return "\n".join(lines)
+
+
+def format_timing(timing):
+    """The timing block of a real-time run in three lines."""
+    def spread(values):
+        return "/".join(format_number(values[k]) for k in ("p50", "p99", "max"))
+
+    share = timing["late_fraction"]
+    ages = ", ".join(f"{age}: {count}" for age, count in timing["command_age"].items())
+    return "\n".join([
+        f"timing ({timing['source']}): {timing['late_answers']} of {timing['steps']} answers late"
+        f" ({format_number(None if share is None else 100 * share)} %)",
+        f"  state→command latency p50/p99/max {spread(timing['latency_us'])} µs; "
+        f"period jitter p50/p99/max {spread(timing['period_jitter_us'])} µs",
+        f"  command age at use (periods: steps): {ages}"])
 
 
 def format_comparison(summaries, labels=None):

@@ -88,7 +88,9 @@ def write_params_file(path, parameters, law, output):
     # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
     # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %
     # of the loop rate each). Their log lines carry wall time. The recorder takes /clock itself.
-    sections["recorder"] = {"use_sim_time": True, "output_directory": str(output), "bag_name": law}
+    # In real time, the recorder's log times are wall-clock receive times: analyze's timing block.
+    sim_time = parameters["arm_sim"].get("mode", "lockstep") == "lockstep"
+    sections["recorder"] = {"use_sim_time": sim_time, "output_directory": str(output), "bag_name": law}
     document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False))
