@@ -4,6 +4,7 @@ spin_once per message) — the floor any rclpy request/answer loop pays for DDS 
 and as the same loop recorded by the ``recorder`` (the recording overhead, goal <= 10 %).
 
     .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--repeats 5] [--law NAME]
+        [--baseline DIR]
 
 The ping-pong, the plain and the recorded loop run in turn ``--repeats`` times each (so drifts of
 a shared machine hit all three alike); prints the medians, the ratios of the medians — recorded
@@ -140,46 +141,59 @@ def _summary(values):
     return f"{statistics.median(values):.0f} (range {min(values):.0f}-{max(values):.0f})"
 
 
+def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options):
+    steps_total = options.sim_seconds * 2000
+    print(f"{label}: lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
+          f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
+    print(f"{label}: same loop recorded by the recorder (use_sim_time, as in experiment): {_summary(recorded)} steps/s")
+    ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
+    print(f"{label}: recording overhead: median "
+          f"{100 * (1 - statistics.median(recorded) / statistics.median(plain)):+.1f} % "
+          f"(pairwise {min(ratios) * 100:+.1f} to {max(ratios) * 100:+.1f} %; goal <= 10 %)")
+    print(f"{label}: ratio loop / ping-pong: {statistics.median(plain) / ping:.2f}")
+    print(f"{label}: ratio recorded loop / ping-pong: {statistics.median(recorded) / ping:.2f} (goal >= 2)")
+    # CPU time includes each process's start-up; the difference between the loops does not.
+    print(f"{label}: CPU seconds per run, median (user + system, {steps_total:.0f} steps):")
+    for name in ("arm_sim", "controller", "trajectory", "recorder"):
+        without = statistics.median([cpu.get(name, 0.0) for cpu in plain_cpu])
+        recorded_s = statistics.median([cpu[name] for cpu in recorded_cpu])
+        print(f"  {name:<11} {without:6.2f} -> recorded {recorded_s:6.2f}  "
+              f"({1e6 * (recorded_s - without) / steps_total:+.0f} µs per step)")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sim-seconds", type=float, default=5.0)
     parser.add_argument("--pingpong-seconds", type=float, default=3.0)
     parser.add_argument("--repeats", type=int, default=5, help="interleaved runs of each loop (default 5)")
     parser.add_argument("--law", default="robust_adaptive_pid_known")
+    parser.add_argument("--baseline", metavar="DIR", help="also run the nodes of another checkout of this package "
+                        "(PYTHONPATH=DIR, e.g. `git worktree add DIR <commit>`), interleaved: before/after")
     options = parser.parse_args()
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "47")
     apply_ros_defaults(env)
+    codes = {"this code": env}
+    if options.baseline:
+        codes["baseline"] = dict(env, PYTHONPATH=str(Path(options.baseline).resolve()))
     start = time.monotonic()
-    pings, plain, recorded, plain_cpu, recorded_cpu = [], [], [], [], []
+    pings = []
+    results = {label: ([], [], [], []) for label in codes}   # plain, recorded and their CPU times
     with tempfile.TemporaryDirectory() as directory:
-        # Interleaved, so that drifts of a shared machine hit all three alike.
+        # Interleaved, so that drifts of a shared machine hit every measurement alike.
         for run in range(options.repeats):
             pings.append(ping_pong(options.pingpong_seconds, env))
-            steps, cpu = lockstep_loop(options.sim_seconds, options.law, env)
-            plain.append(steps)
-            plain_cpu.append(cpu)
-            steps, cpu = lockstep_loop(options.sim_seconds, options.law, env, directory, f"run{run}")
-            recorded.append(steps)
-            recorded_cpu.append(cpu)
-    steps_total = options.sim_seconds * 2000
+            for index, (label, code_env) in enumerate(codes.items()):
+                plain, recorded, plain_cpu, recorded_cpu = results[label]
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env)
+                plain.append(steps)
+                plain_cpu.append(cpu)
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}")
+                recorded.append(steps)
+                recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
-    print(f"lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
-          f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
-    print(f"same loop recorded by the recorder (use_sim_time, as in experiment): {_summary(recorded)} steps/s")
-    ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
-    print(f"recording overhead: median {100 * (1 - statistics.median(recorded) / statistics.median(plain)):+.1f} % "
-          f"(pairwise {min(ratios) * 100:+.1f} to {max(ratios) * 100:+.1f} %; goal <= 10 %)")
-    ping = statistics.median(pings)
-    print(f"ratio loop / ping-pong: {statistics.median(plain) / ping:.2f}")
-    print(f"ratio recorded loop / ping-pong: {statistics.median(recorded) / ping:.2f} (goal >= 2)")
-    # CPU time includes each process's start-up; the difference between the loops does not.
-    print(f"CPU seconds per run, median (user + system, {steps_total:.0f} steps):")
-    for name in ("arm_sim", "controller", "trajectory", "recorder"):
-        without = statistics.median([cpu.get(name, 0.0) for cpu in plain_cpu])
-        recorded_s = statistics.median([cpu[name] for cpu in recorded_cpu])
-        print(f"  {name:<11} {without:6.2f} -> recorded {recorded_s:6.2f}  "
-              f"({1e6 * (recorded_s - without) / steps_total:+.0f} µs per step)")
+    for label, measured in results.items():
+        _report(label, *measured, statistics.median(pings), options)
     print(f"(bench took {time.monotonic() - start:.0f} s)")
 
 

@@ -57,18 +57,19 @@ def write_bag(directory, mode="realtime", wall=True):
 def test_timing_block_counts_late_answers_jitter_latency_and_command_ages(tmp_path):
     run = load_run(write_bag(tmp_path))
     timing = summarize_run(run)["timing"]
-    assert timing["source"] == "recorder receive times (wall clock)"
     assert (timing["states"], timing["steps"]) == (STEPS + 1, STEPS)
-    assert timing["late_answers"] == 2 and timing["late_fraction"] == pytest.approx(0.2)   # states 3 and 7
-    # 8 answers after 100 µs, one after 1500 µs; p99 by linear interpolation: 100 + 0.92 · 1400
-    assert timing["latency_us"] == {"p50": pytest.approx(100.0), "p99": pytest.approx(1388.0), "max": 1500.0}
-    assert timing["period_jitter_us"]["p50"] == 0.0 and timing["period_jitter_us"]["max"] == 200.0
     # Applied over step k: the answer to k (k = 2 after the effort limit), the answer to k−1 held for
-    # steps 3 and 7, zero torque for step 8.
+    # steps 3 and 7, zero torque for step 8: three late steps.
     assert timing["command_age"] == {"0": 7, "1": 2, "none": 1}
+    assert timing["late_steps"] == 3 and timing["late_fraction"] == pytest.approx(0.3)
+    received = timing["receive_times"]
+    assert received["answers_after_next_state"] == 2                  # the answer to 3 (late), to 7 (none)
+    # 8 answers after 100 µs, one after 1500 µs; p99 by linear interpolation: 100 + 0.92 · 1400
+    assert received["latency_us"] == {"p50": pytest.approx(100.0), "p99": pytest.approx(1388.0), "max": 1500.0}
+    assert received["period_jitter_us"]["p50"] == 0.0 and received["period_jitter_us"]["max"] == 200.0
     table = format_summary(summarize_run(run))
-    assert "timing (recorder receive times (wall clock)): 2 of 10 answers late (20 %)" in table
-    assert "command age at use (periods: steps): 0: 7, 1: 2, none: 1" in table
+    assert "timing: 3 of 10 steps late (30 %); command age at use (periods: steps): 0: 7, 1: 2, none: 1" in table
+    assert "as received by the recorder: 2 answers after the next state" in table
     assert "timing" in run_figures(run)
 
 

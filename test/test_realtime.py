@@ -138,4 +138,25 @@ def test_realtime_experiment_holds_or_fails_loudly(tmp_path, burners):
         assert not (tmp_path / "runs" / "report.md").exists()
     # Either way the bag was closed, and it carries the run's timing (wall-clock receive times).
     timing = summarize_run(load_run(tmp_path / "runs" / LAW))["timing"]
-    assert timing["states"] >= 2 and timing["latency_us"]["max"] > 0
+    assert timing["states"] >= 2 and sum(timing["command_age"].values()) == timing["steps"]
+
+
+def test_whole_process_priority_reaches_every_thread_or_is_one_warning():
+    """In a child process (SCHED_FIFO must not leak into the test run): a thread started before
+    and one started after the call."""
+    script = """
+import os, threading, time
+from robust_pid_control.nodes.realtime import apply_os_settings
+stop = threading.Event()
+before = threading.Thread(target=stop.wait); before.start()
+warnings = []
+apply_os_settings(1, False, warnings.append, whole_process=True)
+after = threading.Thread(target=stop.wait); after.start()
+time.sleep(0.1)
+policies = {os.sched_getscheduler(int(tid)) for tid in os.listdir("/proc/self/task")}
+stop.set()
+refused = len(warnings) == 1 and "SCHED_FIFO refused by the OS" in warnings[0]
+print("fifo" if policies == {os.SCHED_FIFO} and not warnings else "refused" if refused else f"bad {policies}")
+"""
+    result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30)
+    assert result.stdout.strip() in ("fifo", "refused"), result.stdout + result.stderr

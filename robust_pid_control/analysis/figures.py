@@ -136,23 +136,28 @@ def lyapunov_figure(run):
 
 
 def timing_figure(run):
-    """Real-time runs: state→command latency over time and its histogram, with the period."""
+    """Real-time runs: the age of the applied command per step (exact; 0 = the lockstep step) and
+    the state→command latency as the recorder received them, with the control period."""
     if run.timing is None:
         return None
     series, period_us = run.timing["series"], run.parameters["arm_sim"]["control_period"] * 1e6
+    figure = Figure(figsize=(FIGURE_WIDTH, 7.5), layout="constrained")
+    ages, over_time, histogram = figure.subplots(3, 1)
+    figure.suptitle(f"{run.law}: real-time timing")
+    ages.plot(series["step_t_s"], series["command_age"], ".", markersize=1.5)
+    ages.set(xlabel="time t [s]", ylabel="command age [periods]",
+             title="age of the applied command (−1: none, zero torque)")
     t, latency = series["t_s"], series["latency_us"]
-    answered = np.isfinite(latency)
-    figure = Figure(figsize=(FIGURE_WIDTH, 5.5), layout="constrained")
-    over_time, histogram = figure.subplots(2, 1)
-    figure.suptitle(f"{run.law}: state→command latency (recorder receive times)")
+    answered = np.isfinite(latency) & (latency > 0)
     over_time.plot(t[answered], latency[answered], ".", markersize=1.5, alpha=0.6)
     over_time.axhline(period_us, color="tab:red", linewidth=1, label=f"control period {period_us:g} µs")
-    over_time.set(xlabel="time t [s]", ylabel="latency [µs]", yscale="log")
+    over_time.set(xlabel="time t [s]", ylabel="latency [µs]", yscale="log",
+                  title="state→command latency as received by the recorder")
     over_time.legend(loc="upper right")
     histogram.hist(latency[answered], bins=100, log=True)
     histogram.axvline(period_us, color="tab:red", linewidth=1)
     histogram.set(xlabel="latency [µs]", ylabel="states")
-    for ax in (over_time, histogram):
+    for ax in (ages, over_time, histogram):
         ax.grid(True, alpha=0.3)
     return figure
 

@@ -52,18 +52,19 @@ def format_summary(summary):
 
 
 def format_timing(timing):
-    """The timing block of a real-time run in three lines."""
+    """The timing block of a real-time run in two lines."""
     def spread(values):
         return "/".join(format_number(values[k]) for k in ("p50", "p99", "max"))
 
     share = timing["late_fraction"]
     ages = ", ".join(f"{age}: {count}" for age, count in timing["command_age"].items())
+    received = timing["receive_times"]
     return "\n".join([
-        f"timing ({timing['source']}): {timing['late_answers']} of {timing['steps']} answers late"
-        f" ({format_number(None if share is None else 100 * share)} %)",
-        f"  state→command latency p50/p99/max {spread(timing['latency_us'])} µs; "
-        f"period jitter p50/p99/max {spread(timing['period_jitter_us'])} µs",
-        f"  command age at use (periods: steps): {ages}"])
+        f"timing: {timing['late_steps']} of {timing['steps']} steps late"
+        f" ({format_number(None if share is None else 100 * share)} %); command age at use (periods: steps): {ages}",
+        f"  as received by the recorder: {received['answers_after_next_state']} answers after the next state, "
+        f"state→command latency p50/p99/max {spread(received['latency_us'])} µs, "
+        f"period jitter p50/p99/max {spread(received['period_jitter_us'])} µs"])
 
 
 def format_comparison(summaries, labels=None):

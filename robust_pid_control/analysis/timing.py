@@ -1,19 +1,17 @@
 """Timing of a real-time run, from its bag alone.
 
-``experiment --mode realtime`` records with wall-clock log times (the recorder without
-``use_sim_time``): every message's log time is when the recorder received it. Both /joint_states
-and /joint_command reach the recorder over the same path, so for state k (first reception of
-its stamp) and the controller's answer stamped t_k:
+Exact, from the message contents: the **command age at use**. The effort of state k+1 is the
+torque applied over [t_k, t_{k+1}]; it equals (after the effort limit) the answer to state k
+when that answer was in time (age 0: the step is the lockstep step), the answer to state k−a
+when arm_sim held an older one (age a: a **late step**), or none of them (zero torque after
+``command_timeout``: late as well).
 
-* state→command latency = receive time of the answer − receive time of the state;
-* an answer is **late** when it arrived after state k+1 did: arm_sim had stepped on without it;
-* period jitter = |interval between states k and k+1 − T|;
-* command age at use: the effort of state k+1 is the torque applied over [t_k, t_{k+1}]; it
-  equals (after the effort limit) the answer to state k when that answer was in time (age 0),
-  the answer to state k−a when arm_sim held an older one (age a), or none of them (zero torque
-  after ``command_timeout``).
-
-arm_sim's own ``timing:`` log line measures the same at the source (wake-up lateness included).
+Indicative, from receive times: ``experiment --mode realtime`` records with wall-clock log times
+(the recorder without ``use_sim_time``), so for state k and the answer stamped t_k the bag gives
+state→command latency (receive time of the answer − of the state), answers received after state
+k+1, and period jitter (|interval between states k and k+1 − T|). These include the recorder's own
+delays: a recorder that is not scheduled in time receives in batches (latencies near 0 and far
+above T). arm_sim's ``timing:`` log line measures latency and jitter at the source.
 """
 
 import numpy as np
@@ -41,8 +39,9 @@ def has_wall_log_times(states):
 
 
 def run_timing(states, commands, names, period_ns, effort_limit=None):
-    """The ``timing`` block: {states, late_answers, late_fraction, latency_us, period_jitter_us,
-    command_age} plus per-state arrays for the figure under ``"series"`` (t_s, latency_us)."""
+    """The ``timing`` block: {states, steps, late_steps, late_fraction, command_age, receive_times:
+    {answers_after_next_state, latency_us, period_jitter_us}} plus per-state and per-step arrays
+    for the figure under ``"series"``."""
     state_stamps, state_rows = _first_receptions(states)
     command_stamps, command_rows = _first_receptions(commands)
     state_wall, command_wall = states.log_time_ns[state_rows], commands.log_time_ns[command_rows]
@@ -61,16 +60,21 @@ def run_timing(states, commands, names, period_ns, effort_limit=None):
     counts = {str(age): int((ages == age).sum()) for age in range(MAX_AGE) if (ages == age).any()}
     counts["none"] = int((ages < 0).sum())
     valid = latency[np.isfinite(latency)]
+    late_steps = int((ages != 0).sum())
     return {
-        "source": "recorder receive times (wall clock)",
         "states": int(state_stamps.size),
         "steps": int(step.size),
-        "late_answers": int(late.sum()),
-        "late_fraction": float(late.mean()) if step.size else None,
-        "latency_us": _percentiles_us(valid),
-        "period_jitter_us": _percentiles_us(jitter.astype(float)),
+        "late_steps": late_steps,
+        "late_fraction": late_steps / step.size if step.size else None,
         "command_age": counts,
-        "series": {"t_s": state_stamps * 1e-9, "latency_us": latency * 1e-3},
+        "receive_times": {
+            "source": "recorder receive times (wall clock; include the recorder's own delays)",
+            "answers_after_next_state": int(late.sum()),
+            "latency_us": _percentiles_us(valid),
+            "period_jitter_us": _percentiles_us(jitter.astype(float)),
+        },
+        "series": {"t_s": state_stamps * 1e-9, "latency_us": latency * 1e-3,
+                   "step_t_s": state_stamps[step] * 1e-9, "command_age": ages},
     }
 
 

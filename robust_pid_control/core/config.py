@@ -72,7 +72,7 @@ ARM_SIM = (
           "answer came after it (0 = off)"),
     Param("realtime.spin_wait", 0.0002, "realtime: wait out the last this-many seconds before each deadline "
           "spinning instead of sleeping, s"),
-    Param("realtime.priority", 0, "realtime: SCHED_FIFO priority 1..99 of the stepping thread (0 = normal "
+    Param("realtime.priority", 0, "realtime: SCHED_FIFO priority 1..99 of the node's threads (0 = normal "
           "scheduling; a refusal by the OS is a warning)"),
     Param("realtime.lock_memory", False, "realtime: mlockall the process's memory (a refusal is a warning)"),
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
@@ -112,6 +112,8 @@ CONTROLLER = (
           "model and sum(bound) as the truth"),
     Param("min_command_subscribers", 1, "node only: answer states once /joint_command has this many "
           "subscribers (arm_sim + recorder = 2)"),
+    Param("realtime.priority", 0, "node only: SCHED_FIFO priority 1..99 of the node's threads, for arm_sim's "
+          "real-time mode (0 = normal scheduling; a refusal by the OS is a warning)"),
 )
 
 TRAJECTORY = (

@@ -154,8 +154,8 @@ class ArmSimNode(Node):
         """Realtime: step 1 is due one period after the controller's answer to state 0."""
         rt = self.setup.realtime
         logger = self.get_logger()
-        self._stepper = DeadlineStepper(self._period_ns, rt.spin_wait_s, self._realtime_step,
-                                        lambda: apply_os_settings(rt.priority, rt.lock_memory, logger.warning))
+        apply_os_settings(rt.priority, rt.lock_memory, logger.warning, whole_process=True)
+        self._stepper = DeadlineStepper(self._period_ns, rt.spin_wait_s, self._realtime_step)
         self._awaiting_first = False
         self._start_wall = self._last_rtf_log = time.monotonic()
         self._stepper.start(time.monotonic_ns())

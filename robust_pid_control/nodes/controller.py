@@ -50,12 +50,13 @@ from robust_pid_control.nodes.conversions import (
     JointStateInput,
     trajectory_from_message,
 )
-from robust_pid_control.nodes.runtime import run_node
+from robust_pid_control.nodes.realtime import apply_os_settings
+from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "controller"
-READ_ONLY = ("joint_names", "control_period")
+READ_ONLY = ("joint_names", "control_period", "realtime.priority")
 # Changing only these keeps the running law object.
-NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers"})
+NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
 LOG_THROTTLE_S = 2.0
 FLUSH_TIMEOUT_S = 1.0
 
@@ -101,6 +102,10 @@ class ControllerNode(Node):
                                  raw=True)
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self._log_sampling()
+        priority = int(self.values["realtime.priority"])
+        if not 0 <= priority <= 99:
+            raise ParameterError(f"realtime.priority = {priority}: must be 0 (off) or a SCHED_FIFO priority 1..99")
+        apply_os_settings(priority, False, self.get_logger().warning, whole_process=True)
         self._config_publisher.publish(self.values)
         self.get_logger().info(f"law {self.law.name}; waiting for {interface.TRAJECTORY_TOPIC}")
 

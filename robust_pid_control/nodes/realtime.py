@@ -22,8 +22,9 @@ Measured per run and reported at the end: late steps, wake-up lateness (period j
 p50/p99/max, state→command latency p50/p99/max (a state's publication to the arrival of the
 command answering it) and the age of the commands applied.
 
-Optional, behind parameters: SCHED_FIFO priority for the stepping thread and mlockall; when the
-OS refuses either, one warning line and the run goes on without it.
+Optional, behind parameters (arm_sim and the controller): SCHED_FIFO priority for all threads of
+the node — DDS's receive threads too, the stepping thread inherits it — and mlockall; when the OS
+refuses either, one warning line and the run goes on without it.
 """
 
 import collections
@@ -41,12 +42,22 @@ SWITCH_INTERVAL_S = 0.0001              # the stepping thread gets the GIL withi
 PUBLISH_HISTORY = 64                    # states whose publication times are kept for the latency
 
 
-def apply_os_settings(priority, lock_memory, warn):
-    """SCHED_FIFO ``priority`` (0 = leave the scheduling alone) for the calling thread and
-    mlockall; a refusal is one ``warn`` line, never an exception."""
+def _thread_ids():
+    """Every thread of this process (Linux: /proc/self/task), DDS's receive threads included."""
+    try:
+        return [int(name) for name in os.listdir("/proc/self/task")]
+    except OSError:
+        return [0]
+
+
+def apply_os_settings(priority, lock_memory, warn, whole_process=False):
+    """SCHED_FIFO ``priority`` (0 = leave the scheduling alone) for the calling thread — or every
+    thread of the process; threads started later inherit it — and mlockall; a refusal is one
+    ``warn`` line, never an exception."""
     if priority:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            for thread in _thread_ids() if whole_process else [0]:
+                os.sched_setscheduler(thread, os.SCHED_FIFO, os.sched_param(priority))
         except (OSError, AttributeError) as error:
             reason = getattr(error, "strerror", None) or str(error)
             warn(f"realtime.priority = {priority}: SCHED_FIFO refused by the OS ({reason}; it needs "
