@@ -89,8 +89,10 @@ def test_a_diverging_experiment_exits_1_naming_the_envelope_and_writes_no_report
                              "--control-rate", "1000", "--output", str(output), "--no-plots"],
                             capture_output=True, text=True, timeout=240)
     assert result.returncode == 1, result.stdout + result.stderr
-    assert "node arm_sim exited with status 1" in result.stderr
-    assert "safety envelope broken at sim time" in result.stderr and "max_saturated_time" in result.stderr
+    [headline] = [line for line in result.stderr.splitlines() if line.startswith("experiment: error:")]
+    assert headline.startswith("experiment: error: node arm_sim exited with status 1 during the adaptive_pd_known "
+                               "run: safety envelope broken at sim time")
+    assert "max_saturated_time" in headline
     assert "Traceback" not in result.stderr
     assert not (output / "report.md").exists() and not (output / "report.json").exists()
     run = read_bag(output / "adaptive_pd_known")          # the bag was closed: it reads back

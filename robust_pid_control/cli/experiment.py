@@ -142,9 +142,13 @@ def run_law(law, parameters, output, env, interrupted, overwrite=False):
         for name in names:
             code = nodes[name].returncode
             if code is not None:
-                lines = "\n    ".join(nodes[name].last_lines(6)) or "(no output)"
-                raise NodeFailed(f"node {name} exited with status {code} during the {law} run; "
-                                 f"its last output (full log {nodes[name].log_path}):\n    {lines}")
+                tail = nodes[name].last_lines(6)
+                # The node's own one-line reason (run_node prints "<node>: error: ...") goes first.
+                reasons = [line.split(": error: ", 1)[1] for line in tail if line.startswith(f"{name}: error: ")]
+                cause = f": {reasons[-1]}" if reasons else ""
+                lines = "\n    ".join(tail) or "(no output)"
+                raise NodeFailed(f"node {name} exited with status {code} during the {law} run{cause}\n"
+                                 f"  its last output (full log {nodes[name].log_path}):\n    {lines}")
 
     progress = Progress(law, duration_s)
     try:
