@@ -1,4 +1,4 @@
-"""Node processes: --help, start-up parameter errors, divergence, signals, realtime mode."""
+"""Node processes: --help, start-up parameter errors, divergence, signals, realtime mode, a stopped arm."""
 
 import math
 import signal
@@ -110,6 +110,32 @@ def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros
             assert arm.stop() == 0, arm.output()
             assert "late steps" in arm.stderr and "zero-torque steps" in arm.stderr
     assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
+
+
+def test_controller_says_when_the_states_stop_and_when_they_come_back(ros_domain):
+    """arm_sim killed: the controller has nothing to answer; it says so once, and keeps running."""
+    with RosSession() as session:
+        commands = session.collect(JointState, interface.JOINT_COMMAND_TOPIC, QOS, as_tuple)
+        states = session.node.create_publisher(JointState, interface.JOINT_STATES_TOPIC, QOS)
+        with start_node(NODES["trajectory"], {"duration": 2.0}), start_node(NODES["controller"]) as controller:
+            controller.wait_for_line(r"reference: 2001 points", 30)
+            session.wait_until(lambda: states.get_subscription_count() > 0, 10, "the controller's subscription")
+            for k in range(3):
+                state = JointState(name=["joint1", "joint2"], position=[0.6, 0.3], velocity=[0.0, 0.0])
+                state.header.stamp.nanosec = k * 500_000
+                states.publish(state)
+                session.wait_until(lambda k=k: any(c[0] == k * 500_000 for c in commands), 10, f"the answer to {k}")
+            controller.wait_for_line(r"no new state on /joint_states for 2 s after sim time 0\.0010 s "
+                                     r"\(arm_sim stopped\?\)", 30)
+            mark = controller.mark()
+            state.header.stamp.nanosec = 3 * 500_000
+            states.publish(state)
+            again = controller.wait_for_line(r"states again on /joint_states \(sim time 0\.0015 s\)", 30, mark)
+            assert controller.running()
+            with controller._changed:
+                lines = list(controller.lines["stderr"])
+            silent_period = lines[:lines.index(again)]
+            assert sum("no new state on" in line for line in silent_period) == 1, "said once, not every 0.5 s"
 
 
 def test_help_does_not_need_ros():

@@ -14,6 +14,8 @@ Rules:
 * A state with NaN/Inf values or wrong/missing joint names is answered with the last valid
   command (zero before the first) without advancing the law — never a NaN command; throttled log.
 * A stamp earlier than the last answered one (a restarted simulator) resets the law.
+* No new state for 2 s after the first (arm_sim stopped or killed): one warning saying so, and
+  an info line when states come again; the controller keeps running and answers them.
 * Trajectories are validated like joint_trajectory_controller (see ``conversions``); a rejected
   one is logged with the reason and the previous reference stays; a valid one replaces it and
   the ControllerStep keeps its timing (dt stays the true time between states).
@@ -27,9 +29,11 @@ Rules:
 """
 
 import sys
+import time
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -59,6 +63,8 @@ READ_ONLY = ("joint_names", "control_period", "realtime.priority")
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
 LOG_THROTTLE_S = 2.0
 FLUSH_TIMEOUT_S = 1.0
+STATE_WATCH_PERIOD_S = 0.5
+STATES_STOPPED_AFTER_S = 2.0
 
 
 @dataclass
@@ -86,6 +92,8 @@ class ControllerNode(Node):
         self._anchor_ns = 0         # the trajectory's header.stamp
         self._answered_ns = None    # stamp of the last state answered
         self._last_state_ns = 0
+        self._last_state_wall = None   # monotonic time of the last state answered (None: none yet)
+        self._states_stopped = False
         self._steps = 0
         self._subscribers_ready = False
         self._effort = [0.0] * n      # the last valid command (zero before the first)
@@ -101,6 +109,7 @@ class ControllerNode(Node):
         self.create_subscription(JointState, interface.JOINT_STATES_TOPIC, self._on_state, LOOP_SUBSCRIPTION_QOS,
                                  raw=True)
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
+        self.create_timer(STATE_WATCH_PERIOD_S, self._watch_states, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._log_sampling()
         priority = int(self.values["realtime.priority"])
         if not 0 <= priority <= 99:
@@ -178,6 +187,7 @@ class ControllerNode(Node):
         if not self._subscribers_ready and not self._check_subscribers():
             return
         self._answered_ns = self._last_state_ns = state_ns
+        self._last_state_wall = time.monotonic()
         if values is None:
             self.get_logger().warning(f"invalid state at {state_ns * 1e-9:.4f} s: {problem}; answering with "
                                       "the last valid command", throttle_duration_sec=LOG_THROTTLE_S)
@@ -206,6 +216,20 @@ class ControllerNode(Node):
         """The last valid effort, stamped with the state it answers (kept for repeats of it)."""
         self._command_bytes = self._command_codec.encode(state_ns, (), (), self._effort)
         self._command_publisher.publish(self._command_bytes)
+
+    def _watch_states(self):
+        """Say so when the states stop (arm_sim stopped or killed) and when they come back."""
+        if self._last_state_wall is None:
+            return
+        silent = time.monotonic() - self._last_state_wall >= STATES_STOPPED_AFTER_S
+        if silent and not self._states_stopped:
+            self.get_logger().warning(f"no new state on {interface.JOINT_STATES_TOPIC} for "
+                                      f"{STATES_STOPPED_AFTER_S:g} s after sim time {self._last_state_ns * 1e-9:.4f} s "
+                                      "(arm_sim stopped?): not answering until states come again")
+        elif not silent and self._states_stopped:
+            self.get_logger().info(f"states again on {interface.JOINT_STATES_TOPIC} "
+                                   f"(sim time {self._last_state_ns * 1e-9:.4f} s)")
+        self._states_stopped = silent
 
     def close(self):
         """Give reliable subscribers a moment to receive (or repair) the last answers."""
