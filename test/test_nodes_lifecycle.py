@@ -79,7 +79,7 @@ def test_signals_stop_every_node_cleanly(ros_domain, signals):
             process.kill()
 
 
-def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros_domain):
+def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_resumes(ros_domain):
     with RosSession() as session:
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
         with start_node(NODES["trajectory"], {"duration": 5.0}), \
@@ -107,6 +107,11 @@ def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros
             session.wait_until(lambda: len(states) > count + 100, 10, "states after the controller stopped")
             with session.lock:
                 assert all(state[3] == [0.0, 0.0] for state in states[-50:])
+                count = len(states)
+            with start_node(NODES["controller"], {"control_period": 0.001}) as restarted:   # resumes
+                session.wait_until(lambda: any(state[3] != [0.0, 0.0] for state in states[count:]), 60,
+                                   "states carrying the restarted controller's torque")
+                assert restarted.stop() == 0
             assert arm.stop() == 0, arm.output()
             assert "late steps" in arm.stderr and "zero-torque steps" in arm.stderr
     assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
