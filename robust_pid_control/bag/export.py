@@ -22,6 +22,7 @@ from robust_pid_control.bag.writer import BagError, BagWriter, offered_qos
 from robust_pid_control.core import config
 
 CONFIG_METADATA_NAME = "robust_pid_control"
+LOOP_DEPTH = 10000  # the nodes' loop publishers (nodes/conversions.py LOOP_PUBLISHER_QOS)
 
 
 class BagExportError(ValueError):
@@ -38,7 +39,7 @@ def _add_topics(bag):
     for topic, type_name in interface.TOPIC_TYPES.items():
         latched = topic in interface.LATCHED_TOPICS
         bag.add_topic(topic, type_name, [offered_qos(durability="transient_local" if latched else "volatile",
-                                                     depth=1 if latched else 1000)])
+                                                     depth=1 if latched else LOOP_DEPTH)])
 
 
 def write_simulation_bag(log, parameters, directory, name=None, overwrite=False, compression="none"):

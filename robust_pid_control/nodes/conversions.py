@@ -24,10 +24,12 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from robust_pid_control.bag.messages import FixedJointState, header_stamp_ns
 from robust_pid_control.core.reference import NS_PER_S, SampledTrajectory
 
-# State, command, clock and internals: reliable and volatile. The writer keeps 1000 samples
-# (0.5 s at 2 kHz) so a recorder that lags behind the lockstep loop loses nothing; readers in
-# the loop need only a few.
-LOOP_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+# State, command, clock and internals: reliable and volatile. The writer keeps 10,000 samples
+# (5 s at 2 kHz, the recorder's queue) so a recorder that lags behind the lockstep loop loses
+# nothing — a reliable KEEP_LAST writer overwrites samples a starved reader has not acknowledged
+# yet (measured: 1000 lost 1.0 % of a 60 s recording on the loaded 2-core machine once the raw-CDR
+# loop ran faster); readers in the loop need only a few.
+LOOP_PUBLISHER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10000,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.VOLATILE)
 LOOP_SUBSCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
