@@ -1,4 +1,4 @@
-"""Node processes: --help, start-up parameter errors, divergence, signals, realtime mode."""
+"""Node processes: --help, start-up parameter errors, divergence, signals, realtime mode, a stopped arm."""
 
 import math
 import signal
@@ -50,7 +50,8 @@ def test_divergence_stops_arm_sim_with_an_error_and_no_nan(ros_domain):
     with RosSession() as session:
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
         with start_node(NODES["trajectory"], {"duration": 1.0}), start_node(NODES["controller"], unstable), \
-                start_node(NODES["arm_sim"], {**unstable, "min_subscribers": 2}) as arm:
+                start_node(NODES["arm_sim"], {**unstable, "min_subscribers": 2, "max_tracking_error": 0.0,
+                                              "max_velocity": 0.0, "max_saturated_time": 0.0}) as arm:  # no envelope
             assert arm.wait(timeout=60) == 1, arm.output()
             assert "arm_sim: error: the arm's state diverged" in arm.stderr
             assert "Traceback" not in arm.stderr and "Error occurred at" not in arm.stderr  # no stack trace
@@ -78,22 +79,27 @@ def test_signals_stop_every_node_cleanly(ros_domain, signals):
             process.kill()
 
 
-def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros_domain):
+def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_resumes(ros_domain):
     with RosSession() as session:
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, as_tuple)
         with start_node(NODES["trajectory"], {"duration": 5.0}), \
                 start_node(NODES["controller"], {"control_period": 0.001}) as controller, \
-                start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001,
-                                              "min_subscribers": 2}) as arm:
+                start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001, "min_subscribers": 2,
+                                              # 1 kHz is unstable for these gains, the unpowered arm falls and a
+                                              # loaded machine is slow: without the envelope and the late-step
+                                              # rule (test_realtime.py, test_safety_envelope.py) it runs on
+                                              "max_tracking_error": 0.0, "max_velocity": 0.0,
+                                              "max_saturated_time": 0.0, "realtime.max_late_fraction": 0.0}) as arm:
             arm.wait_for_line("starting at sim time 0", 30)
-            # The clock does not wait for the controller in realtime mode: under load its
-            # discovery of the trajectory can take a while, and the arm runs with zero torque.
+            # The clock starts with the controller's answer to state 0 (republished until then).
             controller.wait_for_line("reference: ", 30)
             session.wait_until(lambda: len(states) > 300 and any(state[3] != [0.0, 0.0] for state in states),
                                30, "realtime states carrying the controller's torque")
             with session.lock:
                 stamps = [state[0] for state in states]
-                assert stamps == sorted(set(stamps)), "one state per tick, increasing stamps"
+                assert stamps == sorted(stamps) and stamps[0] == 0, stamps[:10]
+                running = stamps[stamps.count(0) - 1:]
+                assert running == sorted(set(running)), "after state 0: one state per tick, increasing stamps"
             assert controller.stop() == 0
             mark = arm.mark()
             arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)
@@ -101,9 +107,40 @@ def test_realtime_mode_steps_on_the_clock_and_zeroes_torque_without_commands(ros
             session.wait_until(lambda: len(states) > count + 100, 10, "states after the controller stopped")
             with session.lock:
                 assert all(state[3] == [0.0, 0.0] for state in states[-50:])
+                count = len(states)
+            with start_node(NODES["controller"], {"control_period": 0.001}) as restarted:   # resumes
+                session.wait_until(lambda: any(state[3] != [0.0, 0.0] for state in states[count:]), 60,
+                                   "states carrying the restarted controller's torque")
+                assert restarted.stop() == 0
             assert arm.stop() == 0, arm.output()
             assert "late steps" in arm.stderr and "zero-torque steps" in arm.stderr
     assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
+
+
+def test_controller_says_when_the_states_stop_and_when_they_come_back(ros_domain):
+    """arm_sim killed: the controller has nothing to answer; it says so once, and keeps running."""
+    with RosSession() as session:
+        commands = session.collect(JointState, interface.JOINT_COMMAND_TOPIC, QOS, as_tuple)
+        states = session.node.create_publisher(JointState, interface.JOINT_STATES_TOPIC, QOS)
+        with start_node(NODES["trajectory"], {"duration": 2.0}), start_node(NODES["controller"]) as controller:
+            controller.wait_for_line(r"reference: 2001 points", 30)
+            session.wait_until(lambda: states.get_subscription_count() > 0, 10, "the controller's subscription")
+            for k in range(3):
+                state = JointState(name=["joint1", "joint2"], position=[0.6, 0.3], velocity=[0.0, 0.0])
+                state.header.stamp.nanosec = k * 500_000
+                states.publish(state)
+                session.wait_until(lambda k=k: any(c[0] == k * 500_000 for c in commands), 10, f"the answer to {k}")
+            controller.wait_for_line(r"no new state on /joint_states for 2 s after sim time 0\.0010 s "
+                                     r"\(arm_sim stopped\?\)", 30)
+            mark = controller.mark()
+            state.header.stamp.nanosec = 3 * 500_000
+            states.publish(state)
+            again = controller.wait_for_line(r"states again on /joint_states \(sim time 0\.0015 s\)", 30, mark)
+            assert controller.running()
+            with controller._changed:
+                lines = list(controller.lines["stderr"])
+            silent_period = lines[:lines.index(again)]
+            assert sum("no new state on" in line for line in silent_period) == 1, "said once, not every 0.5 s"
 
 
 def test_help_does_not_need_ros():

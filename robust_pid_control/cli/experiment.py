@@ -90,7 +90,9 @@ def write_params_file(path, parameters, law, output):
     # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
     # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %
     # of the loop rate each). Their log lines carry wall time. The recorder takes /clock itself.
-    sections["recorder"] = {"use_sim_time": True, "output_directory": str(output), "bag_name": law}
+    # In real time, the recorder's log times are wall-clock receive times: analyze's timing block.
+    sim_time = parameters["arm_sim"].get("mode", "lockstep") == "lockstep"
+    sections["recorder"] = {"use_sim_time": sim_time, "output_directory": str(output), "bag_name": law}
     document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False))
@@ -142,9 +144,13 @@ def run_law(law, parameters, output, env, interrupted, overwrite=False):
         for name in names:
             code = nodes[name].returncode
             if code is not None:
-                lines = "\n    ".join(nodes[name].last_lines(6)) or "(no output)"
-                raise NodeFailed(f"node {name} exited with status {code} during the {law} run; "
-                                 f"its last output (full log {nodes[name].log_path}):\n    {lines}")
+                tail = nodes[name].last_lines(6)
+                # The node's own one-line reason (run_node prints "<node>: error: ...") goes first.
+                reasons = [line.split(": error: ", 1)[1] for line in tail if line.startswith(f"{name}: error: ")]
+                cause = f": {reasons[-1]}" if reasons else ""
+                lines = "\n    ".join(tail) or "(no output)"
+                raise NodeFailed(f"node {name} exited with status {code} during the {law} run{cause}\n"
+                                 f"  its last output (full log {nodes[name].log_path}):\n    {lines}")
 
     progress = Progress(law, duration_s)
     try:

@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
+from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
@@ -66,7 +67,21 @@ ARM_SIM = (
     Param("mode", "lockstep", "lockstep: step on each command (deterministic, sim time); "
           "realtime: step on a wall-clock timer", ("lockstep", "realtime")),
     Param("command_timeout", 0.01, "realtime: a command older than this (s) means zero torque"),
+    Param("realtime.max_late_fraction", 0.001, "realtime: stop the run (exit 1) when more than this fraction "
+          "of the steps in 0.5 s are late — woke over half a period after the deadline, or the controller's "
+          "answer came after it (0 = off)"),
+    Param("realtime.spin_wait", 0.0002, "realtime: wait out the last this-many seconds before each deadline "
+          "spinning instead of sleeping, s"),
+    Param("realtime.priority", 0, "realtime: SCHED_FIFO priority 1..99 of the node's threads (0 = normal "
+          "scheduling; a refusal by the OS is a warning)"),
+    Param("realtime.lock_memory", False, "realtime: mlockall the process's memory (a refusal is a warning)"),
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
+    Param("max_tracking_error", 3.0, "safety envelope: stop the run (exit 1) when any joint's |q − q_d| "
+          "exceeds this, rad (checked once /joint_trajectory has arrived; 0 = off)"),
+    Param("max_velocity", 30.0, "safety envelope: stop the run when any joint's |q̇| exceeds this, rad/s "
+          "(0 = off)"),
+    Param("max_saturated_time", 0.25, "safety envelope: stop the run when a joint's applied torque stays "
+          "at effort_limit this long, s (0 = off)"),
     Param("min_subscribers", 1, "node only: publish state 0 once /joint_states has this many "
           "subscribers (controller + recorder = 2)"),
     Param("start_timeout", 30.0, "node only: give up (error, exit 1) when the start-up conditions "
@@ -100,6 +115,8 @@ CONTROLLER = (
           "model and sum(bound) as the truth"),
     Param("min_command_subscribers", 1, "node only: answer states once /joint_command has this many "
           "subscribers (arm_sim + recorder = 2)"),
+    Param("realtime.priority", 0, "node only: SCHED_FIFO priority 1..99 of the node's threads, for arm_sim's "
+          "real-time mode (0 = normal scheduling; a refusal by the OS is a warning)"),
 )
 
 TRAJECTORY = (
@@ -246,6 +263,27 @@ def effort_limit(parameters):
 
 
 @dataclass
+class RealtimeSetup:
+    max_late_fraction: float
+    spin_wait_s: float
+    priority: int
+    lock_memory: bool
+
+
+def realtime_setup(parameters, period_ns):
+    """arm_sim's real-time mode settings, validated."""
+    fraction, spin = float(parameters["realtime.max_late_fraction"]), float(parameters["realtime.spin_wait"])
+    priority = int(parameters["realtime.priority"])
+    if not 0 <= fraction <= 1:
+        raise ValueError(f"realtime.max_late_fraction = {fraction!r}: must be in [0, 1] (0 = off)")
+    if not 0 <= spin < period_ns * 1e-9:
+        raise ValueError(f"realtime.spin_wait = {spin!r}: must be >= 0 s and shorter than control_period")
+    if not 0 <= priority <= 99:
+        raise ValueError(f"realtime.priority = {priority}: must be 0 (off) or a SCHED_FIFO priority 1..99")
+    return RealtimeSetup(fraction, spin, priority, bool(parameters["realtime.lock_memory"]))
+
+
+@dataclass
 class ArmSetup:
     model: TwoLinkPlanarArm
     disturbance: object
@@ -259,6 +297,8 @@ class ArmSetup:
     command_timeout_s: float
     duration_ns: int
     start_timeout_s: float
+    envelope: SafetyEnvelope
+    realtime: RealtimeSetup
 
 
 def arm_setup(parameters):
@@ -273,11 +313,15 @@ def arm_setup(parameters):
         raise ValueError(f"command_timeout = {timeout!r}: must be > 0 s")
     duration = seconds_or_zero("duration", parameters["duration"], ZERO_MEANS["duration"])
     start_timeout = seconds_or_zero("start_timeout", parameters["start_timeout"], ZERO_MEANS["start_timeout"])
+    limits = effort_limit(parameters)
+    envelope = envelope_from(*(float(parameters[name]) for name in ("max_tracking_error", "max_velocity",
+                                                                    "max_saturated_time")), limits, names)
+    period_ns = control_period_ns(parameters)
     return ArmSetup(model_from(parameters, "plant"), disturbance_from(parameters), names,
                     _joint_vector(parameters, "initial_position", len(names)),
                     _joint_vector(parameters, "initial_velocity", len(names)),
-                    control_period_ns(parameters), substeps, effort_limit(parameters),
-                    parameters["mode"], timeout, round(duration * 1e9), start_timeout)
+                    period_ns, substeps, limits, parameters["mode"], timeout, round(duration * 1e9),
+                    start_timeout, envelope, realtime_setup(parameters, period_ns))
 
 
 # What 0 s means for the times where 0 is a special value.
