@@ -13,6 +13,10 @@ export RMW_IMPLEMENTATION ?= rmw_fastrtps_cpp
 export MPLBACKEND ?= Agg
 
 PYTEST_ARGS ?=
+# The suite runs in TEST_WORKERS pytest-xdist processes, a test file per worker at a time (each
+# worker reserves its own ROS domain; node tests wait on DDS more than they compute).
+TEST_WORKERS ?= 2
+XDIST := -n $(TEST_WORKERS) --dist loadfile
 DEMO_ARGS ?=
 # CPU burners for test-stressed: one per core makes the machine behave like a slower one.
 BURNERS ?= $(shell nproc 2>/dev/null || echo 2)
@@ -52,7 +56,7 @@ lint: venv
 	$(BIN)/ruff check .
 
 test: venv lint
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python -m pytest $(XDIST) $(PYTEST_ARGS)
 
 # The pure-core tests only (laws, model, simulation, ...): fast feedback, no ROS processes.
 test-core: venv
@@ -60,7 +64,7 @@ test-core: venv
 
 # The whole suite while BURNERS busy processes compete for the CPUs: no verdict may depend on speed.
 test-stressed: venv lint
-	$(BIN)/python test/with_cpu_load.py --burners $(BURNERS) -- $(BIN)/python -m pytest $(PYTEST_ARGS)
+	$(BIN)/python test/with_cpu_load.py --burners $(BURNERS) -- $(BIN)/python -m pytest $(XDIST) $(PYTEST_ARGS)
 
 demo: venv
 	$(BIN)/experiment --law all --duration 10 --control-rate 2000 --mode lockstep --output runs $(DEMO_ARGS)

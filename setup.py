@@ -31,7 +31,7 @@ setup(
     # provides them, and the standalone set-up installs them from requirements-ros.txt.
     install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
                       "zstandard", "lz4"],
-    extras_require={"test": ["pytest", "hypothesis", "rosbags", "pin", "catkin_pkg",
+    extras_require={"test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "pin", "catkin_pkg",
                              "colcon-common-extensions", "ruff"]},
     zip_safe=True,
     maintainer="robust_pid_control maintainers",

@@ -34,7 +34,8 @@ def first_per_stamp(states):
     return [unique[stamp] for stamp in sorted(unique)]
 
 
-@pytest.mark.parametrize("law", ["robust_adaptive_pid_known", "adaptive_pd_known"])
+# Every law family: the 2-joint scalar form (adaptive laws) and the array form (references).
+@pytest.mark.parametrize("law", ["robust_adaptive_pid_known", "adaptive_pd_known", "pd_gravity", "computed_torque"])
 def test_lockstep_run_reproduces_the_offline_run(ros_domain, law):
     duration = 2.0
     with warnings.catch_warnings():

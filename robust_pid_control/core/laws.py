@@ -154,7 +154,10 @@ class ControlLaw:
         ∫e, b̂ and ε restart (they belong to one law's proof and would jolt the new law)."""
 
     def update(self, q, qd, reference, dt):
-        """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d); then advance by ``dt`` s."""
+        """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d); then advance by ``dt`` s.
+
+        q and q̇ may be any float sequences (the nodes decode tuples); the array form needs arrays."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
         q_d, qd_d, qdd_d = reference
         e = q - q_d
         de = qd - qd_d
