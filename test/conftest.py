@@ -15,6 +15,8 @@ _process_lock = []
 
 
 def pytest_configure(config):
+    config.addinivalue_line("markers", "core: pure-core test (no ROS process, no bag, no CLI); "
+                            "`pytest -m core` is the fast selection")
     os.environ.pop("ROS_STATIC_PEERS", None)
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"

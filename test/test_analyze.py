@@ -30,8 +30,9 @@ LAW = "robust_adaptive_pid_unknown"
 
 
 def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, reference=True,
-                        states_type=None, commands=True, config=True, law=LAW):
-    """A bag with q_d ≡ 0 (so e = q), e = A sin ωt, ė = B cos ωt, τ = C sin ωt at 1 kHz for 2 s.
+                        states_type=None, commands=True, config=True, law=LAW, scale=1.0):
+    """A bag with q_d ≡ 0 (so e = q), e = s A sin ωt, ė = s B cos ωt, τ = s C sin ωt at 1 kHz for
+    2 s (s = ``scale``, so every metric of ``closed_form_metrics`` scales by s).
 
     Like arm_sim: states k = 0..N (the last, at t = 2 s, is never answered) whose effort is the
     torque applied over the period before them; commands and internals for k = 0..N−1."""
@@ -54,7 +55,7 @@ def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, 
         for k in range(steps + 1):
             t_ns = k * PERIOD_NS
             phase = OMEGA * t_ns * 1e-9
-            e, de, tau = A * math.sin(phase), B * math.cos(phase), C * math.sin(phase)
+            e, de, tau = scale * A * math.sin(phase), scale * B * math.cos(phase), scale * C * math.sin(phase)
             if states_type:
                 bag.write(interface.JOINT_STATES_TOPIC, messages.string_cdr("not a state"), t_ns, t_ns)
             else:
@@ -77,9 +78,8 @@ def synthetic(tmp_path_factory):
     return write_synthetic_bag(tmp_path_factory.mktemp("synthetic"))
 
 
-def test_metrics_of_known_signals_equal_their_closed_forms(synthetic):
-    summary = summarize_run(load_run(synthetic), transient_s=1.0)
-    metrics = summary["metrics"]
+def closed_form_metrics(scale=1.0):
+    """{metric: per-joint array} of the synthetic signals, derived by hand (transient 1 s)."""
     span = DURATION_S - PERIOD_NS * 1e-9  # t_{N-1} − t_0
     closed = {
         "rms_error": A / math.sqrt(2),  # whole periods, uniform samples: exact
@@ -92,6 +92,13 @@ def test_metrics_of_known_signals_equal_their_closed_forms(synthetic):
         # 4C per period, less the last step back to 0 the samples never take
         "torque_variation_per_s": C * (8 - math.sin(OMEGA * PERIOD_NS * 1e-9)) / span,
     }
+    return {name: scale * value for name, value in closed.items()}
+
+
+def test_metrics_of_known_signals_equal_their_closed_forms(synthetic):
+    summary = summarize_run(load_run(synthetic), transient_s=1.0)
+    metrics = summary["metrics"]
+    closed = closed_form_metrics()
     tolerance = {"iae": 1e-5}
     for name, expected in closed.items():
         np.testing.assert_allclose(metrics[name], expected, rtol=tolerance.get(name, 1e-12), err_msg=name)
