@@ -345,7 +345,7 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
 
 def period_ns_from_seconds(period_s):
     """Control period in integer ns; rejects periods that are not a whole number of ns."""
-    period_ns = round(period_s * NS_PER_S)
-    if not (math.isfinite(period_s) and period_ns > 0) or abs(period_ns - period_s * NS_PER_S) > 1e-3:
+    period_ns = round(period_s * NS_PER_S) if math.isfinite(period_s) else 0     # round(inf) raises
+    if not period_ns > 0 or abs(period_ns - period_s * NS_PER_S) > 1e-3:
         raise ValueError(f"control_period = {period_s!r}: must be > 0 s and a whole number of ns")
     return period_ns
