@@ -5,6 +5,8 @@ import pytest
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import GainError
 
+pytestmark = pytest.mark.core
+
 
 def write(tmp_path, text):
     path = tmp_path / "params.yaml"

@@ -13,6 +13,8 @@ from robust_pid_control.core.disturbance import (
     SinusoidalDisturbance,
 )
 
+pytestmark = pytest.mark.core
+
 DISTURBANCES = {
     "none": NoDisturbance(), "paper": AffineDisturbance(), "affine": AffineDisturbance((0.5, -2.0), -3.0, 0.7),
     "constant": ConstantDisturbance((1.0, -2.0)), "sinusoidal": SinusoidalDisturbance((1.5, 0.5), 3.0),

@@ -21,6 +21,8 @@ from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
 
+pytestmark = pytest.mark.core
+
 ARM = TwoLinkPlanarArm()                     # the paper's plant, Sec. 4
 R1, R2, M1, M2, G = 1.0, 0.8, 0.5, 0.5, 9.81
 KP, KD, KI, GAMMA = (1000.0, 400.0), (180.0, 150.0), (180.0, 150.0), 5.0   # (45)

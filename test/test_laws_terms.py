@@ -7,10 +7,10 @@ import math
 
 import numpy as np
 import pytest
-from test_laws import ARM, GAMMA, KD, KI, KP, Q0, REFERENCE, STATE, psi_by_hand
+from test_laws import ARM, GAMMA, KD, KI, KP, Q0, REFERENCE, STATE, B, psi_by_hand
 
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance
-from robust_pid_control.core.laws import make_law
+from robust_pid_control.core.laws import make_law, sampling_margin, sampling_warning
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
 
@@ -208,3 +208,95 @@ def test_pd_gravity_holds_the_arm_at_rest_at_a_set_point():
                         set_point, np.zeros(2), 500_000, 1_000_000_000, ["joint1", "joint2"])
     assert np.abs(log.q - set_point).max() < 1e-9
     assert np.abs(log.tau - gravity_by_hand(set_point)).max() < 1e-5
+
+
+# -- the other laws' internals, sgn(0), and the 0/0 guard of (32) ------------------------
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("name", ["pd_gravity", "computed_torque", "adaptive_pd_known", "adaptive_pd_unknown",
+                                  "robust_adaptive_pid_known"])
+def test_published_x_is_the_sliding_variable_of_each_law(name, form):
+    """x = ė + γe for the PD-type laws and the references ([25], [26]), x = ė + γe + ∫e for PID (3)."""
+    law = make_law(name, ARM)
+    if law.adaptive:
+        in_form(law, form)
+    law.integral_error = np.array(LARGE_IE)
+    law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    e, de = STATE["q"] - REFERENCE[0], STATE["qd"] - REFERENCE[1]
+    expected = de + GAMMA * e + (np.array(LARGE_IE) if law.integral else 0.0)
+    snapshot = law.snapshot_dict()
+    assert [snapshot["x/joint1"], snapshot["x/joint2"]] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "adaptive_pd_known"])
+def test_sgn_of_a_zero_sliding_variable_is_zero_in_9(name, form):
+    """v_i = −(b1 + …) sgn(x_i) with sgn(0) = 0: on joint 1 exactly on the reference (e1 = ė1 = 0,
+    ∫e = 0, so x1 = 0) the robust term adds nothing there, and the torque stays finite."""
+    law = in_form(make_law(name, ARM), form)
+    q, qd = STATE["q"].copy(), STATE["qd"].copy()
+    q[0], qd[0] = REFERENCE[0][0], REFERENCE[1][0]
+    tau = law.update(q, qd, REFERENCE, DT)
+    e, de = q - REFERENCE[0], qd - REFERENCE[1]
+    x = de + GAMMA * e
+    assert x[0] == 0.0 and x[1] != 0.0
+    qd_k, qdd_k = REFERENCE[1] - GAMMA * e, REFERENCE[2] - GAMMA * de - (e if law.integral else 0.0)
+    gain = B[0] + B[1] * np.linalg.norm(e) + B[2] * np.linalg.norm(de)          # ∫e = 0: no b4 term
+    expected = -np.array(KP) * e - np.array(KD) * de + psi_by_hand(q, qd, qd_k, qdd_k) @ np.zeros(3) \
+        - gain * np.array([0.0, np.sign(x[1])])
+    assert tau == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_robust_term_32_is_zero_when_b_hat_and_epsilon_are_zero(form):
+    """(32) is 0/0 for b̂ = 0 and ε = 0 (ε underflows to 0.0 after ≈ 18.6 s at λ2 = 40 without a
+    floor): the law takes V = 0, and τ is the PID part alone, finite."""
+    law = in_form(prepared("robust_adaptive_pid_unknown", {}, (0.0, 0.0), p_hat=(0.0, 0.0, 0.0), b_hat=0.0,
+                           epsilon=0.0), form)
+    tau = law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
+    e, de = STATE["q"] - REFERENCE[0], STATE["qd"] - REFERENCE[1]
+    assert tau == pytest.approx(-np.array(KP) * e - np.array(KD) * de, rel=1e-12)
+
+
+# -- the sampling warning ------------------------------------------------------------------
+
+def largest_eigenvalue_of_m_inverse_k(q, k1, k2):
+    """λ_max of M(q)⁻¹ diag(k1, k2) for the arm of (41), from det(K − λM) = 0 (a quadratic)."""
+    p1, p2, p3 = ARM.parameters()
+    m11, m12, m22 = p1 + p2 + 2 * p3 * math.cos(q[1]), p2 + p3 * math.cos(q[1]), p2
+    a, b, c = m11 * m22 - m12**2, -(k1 * m22 + k2 * m11), k1 * k2
+    return (-b + math.sqrt(b * b - 4 * a * c)) / (2 * a)
+
+
+@pytest.mark.parametrize(("name", "gamma_term"), [("robust_adaptive_pid_unknown", GAMMA), ("adaptive_pd_known", GAMMA),
+                                                  ("pd_gravity", 0.0)])
+def test_sampling_margin_is_two_over_T_times_the_fastest_velocity_pole(name, gamma_term):
+    """ZOH on v̇ = −A v: stable iff T λ(A) < 2, A = M⁻¹K_D + γI (adaptive laws) or M⁻¹K_D (PD +
+    gravity): margin = 2 / (T max_q λ_max(A)), here over two configurations given explicitly."""
+    law = make_law(name, ARM)
+    configurations = [(0.3, 0.0), (0.0, 2.0)]
+    worst = max(largest_eigenvalue_of_m_inverse_k(q, *KD) for q in configurations) + gamma_term
+    assert sampling_margin(law, ARM, 0.001, np.array(configurations)) == pytest.approx(2 / (0.001 * worst), rel=1e-9)
+
+
+def test_sampling_margin_of_computed_torque_is_that_of_its_acceleration_gain():
+    """Computed torque cancels M: A = K_D, margin = 2 / (T max k_D) at any configuration."""
+    law = make_law("computed_torque", ARM, {"kd": [160.0, 100.0]})
+    assert sampling_margin(law, ARM, 0.001) == pytest.approx(2 / (0.001 * 160.0), rel=1e-12)
+
+
+@pytest.mark.parametrize(("rate_hz", "expected"), [
+    (101, None),                                       # margin 2·101/160 = 1.2625 >= 1.25
+    (99, "the stability margin is thin (margin 1.24; use >= 100 Hz or lower kd)"),
+    (85, "the stability margin is thin (margin 1.06; use >= 100 Hz or lower kd)"),
+    (75, "the sampled loop is predicted to diverge (margin 0.94; use >= 100 Hz or lower kd)"),
+])
+def test_sampling_warning_thresholds_and_the_rate_it_recommends(rate_hz, expected):
+    """Warning below margin 1.25, "diverge" below 1; the rate it names gives margin 1.25:
+    f = 1.25 · max k_D / 2 = 100 Hz for computed torque with k_D = (160, 100) 1/s."""
+    law = make_law("computed_torque", ARM, {"kd": [160.0, 100.0]})
+    message = sampling_warning(law, ARM, 1.0 / rate_hz)
+    if expected is None:
+        assert message is None
+    else:
+        assert message == f"control rate {rate_hz} Hz is too low for law computed_torque with these gains: {expected}"

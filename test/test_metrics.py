@@ -7,6 +7,8 @@ import pytest
 
 from robust_pid_control.core.metrics import METRIC_NAMES, run_summary, tracking_metrics
 
+pytestmark = pytest.mark.core
+
 A, OMEGA = 0.2, 2 * math.pi          # e = A sin ωt over whole periods
 T = np.arange(0, 100_000) * 1e-4     # 10 s at 10 kHz
 

@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 
 from robust_pid_control.core.model import TwoLinkPlanarArm
 
+pytestmark = pytest.mark.core
+
 R1, R2, M1, M2, G = 1.0, 0.8, 0.5, 0.5, 9.81
 angle = st.floats(-2 * math.pi, 2 * math.pi, allow_nan=False)
 rate = st.floats(-20.0, 20.0, allow_nan=False)

@@ -12,6 +12,8 @@ from robust_pid_control.core.reference import (
     SampledTrajectory,
 )
 
+pytestmark = pytest.mark.core
+
 
 class Quintic:
     """q(t) = Σ a_j t^j per joint: quintic Hermite interpolation must reproduce it exactly."""

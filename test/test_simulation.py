@@ -20,6 +20,8 @@ from robust_pid_control.core.simulation import (
     simulate_loop,
 )
 
+pytestmark = pytest.mark.core
+
 ARM = TwoLinkPlanarArm()
 TRAJECTORY = SampledTrajectory.from_reference(CosineReference(), 1.0, 0.001)
 
