@@ -140,3 +140,24 @@ def test_control_period_in_whole_nanoseconds(period_s, period_ns):
 def test_control_period_that_is_not_a_positive_whole_number_of_ns_is_rejected(period_s):
     with pytest.raises(ValueError, match=r"control_period = .*: must be > 0 s and a whole number of ns"):
         period_ns_from_seconds(period_s)
+
+
+@pytest.mark.parametrize("duration_ns", [0, 400_000, 2_000_000])
+def test_log_of_a_run_names_its_law_joints_parameters_and_shapes(duration_ns):
+    """N = ⌊duration / T⌋ steps (0 when the run is shorter than one period): arrays (N, n) and
+    internals (N, len(labels)); the true P of (44); the final state after N periods."""
+    trajectory = SampledTrajectory.from_reference(CosineReference(), 0.01, 0.001)
+    law = make_law("robust_adaptive_pid_unknown", ARM)
+    log = simulate_loop(ArmPlant(ARM, AffineDisturbance(), trajectory), ControllerStep(law, trajectory),
+                        (0.6, 0.3), (0.0, 0.0), 500_000, duration_ns, ["shoulder", "elbow"])
+    steps = duration_ns // 500_000
+    assert (log.law, log.joint_names, log.labels) == ("robust_adaptive_pid_unknown", ["shoulder", "elbow"], law.labels)
+    assert log.parameter_true.tolist() == pytest.approx([1.0, 0.5 * 0.8**2, 0.5 * 0.8])   # (44): (m1+m2) r1², m2 r2², m2 r1 r2
+    for name in ("q", "qd", "q_d", "qd_d", "qdd_d", "tau"):
+        assert getattr(log, name).shape == (steps, 2), name
+    assert log.internals.shape == (steps, len(law.labels))
+    assert log.t_ns.tolist() == [k * 500_000 for k in range(steps)]
+    if steps == 0:
+        assert log.final_q.tolist() == [0.6, 0.3]
+    else:
+        assert log.q[0].tolist() == [0.6, 0.3] and not np.array_equal(log.final_q, log.q[-1])
