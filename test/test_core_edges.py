@@ -152,7 +152,7 @@ def test_log_of_a_run_names_its_law_joints_parameters_and_shapes(duration_ns):
                         (0.6, 0.3), (0.0, 0.0), 500_000, duration_ns, ["shoulder", "elbow"])
     steps = duration_ns // 500_000
     assert (log.law, log.joint_names, log.labels) == ("robust_adaptive_pid_unknown", ["shoulder", "elbow"], law.labels)
-    assert log.parameter_true.tolist() == pytest.approx([1.0, 0.5 * 0.8**2, 0.5 * 0.8])   # (44): (m1+m2) r1², m2 r2², m2 r1 r2
+    assert log.parameter_true.tolist() == pytest.approx([1.0, 0.5 * 0.8**2, 0.5 * 0.8])   # (44)
     for name in ("q", "qd", "q_d", "qd_d", "qdd_d", "tau"):
         assert getattr(log, name).shape == (steps, 2), name
     assert log.internals.shape == (steps, len(law.labels))
