@@ -279,6 +279,15 @@ def test_sampling_margin_is_two_over_T_times_the_fastest_velocity_pole(name, gam
     assert sampling_margin(law, ARM, 0.001, np.array(configurations)) == pytest.approx(2 / (0.001 * worst), rel=1e-9)
 
 
+def test_default_configurations_find_the_worst_case_of_the_arm():
+    """λ(M⁻¹K_D) depends on q2 only and is largest where M is lightest (cos q2 = −1): the 64 sampled
+    configurations get within 0.5 % of the exact worst case over q2 ∈ [−π, π] (measured 0.03 %)."""
+    law = make_law("robust_adaptive_pid_known", ARM)
+    worst = max(largest_eigenvalue_of_m_inverse_k((0.0, q2), *KD) for q2 in np.linspace(-math.pi, math.pi, 4001))
+    exact = 2 / (0.001 * (worst + GAMMA))
+    assert exact <= sampling_margin(law, ARM, 0.001) <= 1.005 * exact
+
+
 def test_sampling_margin_of_computed_torque_is_that_of_its_acceleration_gain():
     """Computed torque cancels M: A = K_D, margin = 2 / (T max k_D) at any configuration."""
     law = make_law("computed_torque", ARM, {"kd": [160.0, 100.0]})
