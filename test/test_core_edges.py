@@ -161,3 +161,27 @@ def test_log_of_a_run_names_its_law_joints_parameters_and_shapes(duration_ns):
         assert log.final_q.tolist() == [0.6, 0.3]
     else:
         assert log.q[0].tolist() == [0.6, 0.3] and not np.array_equal(log.final_q, log.q[-1])
+
+
+class CallOnlyDisturbance:
+    """u(t) = 50 sin(2πt) with only the array call (no ``evaluate``): the plant wraps it."""
+
+    def __call__(self, t, e, de):
+        return SinusoidalDisturbance(amplitude=(50.0, 50.0))(t, e, de)
+
+
+def test_a_disturbance_with_only_the_array_call_gets_the_stage_times():
+    plant = ArmPlant(ARM, CallOnlyDisturbance())
+    reference = ArmPlant(ARM, SinusoidalDisturbance(amplitude=(50.0, 50.0)))
+    q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
+    for a, b in zip(plant.step(123_500_000, 500_000, q, qd, tau), reference.step(123_500_000, 500_000, q, qd, tau),
+                    strict=True):
+        assert a == pytest.approx(b, rel=1e-13, abs=1e-15)
+
+
+def test_first_command_integrates_over_the_default_period_of_half_a_millisecond():
+    """Before any previous state, dt = 500 µs (2 kHz): ∫e after the first command is e(0) · 0.0005."""
+    trajectory = SampledTrajectory.from_reference(CosineReference(), 0.01, 0.001)
+    law = make_law("robust_adaptive_pid_known", ARM)
+    ControllerStep(law, trajectory).command(0, np.array([0.6, 0.3]), np.zeros(2))
+    assert law.integral_error == pytest.approx((np.array([0.6, 0.3]) - 1.0) * 0.0005, rel=1e-15)
