@@ -229,21 +229,23 @@ def test_published_x_is_the_sliding_variable_of_each_law(name, form):
 
 
 @pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("joint", [0, 1])
 @pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "adaptive_pd_known"])
-def test_sgn_of_a_zero_sliding_variable_is_zero_in_9(name, form):
-    """v_i = −(b1 + …) sgn(x_i) with sgn(0) = 0: on joint 1 exactly on the reference (e1 = ė1 = 0,
-    ∫e = 0, so x1 = 0) the robust term adds nothing there, and the torque stays finite."""
+def test_sgn_of_a_zero_sliding_variable_is_zero_in_9(name, joint, form):
+    """v_i = −(b1 + …) sgn(x_i) with sgn(0) = 0: with one joint exactly on the reference (e_i =
+    ė_i = 0, ∫e = 0, so x_i = 0) the robust term adds nothing there, and the torque stays finite."""
     law = in_form(make_law(name, ARM), form)
     q, qd = STATE["q"].copy(), STATE["qd"].copy()
-    q[0], qd[0] = REFERENCE[0][0], REFERENCE[1][0]
+    q[joint], qd[joint] = REFERENCE[0][joint], REFERENCE[1][joint]
     tau = law.update(q, qd, REFERENCE, DT)
     e, de = q - REFERENCE[0], qd - REFERENCE[1]
     x = de + GAMMA * e
-    assert x[0] == 0.0 and x[1] != 0.0
+    assert x[joint] == 0.0 and x[1 - joint] != 0.0
     qd_k, qdd_k = REFERENCE[1] - GAMMA * e, REFERENCE[2] - GAMMA * de - (e if law.integral else 0.0)
     gain = B[0] + B[1] * np.linalg.norm(e) + B[2] * np.linalg.norm(de)          # ∫e = 0: no b4 term
     expected = -np.array(KP) * e - np.array(KD) * de + psi_by_hand(q, qd, qd_k, qdd_k) @ np.zeros(3) \
-        - gain * np.array([0.0, np.sign(x[1])])
+        - gain * np.sign(x)
+    assert np.sign(x)[joint] == 0.0
     assert tau == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
