@@ -4,6 +4,7 @@
 #   bench/mutation.sh                 # mutate, run the pure-core tests against every mutant
 #   MUTATION_JOBS=1 bench/mutation.sh # fewer workers on a busy machine
 #   bench/mutation.sh --show          # list the survivors of the last run (diffs: `mutmut show NAME` there)
+#   bench/mutation.sh 'robust_pid_control.core.laws.x_sampling*'   # only these mutants (names or globs)
 #
 # A tool for developers, not part of CI: it installs mutmut into the project venv on demand and
 # works in a scratch copy (MUTATION_DIR, default /tmp/robust_pid_control-mutation), so the
@@ -16,7 +17,7 @@ ROOT=$(cd "$(dirname "$0")/.." && pwd)
 VENV=${VENV:-$ROOT/.venv}
 WORK=${MUTATION_DIR:-/tmp/robust_pid_control-mutation}
 JOBS=${MUTATION_JOBS:-2}
-TESTS=${MUTATION_TESTS:-"test_laws.py test_laws_terms.py test_model.py test_simulation.py"}
+TESTS=${MUTATION_TESTS:-"test_laws.py test_laws_terms.py test_model.py test_simulation.py test_core_edges.py"}
 MUTATE="robust_pid_control/core/laws.py robust_pid_control/core/model.py robust_pid_control/core/simulation.py"
 
 if [[ ${1:-} == --show ]]; then
@@ -54,7 +55,7 @@ done
 
 cd "$WORK"
 start=$(date +%s)
-"$VENV/bin/mutmut" run --max-children "$JOBS" > mutmut-run.log 2>&1 || { tail -40 mutmut-run.log; exit 1; }
+"$VENV/bin/mutmut" run --max-children "$JOBS" "$@" > mutmut-run.log 2>&1 || { tail -40 mutmut-run.log; exit 1; }
 end=$(date +%s)
 "$VENV/bin/mutmut" export-cicd-stats > /dev/null
 echo "mutmut over: $MUTATE"
