@@ -21,7 +21,7 @@ DEMO_ARGS ?=
 # CPU burners for test-stressed: one per core makes the machine behave like a slower one.
 BURNERS ?= $(shell nproc 2>/dev/null || echo 2)
 
-.PHONY: venv test test-core test-stressed lint demo bench clean
+.PHONY: venv test test-core test-stressed mutate known-bugs lint demo bench clean
 venv: $(STAMP)
 
 # This package's ament prefix inside the venv, as `colcon build --symlink-install` lays it out:
@@ -61,6 +61,14 @@ test: venv lint
 # The pure-core tests only (laws, model, simulation, ...): fast feedback, no ROS processes.
 test-core: venv
 	$(BIN)/python -m pytest -m core $(PYTEST_ARGS)
+
+# Mutation testing of core/ against the core tests (mutmut, installed on demand; over an hour).
+mutate: venv
+	VENV=$(abspath $(VENV)) bench/mutation.sh
+
+# Each bug that once survived the core tests, put into a scratch copy: the tests that catch it.
+known-bugs: venv
+	$(BIN)/python bench/known_bugs.py
 
 # The whole suite while BURNERS busy processes compete for the CPUs: no verdict may depend on speed.
 test-stressed: venv lint
