@@ -99,7 +99,6 @@ def test_paper_table_is_left_out_without_both_laws_of_a_pair(bags, tmp_path):
     header = table_after(report.table, TITLE)[0]
     assert header == ["metric", "joint", "PID (known bound)", "PD (known bound)", "PID/PD"]
     assert list(report.paper_comparison) == ["known bound"]
-    (tmp_path / "one").mkdir()
     report = write_report({"adaptive_pd_known": bags["adaptive_pd_known"]}, tmp_path / "one", plots=False)
     assert TITLE not in report.table and report.paper_comparison == {}
 

@@ -79,6 +79,7 @@ def _json_safe(value):
 def write_report(bags, output, transient_s=1.0, plots=True, command=None):
     """Analyze ``bags`` ({law: bag path}); write figures/, report.md, report.json under ``output``."""
     output = Path(output)
+    output.mkdir(parents=True, exist_ok=True)  # figures/ would create it; without plots nothing does
     runs = {law: load_run(path) for law, path in bags.items()}
     summaries = {law: summarize_run(run, transient_s) for law, run in runs.items()}
     figure_paths = []
