@@ -160,6 +160,24 @@ def start_node(module, parameters=None, params_file=None, args=(), env=None):
                        name=module.rsplit(".", 1)[-1])
 
 
+# A controller whose commands go to the test instead of arm_sim: the test relays them (plus
+# whatever it adds), so a free-running lockstep loop runs at the pace at which the test takes its
+# messages and the test sees every message on any machine. (A Fast DDS reader holds at most 5000
+# samples whatever its depth: a loop that outruns a Python subscriber makes it lose some.)
+RELAYED_COMMAND_TOPIC = "/test/genuine_command"
+
+
+def start_relayed_controller(parameters=None):
+    """The controller node, publishing its commands on ``RELAYED_COMMAND_TOPIC``."""
+    from robust_pid_control import interface
+
+    command = node_command("robust_pid_control.nodes.controller", parameters)
+    if "--ros-args" not in command:
+        command.append("--ros-args")
+    command += ["-r", f"{interface.JOINT_COMMAND_TOPIC}:={RELAYED_COMMAND_TOPIC}"]
+    return NodeProcess(command, name="controller")
+
+
 class RosSession:
     """An rclpy node spun in a background thread, on ROS_DOMAIN_ID of ``os.environ``."""
 
@@ -193,6 +211,23 @@ class RosSession:
 
         self.node.create_subscription(msg_type, topic, on_message, qos)
         return received
+
+    def relay_commands(self, qos, before_forwarding=None):
+        """Forward every command of a ``start_relayed_controller`` to arm_sim, after calling
+        ``before_forwarding(msg)`` (with the session's lock not held)."""
+        from sensor_msgs.msg import JointState
+
+        from robust_pid_control import interface
+
+        publisher = self.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, qos)
+
+        def forward(msg):
+            if before_forwarding is not None:
+                before_forwarding(msg)
+            publisher.publish(msg)
+
+        self.node.create_subscription(JointState, RELAYED_COMMAND_TOPIC, forward, qos)
+        return publisher
 
     def wait_until(self, predicate, timeout=30.0, what="condition"):
         timeout = max(timeout, HANG_GUARD_S)

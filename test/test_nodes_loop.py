@@ -6,7 +6,7 @@ import warnings
 
 import numpy as np
 import pytest
-from node_helpers import RosSession, start_node
+from node_helpers import RosSession, start_node, start_relayed_controller
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -75,7 +75,8 @@ def test_law_switch_and_rejected_changes_while_running(ros_domain):
     with RosSession() as session:
         internals = session.collect(JointState, interface.INTERNALS_TOPIC, COLLECT_QOS, internals_tuple)
         configs = session.collect(String, interface.CONFIG_TOPIC, LATCHED_SUBSCRIPTION_QOS, lambda m: m.data)
-        with start_node(TRAJECTORY, {"duration": 30.0}), start_node(CONTROLLER) as controller, \
+        session.relay_commands(COLLECT_QOS)  # the loop runs at this process's pace: no internals lost
+        with start_node(TRAJECTORY, {"duration": 30.0}), start_relayed_controller() as controller, \
                 start_node(ARM_SIM) as arm:
             session.wait_until(lambda: len(internals) > 100, 60, "internals")
             assert internals[-1][0] == "robust_adaptive_pid_known"

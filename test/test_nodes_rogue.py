@@ -7,7 +7,8 @@ import math
 import warnings
 
 import numpy as np
-from node_helpers import NodeProcess, RosSession, node_command, start_node
+from node_helpers import RELAYED_COMMAND_TOPIC as GENUINE_TOPIC
+from node_helpers import RosSession, start_node, start_relayed_controller
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -19,7 +20,6 @@ from robust_pid_control.nodes.conversions import LATCHED_QOS, stamp_ns
 QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
 PERIOD_NS = 500_000
 LAW = "robust_adaptive_pid_known"
-GENUINE_TOPIC = "/test/genuine_command"
 NAN = float("nan")
 
 
@@ -85,10 +85,8 @@ def test_rogue_commands_and_trajectories_change_nothing(ros_domain):
         session.node.create_subscription(JointState, GENUINE_TOPIC, relay, QOS)
         session.node.create_subscription(JointState, interface.INTERNALS_TOPIC,
                                          lambda msg: record(interface.INTERNALS_TOPIC, msg), QOS)
-        controller_command = [*node_command("robust_pid_control.nodes.controller", {"law": LAW}),
-                              "-r", f"{interface.JOINT_COMMAND_TOPIC}:={GENUINE_TOPIC}"]
         with start_node("robust_pid_control.nodes.trajectory", {"duration": duration}) as trajectory, \
-                NodeProcess(controller_command, name="controller") as controller, \
+                start_relayed_controller({"law": LAW}) as controller, \
                 start_node("robust_pid_control.nodes.arm_sim", {"duration": duration, "min_subscribers": 2}) as arm:
             try:
                 status = arm.wait(timeout=300)

@@ -5,7 +5,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
-from node_helpers import RosSession, start_node
+from node_helpers import RosSession, start_node, start_relayed_controller
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -95,9 +95,11 @@ def test_reset_moves_only_the_arm_the_controller_and_the_reference_carry_on(ros_
             stamp_ns(msg.header.stamp), dict(zip(msg.name, msg.position, strict=True))))
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS,
                                  lambda msg: (stamp_ns(msg.header.stamp), list(msg.position)))
+        # The loop runs at the pace of this process (it relays the commands): it sees every message.
+        session.relay_commands(QOS)
         reset = session.node.create_client(Trigger, "/arm_sim/reset")
         with start_node("robust_pid_control.nodes.trajectory", {"duration": 60.0}), \
-                start_node("robust_pid_control.nodes.controller", {"min_command_subscribers": 1}), \
+                start_relayed_controller({"min_command_subscribers": 1}), \
                 start_node("robust_pid_control.nodes.arm_sim", {"min_subscribers": 2}):
             session.wait_until(lambda: len(internals) > 400, 60, "the loop running (internals)")
             answer = call(session, reset)
