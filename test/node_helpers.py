@@ -156,6 +156,10 @@ class NodeProcess:
 
 
 def start_node(module, parameters=None, params_file=None, args=(), env=None):
+    if module.endswith(".arm_sim") and params_file is None:
+        # arm_sim gives up after start_timeout (30 s) of waiting for its peers; on a loaded machine
+        # start-up has taken longer. The tests' own hang guard decides instead.
+        parameters = {"start_timeout": HANG_GUARD_S, **(parameters or {})}
     return NodeProcess(node_command(module, parameters, params_file, args), env=env,
                        name=module.rsplit(".", 1)[-1])
 

@@ -78,7 +78,10 @@ def test_law_switch_and_rejected_changes_while_running(ros_domain):
         session.relay_commands(COLLECT_QOS)  # the loop runs at this process's pace: no internals lost
         with start_node(TRAJECTORY, {"duration": 30.0}), start_relayed_controller() as controller, \
                 start_node(ARM_SIM) as arm:
-            session.wait_until(lambda: len(internals) > 100, 60, "internals")
+            try:
+                session.wait_until(lambda: len(internals) > 100, 60, "internals")
+            except AssertionError as error:
+                raise AssertionError(f"{error}\n{arm.output()}\n{controller.output()}") from None
             assert internals[-1][0] == "robust_adaptive_pid_known"
 
             results = session.set_parameters("controller", {"law": "adaptive_pd_known"})
