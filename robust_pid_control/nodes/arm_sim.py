@@ -85,7 +85,7 @@ REPUBLISH_AFTER_S = 0.1
 WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
 LOG_THROTTLE_S = 2.0
-FLUSH_TIMEOUT_S = 1.0
+FLUSH_TIMEOUT_S = 10.0  # a lost last sample is repaired after a heartbeat (Fast DDS: 3 s); 1 s lost bag tails
 
 
 class ArmSimNode(Node):
