@@ -41,6 +41,11 @@ PACKAGE = "robust_pid_control"
 NODE_FILES = ("sim.yaml", "trajectory.yaml")
 # Deaths by launch's own stop signals (a node signalled before its handlers existed): no failure.
 STOPPED_BY_LAUNCH = (-signal.SIGINT, -signal.SIGTERM)
+# The status asyncio reports when it lost the real one ("Unknown child process pid N, will report
+# returncode 255"): on Ctrl-C the node exits on the terminal's SIGINT, and launch's own SIGINT
+# (subprocess.Popen.send_signal polls first) reaps it before asyncio's waitpid thread does. Seen
+# under load. The nodes never exit 255 themselves (0, 1 or 2), so during shutdown it is no failure.
+STATUS_LOST_BY_ASYNCIO = 255
 
 
 class NodeFailed(RuntimeError):
@@ -51,7 +56,7 @@ class NodeFailed(RuntimeError):
 def _on_node_exit(event, context):
     """Any node ending ends the experiment; a failed one makes the whole launch fail."""
     status = event.returncode
-    if status == 0 or (context.is_shutdown and status in STOPPED_BY_LAUNCH):
+    if status == 0 or (context.is_shutdown and status in (*STOPPED_BY_LAUNCH, STATUS_LOST_BY_ASYNCIO)):
         if context.is_shutdown:
             return None
         return [EmitEvent(event=Shutdown(reason=f"{event.process_name} finished"))]

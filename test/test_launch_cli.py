@@ -21,7 +21,8 @@ from robust_pid_control.core.config import load_parameter_file
 BAG_NAME = re.compile(r"^rosbag2_\d{4}_\d{2}_\d{2}-\d{2}_\d{2}_\d{2}$")
 DURATION_S = 0.5
 # arm_sim's states of a DURATION_S run: t_k = k · control_period for k = 0 .. duration / period.
-SIM_YAML = Path(__file__).resolve().parents[1] / "config" / "sim.yaml"
+ROOT = Path(__file__).resolve().parents[1]
+SIM_YAML = ROOT / "config" / "sim.yaml"
 PERIOD_S = load_parameter_file(SIM_YAML)["arm_sim"]["control_period"]
 EXPECTED_STAMPS_NS = {k * round(PERIOD_S * 1e9) for k in range(round(DURATION_S / PERIOD_S) + 1)}
 
@@ -138,3 +139,34 @@ def test_stopping_the_launch_while_its_nodes_import_ends_it_quietly_with_status_
         assert run.wait(timeout=120) == 0, run.output()
     assert_no_traceback(run.output())
     assert "process has died" not in run.output()
+
+
+@pytest.mark.parametrize("status, shutting_down, fails", [
+    (0, False, False), (0, True, False),
+    (-signal.SIGINT, True, False), (-signal.SIGTERM, True, False),
+    (255, True, False),     # asyncio lost the status of a node launch was stopping (see the launch file)
+    (-signal.SIGINT, False, True), (255, False, True), (1, True, True), (2, False, True)])
+def test_exit_rule_of_the_launch_file(status, shutting_down, fails):
+    """Which node exits fail the launch: errors always; stop signals and a status asyncio lost
+    ("Unknown child process pid N, will report returncode 255", seen on Ctrl-C under load) only
+    while launch is stopping the nodes."""
+    require_ros2_cli()
+    import importlib.util
+    from types import SimpleNamespace
+
+    from launch.events import Shutdown
+
+    spec = importlib.util.spec_from_file_location("experiment_launch", ROOT / "launch" / "experiment.launch.py")
+    launch_file = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch_file)
+    event = SimpleNamespace(returncode=status, process_name="controller-3")
+    context = SimpleNamespace(is_shutdown=shutting_down)
+    if fails:
+        with pytest.raises(launch_file.NodeFailed, match=rf"controller-3 exited with status {status}"):
+            launch_file._on_node_exit(event, context)
+        return
+    actions = launch_file._on_node_exit(event, context)
+    if shutting_down:
+        assert actions is None
+    else:
+        assert [type(action.event) for action in actions] == [Shutdown]

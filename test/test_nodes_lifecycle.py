@@ -102,11 +102,15 @@ def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_res
                 assert running == sorted(set(running)), "after state 0: one state per tick, increasing stamps"
             assert controller.stop() == 0
             mark = arm.mark()
-            arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)
+            arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 30, mark)
+            # This process may receive the states well behind arm_sim on a loaded machine: wait for the
+            # zero-torque ones to arrive, then for 100 more, and check the torque stayed zero throughout.
+            session.wait_until(lambda: len(states) >= 50 and all(state[3] == [0.0, 0.0] for state in states[-50:]),
+                               60, "50 zero-torque states in a row after the controller stopped")
             count = len(states)
-            session.wait_until(lambda: len(states) > count + 100, 10, "states after the controller stopped")
+            session.wait_until(lambda: len(states) > count + 100, 60, "states after the controller stopped")
             with session.lock:
-                assert all(state[3] == [0.0, 0.0] for state in states[-50:])
+                assert all(state[3] == [0.0, 0.0] for state in states[count - 50:])
                 count = len(states)
             with start_node(NODES["controller"], {"control_period": 0.001}) as restarted:   # resumes
                 session.wait_until(lambda: any(state[3] != [0.0, 0.0] for state in states[count:]), 60,
