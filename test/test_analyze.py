@@ -32,12 +32,13 @@ LAW = "robust_adaptive_pid_unknown"
 
 def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, reference=True,
                         states_type=None, commands=True, config=True, law=LAW, namespace="", duration_s=DURATION_S,
-                        scale=1.0):
+                        scale=1.0, arm_parameters=None, skip_states=(), skip_commands=()):
     """A bag with q_d ≡ 0 (so e = q), e = s A sin ωt, ė = s B cos ωt, τ = s C sin ωt at 1 kHz for
     2 s (s = ``scale``, so every metric of ``closed_form_metrics`` scales by s).
 
     Like arm_sim: states k = 0..N (the last, at t = 2 s, is never answered) whose effort is the
-    torque applied over the period before them; commands and internals for k = 0..N−1."""
+    torque applied over the period before them; commands and internals for k = 0..N−1, except
+    the states ``skip_states`` and the commands ``skip_commands`` (sets of k: lost messages)."""
     steps = round(duration_s * 1e9 / PERIOD_NS)
     with BagWriter(directory, name, chunk_size=16384) as bag:
         for topic, type_name in interface.TOPIC_TYPES.items():
@@ -45,7 +46,7 @@ def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, 
                 type_name = states_type
             bag.add_topic(topic, type_name, [offered_qos()])
         if config:
-            for node, parameters in (("arm_sim", {**PLANT, "joint_names": JOINTS}),
+            for node, parameters in (("arm_sim", {**PLANT, "joint_names": JOINTS, **(arm_parameters or {})}),
                                      ("controller", {"law": law, "joint_names": JOINTS})):
                 text = json.dumps({"node": f"{namespace}/{node}", "stamp_ns": 0, "parameters": parameters})
                 bag.write(interface.CONFIG_TOPIC, messages.string_cdr(text), 0, 0)
@@ -60,13 +61,13 @@ def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, 
             e, de, tau = scale * A * math.sin(phase), scale * B * math.cos(phase), scale * C * math.sin(phase)
             if states_type:
                 bag.write(interface.JOINT_STATES_TOPIC, messages.string_cdr("not a state"), t_ns, t_ns)
-            else:
+            elif k not in skip_states:
                 state = messages.joint_state_cdr(t_ns, JOINTS, e, de, () if commands else previous_tau)
                 bag.write(interface.JOINT_STATES_TOPIC, state, t_ns, t_ns)
             previous_tau = tau
             if k == steps:
                 break
-            if commands:
+            if commands and k not in skip_commands:
                 bag.write(interface.JOINT_COMMAND_TOPIC, messages.joint_state_cdr(t_ns, JOINTS, (), (), tau),
                           t_ns, t_ns)
             internals = [*(e + internal_error_offset), 1.0 + k, 2.0, 3.0, 0.1 * k, 1.0 / (k + 1)]
@@ -247,3 +248,34 @@ def test_runs_of_equal_length_are_compared_whole_without_a_note(synthetic, tmp_p
     other = write_synthetic_bag(tmp_path, name="same_length", law="adaptive_pd_unknown")
     summaries, note = comparable_summaries([load_run(synthetic), load_run(other)], DEFAULT_TRANSIENT)
     assert note is None and summaries[0] == summarize_run(load_run(synthetic), DEFAULT_TRANSIENT)
+
+
+LOOP = {"control_period": PERIOD_NS * 1e-9, "duration": DURATION_S}   # 2000 steps of 1 ms
+
+
+@pytest.mark.parametrize("arm, skip_states, skip_commands, written_s, lost", [
+    (LOOP, (), (), DURATION_S, None),
+    (LOOP, {500, 501, 1700}, (), DURATION_S, {"expected": 2000, "states": 3, "tail": 0, "commands": 0}),
+    (LOOP, (), {0, 999}, DURATION_S, {"expected": 2000, "states": 0, "tail": 0, "commands": 2}),
+    # Ended at 1.5 s (state 1500 is its last, never answered): 500 steps short of the duration.
+    (LOOP, (), (), 1.5, {"expected": 2000, "states": 0, "tail": 500, "commands": 0}),
+    # Real time: a state without a command is a zero-torque step, not a lost message.
+    ({**LOOP, "mode": "realtime"}, (), {999}, DURATION_S, None),
+    ({**LOOP, "duration": 0.0}, {10}, (), DURATION_S, {"expected": 2000, "states": 1, "tail": 0, "commands": 0}),
+])
+def test_lost_steps_are_counted_against_the_runs_period_and_duration(tmp_path, arm, skip_states, skip_commands,
+                                                                     written_s, lost):
+    bag = write_synthetic_bag(tmp_path, arm_parameters=arm, skip_states=skip_states, skip_commands=skip_commands,
+                              duration_s=written_s)
+    run = load_run(bag)
+    assert run.lost == lost
+    summary = summarize_run(run)
+    assert summary.get("lost") == lost
+    text = " ".join(run.warnings)
+    if lost and lost["states"]:
+        first = min(skip_states) * PERIOD_NS * 1e-9
+        assert f"{lost['states']} of 2000 steps have no /joint_states in the bag (first at t = {first:.4f} s)" in text
+    if lost and lost["tail"]:
+        assert f"states end at t = {1.5 - PERIOD_NS * 1e-9:.4f} s, 500 steps before the run's duration 2 s" in text
+    if lost is None:
+        assert "lost" not in text and "end at" not in text

@@ -71,10 +71,23 @@ def test_experiment_records_reports_and_agrees_with_simulate(experiment_run):
     assert offline.returncode == 0, offline.stderr
     expected = json.loads(offline.stdout)
     measured = report["runs"][LAW]
+    assert "lost" not in measured, measured["lost"]     # every step's state and command is in the bag
     # The lockstep ROS run is the offline run, to the bit.
     assert measured["metrics"] == expected["metrics"]
     assert measured.get("final_estimates") == expected.get("final_estimates")
     assert "RMS e after transient" in result.stdout and "report:" in result.stdout
+
+
+def test_a_bag_that_lost_steps_fails_the_experiment_naming_the_law(capsys):
+    from robust_pid_control.cli.experiment import _check_complete
+
+    complete = {"metrics": {}}
+    assert _check_complete({"pd_gravity": complete}) == 0
+    lost = {"expected": 4000, "states": 3, "tail": 70, "commands": 1}
+    assert _check_complete({"pd_gravity": complete, "adaptive_pd_known": {"lost": lost}}) == 1
+    assert capsys.readouterr().err.splitlines() == [
+        "experiment: error: adaptive_pd_known: the bag lacks 73 of 4000 states and 1 commands of the run "
+        "(messages lost; see the report's warnings)"]
 
 
 def test_sigint_stops_every_node_finalizes_the_bag_and_exits_130(tmp_path):

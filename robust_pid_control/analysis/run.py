@@ -59,6 +59,7 @@ class RunSignals:
     internals_difference: float = None  # max |e_internals − e| over matched samples (rad)
     message_count: int = 0
     timing: dict = None                 # real-time runs: analysis.timing.run_timing's block
+    lost: dict = None                   # steps of the run the bag lacks (see _lost_steps), if any
 
     @property
     def t(self):
@@ -278,7 +279,14 @@ def load_run(path):
     if rows.size > 1:
         stepped = states.stamp_ns[rows] < states.stamp_ns[rows].max()
         rows, q, qd = rows[stepped], q[stepped], qd[stepped]
+    lost = _lost_steps(states.stamp_ns[rows], parameters, warnings)
     matched, tau = _applied_torque(contents, path, names, states, rows, parameters, warnings)
+    if lost is not None and parameters["arm_sim"].get("mode", "lockstep") == "lockstep":
+        # In lockstep every stepped state waited for its command; in real time a missing one
+        # is a zero-torque step (the timing block counts those).
+        lost["commands"] = int((~matched).sum())
+    if lost is not None and not any(lost.get(key) for key in ("states", "tail", "commands")):
+        lost = None
     rows, q, qd = rows[matched], q[matched], qd[matched]
     if rows.size == 0:
         raise RunError(f"{path}: no {interface.JOINT_STATES_TOPIC} message has a matching "
@@ -294,7 +302,30 @@ def load_run(path):
         warnings.append("true parameters unknown: the bag has no arm_sim configuration")
     _check_internals(run)
     run.timing = _timing(contents, path, names, states, parameters, warnings)
+    run.lost = lost
     return run
+
+
+def _lost_steps(stepped_ns, parameters, warnings):
+    """The run's steps k·T (k = 0 … N−1 for a duration N·T) without a state in the bag:
+    {"expected": N, "states": gaps up to the last state, "tail": steps after it} (an unlimited
+    run has no tail); None when the bag has no arm_sim configuration to know T from."""
+    arm = parameters.get("arm_sim", {})
+    if "control_period" not in arm or stepped_ns.size == 0:
+        return None
+    period_ns = config.control_period_ns(arm)
+    last_ns = int(stepped_ns.max())
+    duration_ns = round(float(arm.get("duration", 0.0)) * 1e9)
+    expected = np.arange(0, max(duration_ns, last_ns + period_ns), period_ns, dtype=np.int64)
+    missing = expected[~np.isin(expected, stepped_ns)]
+    gaps, tail = missing[missing < last_ns], missing[missing > last_ns]
+    if gaps.size:
+        warnings.append(f"{gaps.size} of {expected.size} steps have no {interface.JOINT_STATES_TOPIC} "
+                        f"in the bag (first at t = {gaps[0] * 1e-9:.4f} s): messages were lost")
+    if tail.size:
+        warnings.append(f"the bag's states end at t = {last_ns * 1e-9:.4f} s, {tail.size} steps before the "
+                        f"run's duration {duration_ns * 1e-9:g} s (stopped early, or its last messages were lost)")
+    return {"expected": int(expected.size), "states": int(gaps.size), "tail": int(tail.size)}
 
 
 def _timing(contents, path, names, states, parameters, warnings):
@@ -388,6 +419,8 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
     if run.internals_difference is not None and run.internals_difference > INTERNALS_TOLERANCE:
         summary["internals_disagreement"] = {"max_abs_error_difference": run.internals_difference,
                                              "tolerance": INTERNALS_TOLERANCE}
+    if run.lost is not None:
+        summary["lost"] = dict(run.lost)
     if run.timing is not None:
         summary["timing"] = {key: value for key, value in run.timing.items() if key != "series"}
     if run.warnings:

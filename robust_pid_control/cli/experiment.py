@@ -244,6 +244,21 @@ def experiment(argv):
         report = write_report(existing, output, transient_s=args.transient, plots=not args.no_plots)
         print(report.table)
         print(f"\nreport: {report.markdown_path}")
+        if status == 0:
+            status = _check_complete(report.summaries)
+    return status
+
+
+def _check_complete(summaries):
+    """1 (and one line per law) when a finished run's bag lacks steps: lost messages are a failure."""
+    status = 0
+    for law, summary in summaries.items():
+        lost = summary.get("lost")
+        if lost:
+            status = 1
+            print(f"experiment: error: {law}: the bag lacks {lost['states'] + lost['tail']} of {lost['expected']} "
+                  f"states and {lost.get('commands', 0)} commands of the run (messages lost; see the report's "
+                  "warnings)", file=sys.stderr)
     return status
 
 

@@ -62,7 +62,7 @@ READ_ONLY = ("joint_names", "control_period", "realtime.priority")
 # Changing only these keeps the running law object.
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
 LOG_THROTTLE_S = 2.0
-FLUSH_TIMEOUT_S = 1.0
+FLUSH_TIMEOUT_S = 10.0  # as arm_sim: a lost last sample is repaired after a heartbeat (Fast DDS: 3 s)
 STATE_WATCH_PERIOD_S = 0.5
 STATES_STOPPED_AFTER_S = 2.0
 
