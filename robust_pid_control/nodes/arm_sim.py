@@ -53,7 +53,6 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
@@ -77,7 +76,7 @@ from robust_pid_control.nodes.conversions import (
     trajectory_from_message,
 )
 from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
-from robust_pid_control.nodes.runtime import ParameterError, run_node
+from robust_pid_control.nodes.runtime import ParameterError, flush, run_node
 
 NODE_NAME = "arm_sim"
 HOUSEKEEPING_PERIOD_S = 0.1   # republish / start-up checks / reports
@@ -85,7 +84,6 @@ REPUBLISH_AFTER_S = 0.1
 WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
 LOG_THROTTLE_S = 2.0
-FLUSH_TIMEOUT_S = 10.0  # a lost last sample is repaired after a heartbeat (Fast DDS: 3 s); 1 s lost bag tails
 
 
 class ArmSimNode(Node):
@@ -323,8 +321,7 @@ class ArmSimNode(Node):
             self._stepper.stop()
         done = self.finished and not getattr(self, "failure", None)
         self.get_logger().info(("finished: " if done else "stopped: ") + self.report())
-        for publisher in (self._state_publisher, self._clock_publisher):
-            publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
+        flush((self._state_publisher, self._clock_publisher))
 
 
 HELP = params.help_text(NODE_NAME, "Simulates the two-link arm of eq. (1) and publishes /joint_states and "

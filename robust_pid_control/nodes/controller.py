@@ -34,7 +34,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -55,14 +54,13 @@ from robust_pid_control.nodes.conversions import (
     trajectory_from_message,
 )
 from robust_pid_control.nodes.realtime import apply_os_settings
-from robust_pid_control.nodes.runtime import ParameterError, run_node
+from robust_pid_control.nodes.runtime import ParameterError, flush, run_node
 
 NODE_NAME = "controller"
 READ_ONLY = ("joint_names", "control_period", "realtime.priority")
 # Changing only these keeps the running law object.
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
 LOG_THROTTLE_S = 2.0
-FLUSH_TIMEOUT_S = 10.0  # as arm_sim: a lost last sample is repaired after a heartbeat (Fast DDS: 3 s)
 STATE_WATCH_PERIOD_S = 0.5
 STATES_STOPPED_AFTER_S = 2.0
 
@@ -234,8 +232,7 @@ class ControllerNode(Node):
 
     def close(self):
         """Give reliable subscribers a moment to receive (or repair) the last answers."""
-        for publisher in (self._command_publisher, self._internals_publisher):
-            publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
+        flush((self._command_publisher, self._internals_publisher))
 
     def _check_subscribers(self):
         have, need = self._command_publisher.get_subscription_count(), self._config.min_command_subscribers

@@ -16,6 +16,23 @@ EXIT_RUNTIME_ERROR = 1
 EXIT_PARAMETER_ERROR = 2
 
 
+# A reliable sample lost at the end is repaired only after the writer's next heartbeat (Fast DDS:
+# every 3 s): waiting 1 s lost the last ~16-70 steps of bags under load.
+FLUSH_TIMEOUT_S = 10.0
+
+
+def flush(publishers, timeout_s=FLUSH_TIMEOUT_S):
+    """Wait until every reliable subscriber acknowledged the last samples of ``publishers`` (at
+    most ``timeout_s`` in all: a subscriber that vanished must not hold up the stop)."""
+    import time
+
+    from rclpy.duration import Duration
+
+    deadline = time.monotonic() + timeout_s
+    for publisher in publishers:
+        publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
+
+
 class ParameterError(ValueError):
     """A parameter value is invalid; the message names the parameter, the value and the rule."""
 
