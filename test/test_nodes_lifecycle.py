@@ -55,7 +55,8 @@ def test_divergence_stops_arm_sim_with_an_error_and_no_nan(ros_domain):
             assert arm.wait(timeout=60) == 1, arm.output()
             assert "arm_sim: error: the arm's state diverged" in arm.stderr
             assert "Traceback" not in arm.stderr and "Error occurred at" not in arm.stderr  # no stack trace
-            errors = [line for line in arm.stderr.splitlines() if "error" in line.lower()]
+            # Error lines only: an INFO line may mention the tracking error (waiting for the reference).
+            errors = [line for line in arm.stderr.splitlines() if "[ERROR]" in line or "error:" in line.lower()]
             assert len(errors) == 1, errors
     assert len(states) > 3
     assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
