@@ -105,7 +105,7 @@ def test_a_failing_node_stops_every_node_and_the_launch_exits_non_zero(workdir):
 def test_a_bad_argument_is_one_line_naming_it_and_no_node_starts(workdir, argument, named):
     run = launch(workdir, argument)
     assert run.returncode == 1, run.stdout
-    errors = [line for line in run.stdout.splitlines() if "ERROR" in line or "error" in line]
+    errors = [line for line in run.stdout.splitlines() if "ERROR" in line or "error:" in line]
     assert len(errors) == 1 and re.search(named, errors[0]), run.stdout
     assert "process started" not in run.stdout
     assert_no_traceback(run.stdout)

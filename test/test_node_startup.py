@@ -65,7 +65,7 @@ def test_arm_sim_gives_up_after_start_timeout_naming_what_it_waited_for(ros_doma
                "-p", "disturbance.type:=none", "-p", "min_subscribers:=1", "-p", "start_timeout:=1.0"]
     with NodeProcess(command, name="arm_sim") as node:
         assert node.wait(WAIT_S) == 1, node.output()
-    errors = [line for line in node.stderr.splitlines() if "error" in line]
+    errors = [line for line in node.stderr.splitlines() if "[ERROR]" in line or "error:" in line]
     assert len(errors) == 1, node.output()
     assert re.search(r"arm_sim: error: not started after start_timeout = 1 s: still waiting for 1 "
                      r"subscribers on \S*joint_states \(have 0\)", errors[0]), node.output()

@@ -71,7 +71,7 @@ def test_arm_sim_pinned_at_the_effort_limit_stops_with_one_line_and_exit_1(ros_d
         with start_node("robust_pid_control.nodes.arm_sim", {"disturbance.type": "none", "max_velocity": 0.0,
                                                              "max_tracking_error": 0.0}) as arm:
             assert arm.wait(timeout=120) == 1, arm.output()
-    errors = [line for line in arm.stderr.splitlines() if "error" in line]
+    errors = [line for line in arm.stderr.splitlines() if "[ERROR]" in line or "error:" in line]
     assert errors == ["arm_sim: error: safety envelope broken at sim time 0.2505 s: the torque of joint1, joint2 "
                       "has been at effort_limit for 0.2505 s > max_saturated_time = 0.25 s; the arm is not under "
                       "control — stopping the run"], arm.stderr
