@@ -123,7 +123,8 @@ class NodeProcess:
 
     def wait(self, timeout=STOP_TIMEOUT_S):
         """Exit status once the process ends and its output is read; AssertionError with the
-        output so far if it is still running after ``timeout`` s."""
+        output so far if it is still running after ``timeout`` s (at least ``HANG_GUARD_S``)."""
+        timeout = max(timeout, HANG_GUARD_S)
         try:
             status = self.process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:

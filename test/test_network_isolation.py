@@ -34,13 +34,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from node_helpers import HANG_GUARD_S
 
 from robust_pid_control.ros_env import DISCOVERY_VARIABLES
 
 BIN = Path(sys.executable).parent
 SIM_DURATION_S = 1.0  # lockstep at 2 kHz: 2000 state/command round trips before arm_sim exits 0
-LOOP_TIMEOUT_S = 25.0
-STOP_TIMEOUT_S = 10.0
+LOOP_TIMEOUT_S = HANG_GUARD_S   # deadlines guard against hangs only (a loaded machine is slow)
+STOP_TIMEOUT_S = 30.0           # the nodes wait up to 10 s for their last samples' acknowledgements
 # Fast DDS's default port mapping: SPDP multicast discovery of domain d on 239.255.0.1:7400 + 250 d.
 DISCOVERY_MULTICAST_GROUP = "239.255.0.1"
 
@@ -342,7 +343,7 @@ def test_user_set_static_peers_are_contacted_through_the_veth(network, ros_domai
     node = subprocess.Popen(network.command([BIN / "trajectory"]), env=user_environment(**chosen),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 10.0
+        deadline = time.monotonic() + HANG_GUARD_S    # until the node (slow to start under load) sends
         while time.monotonic() < deadline and not any(frame.is_rtps for frame in capture.frames()):
             time.sleep(0.1)
     finally:

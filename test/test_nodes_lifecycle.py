@@ -1,12 +1,13 @@
 """Node processes: --help, start-up parameter errors, divergence, signals, realtime mode, a stopped arm."""
 
 import math
+import re
 import signal
 import subprocess
 import sys
 
 import pytest
-from node_helpers import RosSession, node_command, start_node
+from node_helpers import HANG_GUARD_S, RosSession, node_command, start_node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -38,7 +39,8 @@ def test_help_lists_the_parameters(node, parameter):
     ("trajectory", {"sample_period": 0.0}, "sample_period"),
 ])
 def test_startup_parameter_error_is_one_line_and_exit_2(ros_domain, node, parameters, named):
-    result = subprocess.run(node_command(NODES[node], parameters), capture_output=True, text=True, timeout=30)
+    result = subprocess.run(node_command(NODES[node], parameters), capture_output=True, text=True,
+                            timeout=HANG_GUARD_S)
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and named in lines[0] and lines[0].startswith(f"{node}: error:"), result.stderr
@@ -103,15 +105,17 @@ def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_res
                 assert running == sorted(set(running)), "after state 0: one state per tick, increasing stamps"
             assert controller.stop() == 0
             mark = arm.mark()
-            arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 30, mark)
-            # This process may receive the states well behind arm_sim on a loaded machine: wait for the
-            # zero-torque ones to arrive, then for 100 more, and check the torque stayed zero throughout.
-            session.wait_until(lambda: len(states) >= 50 and all(state[3] == [0.0, 0.0] for state in states[-50:]),
-                               60, "50 zero-torque states in a row after the controller stopped")
-            count = len(states)
-            session.wait_until(lambda: len(states) > count + 100, 60, "states after the controller stopped")
+            line = arm.wait_for_line(r"no command newer than 0\.01 s on /joint_command: applying zero torque "
+                                     r"\(sim time (\d+\.\d+) s\)", 30, mark)
+            # A zero-torque step after the controller exited, at sim time t0: a command still in flight
+            # may answer a state up to command_timeout before t0; after that, nothing but zero torque.
+            # (This process may receive the states well behind arm_sim on a loaded machine: by stamp.)
+            quiet_ns = round(float(re.search(r"sim time (\d+\.\d+) s", line).group(1)) * 1e9) + 10_000_000
+            session.wait_until(lambda: sum(state[0] > quiet_ns for state in states) > 100, 60,
+                               "100 states after the controller stopped")
             with session.lock:
-                assert all(state[3] == [0.0, 0.0] for state in states[count - 50:])
+                after = [state for state in states if state[0] > quiet_ns]
+                assert all(state[3] == [0.0, 0.0] for state in after), [s for s in after if s[3] != [0.0, 0.0]][:3]
                 count = len(states)
             with start_node(NODES["controller"], {"control_period": 0.001}) as restarted:   # resumes
                 session.wait_until(lambda: any(state[3] != [0.0, 0.0] for state in states[count:]), 60,
@@ -120,6 +124,35 @@ def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_res
             assert arm.stop() == 0, arm.output()
             assert "late steps" in arm.stderr and "zero-torque steps" in arm.stderr
     assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
+
+
+def test_realtime_mode_applies_no_command_that_answers_a_state_older_than_command_timeout(ros_domain):
+    """A command that arrives on time but answers a state of long ago (delivered late, e.g. repaired
+    after a DDS heartbeat) is no answer: zero torque, as for a controller gone quiet."""
+    with RosSession() as session:
+        commands = session.node.create_publisher(JointState, interface.JOINT_COMMAND_TOPIC, QOS)
+        states = []
+
+        def answer(msg):  # a controller whose answers are 20 ms stale (command_timeout is 10 ms)
+            t = stamp_ns(msg.header.stamp)
+            with session.lock:
+                states.append(as_tuple(msg))
+            command = JointState(name=["joint1", "joint2"], effort=[1.0, 1.0])
+            command.header.stamp.nanosec = max(0, t - 20_000_000)
+            commands.publish(command)
+
+        session.node.create_subscription(JointState, interface.JOINT_STATES_TOPIC, answer, QOS)
+        with start_node(NODES["arm_sim"], {"mode": "realtime", "control_period": 0.001, "duration": 0.3,
+                                          "disturbance.type": "none", "command_timeout": 0.01,
+                                          "max_tracking_error": 0.0, "max_velocity": 0.0,
+                                          "max_saturated_time": 0.0, "realtime.max_late_fraction": 0.0}) as arm:
+            assert arm.wait(timeout=120) == 0, arm.output()
+        session.wait_until(lambda: any(state[0] == 300_000_000 for state in states), 60, "the last state")
+        with session.lock:
+            # The answer to state 0 (stamp 0) is fresh until 10 ms; every later one is 20 ms old.
+            late = [state for state in states if state[0] > 11_000_000]
+        assert len(late) > 250 and all(state[3] == [0.0, 0.0] for state in late), \
+            [state for state in late if state[3] != [0.0, 0.0]][:3]
 
 
 def test_controller_says_when_the_states_stop_and_when_they_come_back(ros_domain):

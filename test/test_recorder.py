@@ -128,7 +128,7 @@ def start_publisher(count, rate_hz):
     return start([sys.executable, "-c", PUBLISHER], str(count), str(rate_hz))
 
 
-def stop(process, timeout_s=15):
+def stop(process, timeout_s=HANG_GUARD_S):
     """SIGINT, then wait; returns the exit status (kills and fails if it hangs)."""
     if process.poll() is None:
         process.send_signal(signal.SIGINT)
@@ -217,7 +217,7 @@ def test_sigkill_leaves_a_bag_readable_up_to_the_last_chunk(tmp_path, ros_domain
             time.sleep(0.1)
         on_disk = len(recover_messages(mcap_path).messages)
         recorder.kill()
-        recorder.wait(timeout=30)
+        recorder.wait(timeout=HANG_GUARD_S)
     finally:
         stop(publisher)
         if recorder is not None and recorder.poll() is None:
@@ -237,7 +237,7 @@ def test_sigkill_leaves_a_bag_readable_up_to_the_last_chunk(tmp_path, ros_domain
 def test_existing_bag_is_an_error_naming_the_path(tmp_path, ros_domain):
     (tmp_path / "bag").mkdir()
     recorder = start_recorder(tmp_path)
-    assert recorder.wait(timeout=15) == 2
+    assert recorder.wait(timeout=HANG_GUARD_S) == 2
     error = recorder.err.text()
     assert error.count("\n") == 0, error  # one line, no traceback
     assert "recorder: error: bag_name=" in error and str(tmp_path / "bag") in error
@@ -271,7 +271,7 @@ def test_unwritable_output_directory_is_an_error_naming_the_path(tmp_path, ros_d
     directory = unusable_directory(tmp_path, kind)
     command = [*RECORDER, "--ros-args", "-p", f"output_directory:={directory}", "-p", "bag_name:=bag"]
     # As root (CI), the recorder runs without the capability to override permissions.
-    result = subprocess.run(command, capture_output=True, text=True, timeout=60,
+    result = subprocess.run(command, capture_output=True, text=True, timeout=HANG_GUARD_S,
                             preexec_fn=without_dac_override if os.geteuid() == 0 else None)
     assert result.returncode == 2, result.stderr
     error = result.stderr.strip()
@@ -281,7 +281,7 @@ def test_unwritable_output_directory_is_an_error_naming_the_path(tmp_path, ros_d
 
 def test_bad_parameter_names_parameter_value_and_rule(tmp_path, ros_domain):
     recorder = start_recorder(tmp_path, "compression:=brotli")
-    assert recorder.wait(timeout=15) == 2
+    assert recorder.wait(timeout=HANG_GUARD_S) == 2
     error = recorder.err.text()
     assert "compression='brotli'" in error and "none, zstd, lz4" in error
     assert not (tmp_path / "bag").exists()
@@ -296,7 +296,7 @@ def test_second_sigint_during_shutdown_is_harmless(tmp_path, ros_domain):
             break
         recorder.send_signal(signum)
         time.sleep(0.002)
-    assert recorder.wait(timeout=15) == 0
+    assert recorder.wait(timeout=HANG_GUARD_S) == 0
     error = recorder.err.text()
     assert "Traceback" not in error and "KeyboardInterrupt" not in error, error
     assert (Path(tmp_path) / "bag" / "metadata.yaml").is_file()

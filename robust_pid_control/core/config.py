@@ -66,7 +66,8 @@ ARM_SIM = (
     EFFORT_LIMIT,
     Param("mode", "lockstep", "lockstep: step on each command (deterministic, sim time); "
           "realtime: step on a wall-clock timer", ("lockstep", "realtime")),
-    Param("command_timeout", 0.01, "realtime: a command older than this (s) means zero torque"),
+    Param("command_timeout", 0.01, "realtime: a command received this long ago (s), or answering a state "
+          "this much older than the step, means zero torque"),
     Param("realtime.max_late_fraction", 0.001, "realtime: stop the run (exit 1) when more than this fraction "
           "of the steps in 0.5 s are late — woke over half a period after the deadline, or the controller's "
           "answer came after it (0 = off)"),

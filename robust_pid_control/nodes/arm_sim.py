@@ -21,7 +21,8 @@ Modes:
   controller on /joint_command" is logged every few seconds.
 * ``realtime``: state 0 is published (and republished) until the controller answers it; from
   then a stepping thread steps at absolute wall-clock deadlines (``nodes/realtime.py``) with the
-  newest valid command held; a command older than ``command_timeout`` means zero torque and a
+  newest valid command held; a command older than ``command_timeout`` (received that long ago, or
+  answering a state that much older than the step) means zero torque and a
   throttled warning. Late steps, jitter, state→command latency and command ages are measured and
   reported; more than ``realtime.max_late_fraction`` slow steps in 0.5 s stop the run (exit 1).
 
@@ -219,13 +220,15 @@ class ArmSimNode(Node):
         """One deadline of the real-time clock (stepping thread); False ends the clock."""
         if self.finished:
             return False
-        held = self._held
-        if held is None or time.monotonic_ns() - held[2] > self.setup.command_timeout_s * 1e9:
+        held, timeout_ns = self._held, self.setup.command_timeout_s * 1e9
+        # Too old by receipt (the controller went quiet) or by stamp (it answers a state of long ago:
+        # a command delivered late, e.g. repaired after a DDS heartbeat, is no answer to this state).
+        if held is None or time.monotonic_ns() - held[2] > timeout_ns or self.t_ns - held[1] > timeout_ns:
             tau, age = self._zero, None
             self.timeout_steps += 1
             self.get_logger().warning(f"no command newer than {self.setup.command_timeout_s:g} s on "
-                                      f"{interface.JOINT_COMMAND_TOPIC}: applying zero torque",
-                                      throttle_duration_sec=LOG_THROTTLE_S)
+                                      f"{interface.JOINT_COMMAND_TOPIC}: applying zero torque "
+                                      f"(sim time {self.t_ns * 1e-9:.4f} s)", throttle_duration_sec=LOG_THROTTLE_S)
         else:
             tau, age = held[0], (self.t_ns - held[1]) // self._period_ns
         self._advance(tau)
