@@ -311,3 +311,50 @@ def test_sampling_warning_thresholds_and_the_rate_it_recommends(rate_hz, expecte
         assert message is None
     else:
         assert message == f"control rate {rate_hz} Hz is too low for law computed_torque with these gains: {expected}"
+
+
+# -- the sampling check with command delay -------------------------------------------------
+
+@pytest.mark.parametrize("delay", [0, 1, 2, 3])
+def test_delay_stability_limit_is_where_the_delayed_loop_poles_cross_the_unit_circle(delay):
+    """v_{k+1} = v_k − T a v_{k−d}: characteristic polynomial z^{d+1} − z^d + T a. Its largest
+    root modulus (numpy.roots) is below 1 just under the limit and above 1 just over it."""
+    from robust_pid_control.core.laws import delay_stability_limit
+
+    limit = delay_stability_limit(delay)
+
+    def largest_root(ta):
+        coefficients = np.zeros(delay + 2)          # z^{d+1}, z^d, ..., z^0
+        coefficients[0] = 1.0
+        coefficients[1] -= 1.0
+        coefficients[-1] += ta
+        return max(abs(np.roots(coefficients)))
+
+    assert largest_root(0.999 * limit) < 1.0 < largest_root(1.001 * limit)
+
+
+def test_delay_stability_limit_values_and_bad_delay():
+    from robust_pid_control.core.laws import delay_stability_limit
+
+    assert delay_stability_limit(0) == 2.0
+    assert delay_stability_limit(1) == pytest.approx(1.0, rel=1e-15)        # 2 sin(π/6)
+    with pytest.raises(ValueError, match="delay_periods = -1: must be an integer >= 0"):
+        delay_stability_limit(-1)
+
+
+@pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "pd_gravity", "computed_torque"])
+def test_one_period_of_delay_halves_the_sampling_margin(name):
+    law = make_law(name, ARM)
+    assert sampling_margin(law, ARM, DT, delay_periods=1) == pytest.approx(sampling_margin(law, ARM, DT) / 2, rel=1e-12)
+
+
+def test_paper_gains_at_2kHz_warn_only_with_one_period_of_delay():
+    """No delay: margin 1.76 at 2 kHz, no warning. One period (ros2_control): half of it, 0.88 <
+    1, predicted to diverge, and the rate it names gives margin 1.25 with the delay."""
+    law = make_law("robust_adaptive_pid_known", ARM)
+    assert sampling_warning(law, ARM, DT) is None
+    message = sampling_warning(law, ARM, DT, delay_periods=1)
+    assert "and 1 period(s) of command delay: the sampled loop is predicted to diverge (margin 0.88;" in message
+    fastest = float(message.split("use >= ")[1].split(" Hz")[0])
+    assert sampling_margin(law, ARM, 1 / fastest, delay_periods=1) == pytest.approx(1.25, abs=0.001)
+    assert sampling_warning(law, ARM, 1 / (fastest + 1), delay_periods=1) is None

@@ -579,28 +579,46 @@ def make_law(name, model, settings=None, **kwargs):
     return law_class(name)(model, settings, **kwargs)
 
 
-def sampling_margin(law, model, period_s, configurations=None):
-    """2 / (T · max eig(A)) for the law's velocity-loop matrix A over joint configurations.
+def delay_stability_limit(delay_periods):
+    """The largest T·a for which v_{k+1} = v_k − T a v_{k−d} is stable: 2 sin(π / (4d + 2)).
 
-    A zero-order-hold loop v_{k+1} = (I − T A) v_k is stable only if every eigenvalue of T·A is
-    below 2: a margin below 1 predicts divergence (the paper's gains at 1 kHz, NOTES.md)."""
+    The roots of z^{d+1} − z^d + T a = 0 stay inside the unit circle for 0 < T a below this
+    limit: 2 with no delay (d = 0, the zero-order hold alone), 1 with one period (d = 1, a
+    command applied at the next update, as through ros2_control's topics), 0.618 with two."""
+    d = int(delay_periods)
+    if d < 0:
+        raise ValueError(f"delay_periods = {delay_periods!r}: must be an integer >= 0")
+    return 2.0 * math.sin(math.pi / (4 * d + 2))
+
+
+def sampling_margin(law, model, period_s, configurations=None, delay_periods=0):
+    """limit(d) / (T · max eig(A)) for the law's velocity-loop matrix A over joint configurations.
+
+    A zero-order-hold loop v_{k+1} = (I − T A) v_{k−d}, each command applied ``delay_periods``
+    = d periods late, is stable only if every eigenvalue of T·A is below
+    ``delay_stability_limit(d)`` (2 for d = 0): a margin below 1 predicts divergence (the
+    paper's gains at 1 kHz, or at 2 kHz with one period of delay; NOTES.md)."""
     if configurations is None:
         rng = np.random.default_rng(0)
         configurations = rng.uniform(-np.pi, np.pi, size=(64, model.n_joints))
     worst = max(np.max(np.real(np.linalg.eigvals(law.velocity_gain(model.mass_matrix(q)))))
                 for q in configurations)
-    return 2.0 / (period_s * worst)
+    return delay_stability_limit(delay_periods) / (period_s * worst)
 
 
 SAMPLING_MARGIN_WARNING = 1.25
 
 
-def sampling_warning(law, model, period_s):
-    """A warning message when the control period is too long for the gains, else None."""
-    margin = sampling_margin(law, model, period_s)
+def sampling_warning(law, model, period_s, delay_periods=0):
+    """A warning message when the control period is too long for the gains, else None.
+
+    ``delay_periods``: whole periods between a state and the application of its command (0:
+    applied at once, as arm_sim's lockstep loop does; 1: at the next update, ros2_control)."""
+    margin = sampling_margin(law, model, period_s, delay_periods=delay_periods)
     if margin >= SAMPLING_MARGIN_WARNING:
         return None
     fastest = SAMPLING_MARGIN_WARNING / margin / period_s
     verdict = "the sampled loop is predicted to diverge" if margin < 1 else "the stability margin is thin"
-    return (f"control rate {1 / period_s:.0f} Hz is too low for law {law.name} with these gains: "
+    delay = f" and {delay_periods} period(s) of command delay" if delay_periods else ""
+    return (f"control rate {1 / period_s:.0f} Hz is too low for law {law.name} with these gains{delay}: "
             f"{verdict} (margin {margin:.2f}; use >= {fastest:.0f} Hz or lower kd)")
