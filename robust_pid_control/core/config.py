@@ -29,6 +29,7 @@ class Param:
     default: object
     description: str
     choices: tuple = ()
+    element: object = None  # a list's element type when its default is empty (a str: string[])
 
 
 JOINTS = Param("joint_names", list(DEFAULT_JOINT_NAMES), "joint names, in model order")
@@ -103,6 +104,20 @@ _LAW_DESCRIPTIONS = {
     "bound_leakage": "unknown bound: σ-leakage on b̂, db̂/dt = λ1ξ‖x‖ − σb̂ (0 = paper)",
 }
 
+# The controller's output (nodes/command_output.py validates them): arm_sim's JointState, or the
+# std_msgs/Float64MultiArray of ros2_control's effort_controllers/JointGroupEffortController.
+COMMAND_OUTPUT = (
+    Param("command_type", "joint_state", "node only: joint_state (sensor_msgs/JointState, effort per name: arm_sim) or "
+          "float64_multi_array (std_msgs/Float64MultiArray in command_joints order: ros2_control's "
+          "JointGroupEffortController, which applies it at its next update)", ("joint_state", "float64_multi_array")),
+    Param("command_topic", "", "node only: topic of the commands ('' = joint_command for joint_state, "
+          "effort_controller/commands for float64_multi_array)"),
+    Param("command_joints", [], "node only: joint order of the command, e.g. the JointGroupEffortController's "
+          "joints (a permutation of joint_names; [] = joint_names)", element=""),
+    Param("state_timeout", 0.1, "node only, float64_multi_array: no valid /joint_states for this long, s → publish "
+          "zero torques once and warn (the JointGroupEffortController holds the last command forever; 0 = off)"),
+)
+
 CONTROLLER = (
     Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)", tuple(LAWS)),
     JOINTS,
@@ -117,6 +132,7 @@ CONTROLLER = (
           "subscribers (arm_sim + recorder = 2)"),
     Param("realtime.priority", 0, "node only: SCHED_FIFO priority 1..99 of the node's threads, for arm_sim's "
           "real-time mode (0 = normal scheduling; a refusal by the OS is a warning)"),
+    *COMMAND_OUTPUT,
 )
 
 TRAJECTORY = (

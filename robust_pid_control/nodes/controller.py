@@ -1,5 +1,11 @@
 """``controller`` node: one /joint_command per /joint_states message, from the configured law.
 
+The command goes out as arm_sim's JointState (default) or, with ``command_type:
+float64_multi_array``, as the std_msgs/Float64MultiArray of ros2_control's
+JointGroupEffortController, with a state watchdog and zeros on shutdown (``command_output``).
+/joint_states may come from joint_state_broadcaster: any order, extra joints ignored, effort
+not needed (velocity is).
+
 Per state (stamp t): t_ns = t − the trajectory's header.stamp; τ = ``ControllerStep.command(
 t_ns, q, q̇)`` — the same call the offline run makes — published as a JointState (effort per
 joint name) stamped t, followed every ``internals_decimation`` steps by the law's snapshot on
@@ -43,6 +49,7 @@ from robust_pid_control.bag.messages import FixedJointState
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import sampling_warning
 from robust_pid_control.core.simulation import ControllerStep, DivergenceError
+from robust_pid_control.nodes import command_output
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
 from robust_pid_control.nodes.conversions import (
@@ -57,9 +64,10 @@ from robust_pid_control.nodes.realtime import apply_os_settings
 from robust_pid_control.nodes.runtime import ParameterError, flush, run_node
 
 NODE_NAME = "controller"
-READ_ONLY = ("joint_names", "control_period", "realtime.priority")
+READ_ONLY = ("joint_names", "control_period", "realtime.priority", "command_type", "command_topic", "command_joints")
 # Changing only these keeps the running law object.
-NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
+NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority",
+                     "state_timeout"})
 LOG_THROTTLE_S = 2.0
 STATE_WATCH_PERIOD_S = 0.5
 STATES_STOPPED_AFTER_S = 2.0
@@ -72,6 +80,7 @@ class ControllerConfig:
     effort_limit: list
     decimation: int
     min_command_subscribers: int
+    command: command_output.CommandSettings
 
 
 class ControllerNode(Node):
@@ -82,8 +91,8 @@ class ControllerNode(Node):
         self.joint_names = config.joint_names(self.values)
         n = len(self.joint_names)
         # Raw CDR on the loop topics: states in (q, q̇, applied τ, as arm_sim sends), commands out.
-        self._states = JointStateInput(self.joint_names, (n, n, n), ("position", "velocity"))
-        self._command_codec = FixedJointState(self.joint_names, (0, 0, n))
+        self._states = JointStateInput(self.joint_names, (n, n, n), ("position", "velocity"),
+                                       extra_joints_ignored=True)
         self._config = built
         self.law = built.law
         self._step = None           # a ControllerStep once a valid reference exists
@@ -94,12 +103,9 @@ class ControllerNode(Node):
         self._states_stopped = False
         self._steps = 0
         self._subscribers_ready = False
-        self._effort = [0.0] * n      # the last valid command (zero before the first)
-        self._command_bytes = b""    # the answer to state _answered_ns
         self._internals_codec = self._internals_layout(self.law)
 
-        self._command_publisher = self.create_publisher(JointState, interface.JOINT_COMMAND,
-                                                        LOOP_PUBLISHER_QOS)
+        self._output = command_output.CommandOutput(self, built.command, self.joint_names, LOOP_PUBLISHER_QOS)
         self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS,
                                                           LOOP_PUBLISHER_QOS)
         self._config_publisher = ConfigPublisher(self)
@@ -125,7 +131,8 @@ class ControllerNode(Node):
         subscribers = int(values["min_command_subscribers"])
         if subscribers < 0:
             raise ValueError(f"min_command_subscribers = {subscribers}: must be an integer >= 0")
-        return ControllerConfig(law, period_ns, effort_limit, decimation, subscribers)
+        command = command_output.command_settings(values, config.joint_names(values))
+        return ControllerConfig(law, period_ns, effort_limit, decimation, subscribers, command)
 
     def _apply(self, built, values, changed):
         if any(name not in NOT_LAW for name in changed):
@@ -140,6 +147,7 @@ class ControllerNode(Node):
             built.law = self.law
         if self._step is not None:
             self._step.effort_limit = np.asarray(built.effort_limit, dtype=float)
+        self._output.state_timeout_s = built.command.state_timeout_s
         self._config = built
         self._config_publisher.publish(values, self._last_state_ns)
 
@@ -149,7 +157,8 @@ class ControllerNode(Node):
         return FixedJointState(law.labels, (len(law.labels), 0, 0), frame_id=law.name)
 
     def _log_sampling(self):
-        message = sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9)
+        message = sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9,
+                                   self._config.command.delay_periods)
         if message:
             self.get_logger().warning(message)
 
@@ -179,7 +188,7 @@ class ControllerNode(Node):
                                       throttle_duration_sec=LOG_THROTTLE_S)
             return
         if state_ns == self._answered_ns:
-            self._command_publisher.publish(self._command_bytes)
+            self._output.republish()
             return
         if self._step is None:  # "waiting for" the reference was logged once at start-up
             return
@@ -190,7 +199,7 @@ class ControllerNode(Node):
         if values is None:
             self.get_logger().warning(f"invalid state at {state_ns * 1e-9:.4f} s: {problem}; answering with "
                                       "the last valid command", throttle_duration_sec=LOG_THROTTLE_S)
-            self._publish_command(state_ns)
+            self._output.publish(state_ns)
             return
         q, qd = values
         t_ns = state_ns - self._anchor_ns
@@ -205,16 +214,10 @@ class ControllerNode(Node):
             # Never a non-finite command: stop, and run_node prints the reason.
             self.failure, self.finished = str(error), True
             return
-        self._effort = tau.tolist()
-        self._publish_command(state_ns)
+        self._output.publish(state_ns, tau.tolist())
         if self._steps % self._config.decimation == 0:
             self._internals_publisher.publish(self._internals_codec.encode(state_ns, self.law.snapshot().tolist()))
         self._steps += 1
-
-    def _publish_command(self, state_ns):
-        """The last valid effort, stamped with the state it answers (kept for repeats of it)."""
-        self._command_bytes = self._command_codec.encode(state_ns, (), (), self._effort)
-        self._command_publisher.publish(self._command_bytes)
 
     def _watch_states(self):
         """Say so when the states stop (arm_sim stopped or killed) and when they come back."""
@@ -231,13 +234,15 @@ class ControllerNode(Node):
         self._states_stopped = silent
 
     def close(self):
-        """Give reliable subscribers a moment to receive (or repair) the last answers."""
-        flush((self._command_publisher, self._internals_publisher))
+        """Zero torques if a ros2_control controller holds ours; give reliable subscribers a moment
+        to receive (or repair) the last answers."""
+        self._output.close()
+        flush((self._output.publisher, self._internals_publisher))
 
     def _check_subscribers(self):
-        have, need = self._command_publisher.get_subscription_count(), self._config.min_command_subscribers
+        have, need = self._output.subscription_count(), self._config.min_command_subscribers
         if have < need:
-            self.get_logger().info(f"waiting for {need} subscribers on {interface.JOINT_COMMAND_TOPIC} "
+            self.get_logger().info(f"waiting for {need} subscribers on {self._output.topic} "
                                    f"(have {have})", throttle_duration_sec=LOG_THROTTLE_S)
             return False
         self._subscribers_ready = True

@@ -4,6 +4,10 @@ profiles the topics travel with.
 Joint names: a ``JointState`` is matched to the model's joint order by name, in any order; an
 empty ``name`` list with exactly n values is taken in model order. Unknown, missing or
 duplicated names, a wrong number of values and NaN/Inf are ``InvalidMessage`` with the reason.
+With ``extra_joints_ignored`` (the controller's /joint_states, as joint_state_broadcaster
+publishes them for the whole robot) names beyond the model's are allowed: each array then has
+one value per name and only the model's joints' values are read (a NaN elsewhere — what the
+broadcaster writes for an interface a joint lacks — is not looked at).
 
 Trajectories are checked like joint_trajectory_controller checks a goal: non-empty, every
 model joint named exactly once and no other, each point with n positions, n velocities and n
@@ -63,26 +67,28 @@ def set_stamp(stamp, t_ns):
 class JointMatcher:
     """Index map from a message's joint names to model order, cached for the last name list."""
 
-    def __init__(self, joint_names):
+    def __init__(self, joint_names, extra_joints_ignored=False):
         self.joint_names = list(joint_names)
         self.n = len(self.joint_names)
+        self.extra_joints_ignored = extra_joints_ignored
         self._index = {name: i for i, name in enumerate(self.joint_names)}
         self._last_names = list(self.joint_names)
         self._last_order = None  # None: already in model order
 
     def order(self, names):
-        """Indices putting values given in ``names`` order into model order (None = as given)."""
+        """Indices (into the message's arrays) of the model's joints, in model order (None = as given)."""
         if names == self._last_names:
             return self._last_order
         names = list(names)
         if not names:
             return None
         unknown = [name for name in names if name not in self._index]
-        if unknown:
+        if unknown and not self.extra_joints_ignored:
             raise InvalidMessage(f"unknown joint names {unknown}; expected {self.joint_names}")
-        if len(set(names)) != len(names) or len(names) != self.n:
+        missing = [name for name in self.joint_names if name not in names]
+        if len(set(names)) != len(names) or missing or (len(names) != self.n and not self.extra_joints_ignored):
             raise InvalidMessage(f"joint names {names} must name each of {self.joint_names} exactly once")
-        order = np.argsort([self._index[name] for name in names])
+        order = [names.index(name) for name in self.joint_names]
         self._last_names, self._last_order = names, (None if names == self.joint_names else order)
         return self._last_order
 
@@ -90,12 +96,15 @@ class JointMatcher:
         """``values`` (a message array) as a finite float array in model order."""
         order = self.order(names)
         array = np.array(values, dtype=float)
-        if array.shape != (self.n,):
-            raise InvalidMessage(f"{field} has {array.size} values; expected {self.n} "
-                                 f"(one per joint of {self.joint_names})")
+        expected = len(names) or self.n
+        if array.shape != (expected,):
+            per = f"one per joint of {self.joint_names}" if expected == self.n else "one per name in the message"
+            raise InvalidMessage(f"{field} has {array.size} values; expected {expected} ({per})")
+        if order is not None:
+            array = array[order]
         if not np.isfinite(array).all():
             raise InvalidMessage(f"{field} contains NaN or Inf: {array.tolist()}")
-        return array if order is None else array[order]
+        return array
 
 
 _FIELDS = ("position", "velocity", "effort")
@@ -110,9 +119,9 @@ class JointStateInput:
     another order or empty, a frame_id, other fields filled — a foreign publisher) goes through
     rclpy's deserializer and ``JointMatcher``, so interoperability never depends on the fast path."""
 
-    def __init__(self, joint_names, fixed_counts, fields):
+    def __init__(self, joint_names, fixed_counts, fields, extra_joints_ignored=False):
         self.fixed = FixedJointState(joint_names, fixed_counts)
-        self.matcher = JointMatcher(joint_names)
+        self.matcher = JointMatcher(joint_names, extra_joints_ignored)
         self.fields = tuple(fields)
         self._indices = tuple(1 + _FIELDS.index(field) for field in self.fields)
 

@@ -24,6 +24,13 @@ from robust_pid_control.core import config
 from robust_pid_control.nodes.runtime import ParameterError
 
 
+def _element(spec):
+    """An example element of a list parameter (its declared element type, else double)."""
+    if spec.element is not None:
+        return spec.element
+    return spec.default[0] if spec.default else 0.0
+
+
 def _type_name(default):
     if isinstance(default, bool):
         return "bool"
@@ -62,11 +69,12 @@ def coerce(spec, value):
                 return []
             if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
                 raise TypeError
-            element = default[0] if default else 0.0
+            element = _element(spec)
             return [_scalar(element, v) for v in value]
         return _scalar(default, value)
     except TypeError:
-        raise ValueError(f"{spec.name} = {value!r}: must be of type {_type_name(default)}") from None
+        expected = f"{_type_name(_element(spec))}[]" if isinstance(default, list) else _type_name(default)
+        raise ValueError(f"{spec.name} = {value!r}: must be of type {expected}") from None
 
 
 def declare(node, specs, read_only=()):
@@ -86,8 +94,9 @@ def declare(node, specs, read_only=()):
             raise ParameterError(str(error)) from None
         if values[spec.name] == [] and not frozen:
             # An empty list has no type of its own (rclpy: byte[], rcl: not set): make it the
-            # double[] it stands for, so ``ros2 param get``/``describe`` show a double array.
-            node.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
+            # double[] (or string[]) it stands for, so ``ros2 param get``/``describe`` show it.
+            kind = Parameter.Type.STRING_ARRAY if isinstance(_element(spec), str) else Parameter.Type.DOUBLE_ARRAY
+            node.set_parameters([Parameter(spec.name, kind, [])])
     refuse_unknown_overrides(node, [spec.name for spec in specs])
     return values
 
