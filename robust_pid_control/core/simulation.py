@@ -8,6 +8,7 @@ run calls exactly these with exactly these numbers, so it reproduces the offline
 """
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -281,6 +282,33 @@ class ControllerStep:
             raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
         effort_limit = self.effort_limit
         return tau if effort_limit is None else self._limit.clamp(tau, effort_limit, values)
+
+
+class DelayedCommand:
+    """A ``ControllerStep`` whose commands reach the plant ``delay_periods`` steps late (zero
+    torque before the first arrives): the loop through ros2_control's topics, where a command
+    computed from the state read at update k is written to the hardware at update k + 1.
+
+    ``simulate_loop(plant, DelayedCommand(step, 1, n), ...)`` then logs the applied (late)
+    torques against the states they act on."""
+
+    def __init__(self, controller, delay_periods, n_joints):
+        if int(delay_periods) < 0:
+            raise ValueError(f"delay_periods = {delay_periods!r}: must be an integer >= 0")
+        self.controller, self.law = controller, controller.law
+        self._pending = deque(np.zeros(n_joints) for _ in range(int(delay_periods)))
+
+    @property
+    def _reference(self):
+        return self.controller._reference
+
+    def command(self, t_ns, q, qd):
+        """The command computed ``delay_periods`` calls ago; computes the one for (t, q, q̇)."""
+        tau = self.controller.command(t_ns, q, qd)
+        if not self._pending:
+            return tau
+        self._pending.append(tau)
+        return self._pending.popleft()
 
 
 @dataclass
