@@ -1,6 +1,7 @@
 """One period of command delay — what a loop through ros2_control's topics has at least — with
 the paper's gains at 2 kHz: every paper law diverges, the sampling check says so, and the rate
-it recommends instead is stable.
+it recommends instead is stable for the known-bound laws (the unknown-bound ones also need the
+ε floor and the leakage on b̂).
 
 Two loops give the verdicts: the project's simulator (``ArmPlant`` + ``ControllerStep``, the
 command delayed by ``DelayedCommand``) and a reference loop written here from NOTES.md alone —
@@ -50,10 +51,10 @@ def desired(t):
             np.full(2, -math.pi**2 * math.cos(math.pi * t)))
 
 
-def reference_loop(law_name, rate_hz, delay_periods, duration_s):
+def reference_loop(law_name, rate_hz, delay_periods, duration_s, settings=None):
     """The closed loop with each command applied ``delay_periods`` periods late (zero before).
     Returns (q per step (N, 2), time of divergence in s or None)."""
-    law = make_law(law_name, TwoLinkPlanarArm())
+    law = make_law(law_name, TwoLinkPlanarArm(), settings)
     period = 1.0 / rate_hz
     q, qd = np.array(Q0), np.zeros(2)
     pending = [np.zeros(2)] * delay_periods
@@ -128,14 +129,33 @@ def test_one_period_of_delay_makes_every_paper_law_diverge_at_2kHz(law):
     assert "predicted to diverge" in sampling_warning(make_law(law, model), model, 0.0005, delay_periods=1)
 
 
-@pytest.mark.parametrize("law", PAPER_LAWS)
-def test_the_rate_the_delayed_check_recommends_tracks_with_the_delay(law):
-    """The warning's rate (margin 1.25 with one period of delay: 2841 Hz for the paper's gains)
-    keeps the delayed reference loop on track: max |e| over 1..2 s below 0.1 rad."""
+def recommended_rate(law):
+    """The rate the one-period-delay warning names for the paper's gains at 2 kHz, rounded up."""
     model = TwoLinkPlanarArm()
     message = sampling_warning(make_law(law, model), model, 0.0005, delay_periods=1)
     rate = math.ceil(float(message.split("use >= ")[1].split(" Hz")[0]))
-    assert 2800 < rate < 2900
     assert sampling_margin(make_law(law, model), model, 1 / rate, delay_periods=1) >= 1.25
-    q, diverged = reference_loop(law, rate, 1, 2.0)
+    return rate
+
+
+@pytest.mark.parametrize("law", ["robust_adaptive_pid_known", "adaptive_pd_known", "pd_gravity"])
+def test_the_rate_the_delayed_check_recommends_tracks_with_the_delay(law):
+    """The warning's rate (margin 1.25 with one period of delay: 2841 Hz for the paper's gains)
+    keeps the delayed reference loop on track: max |e| over 1..5 s below 0.1 rad (measured
+    0.022-0.061 rad in bench/delay_stability.py, as without delay)."""
+    rate = recommended_rate(law)
+    assert 2800 < rate < 2900
+    q, diverged = reference_loop(law, rate, 1, 5.0)
+    assert diverged is None and tracking_error_after(q, rate, 1.0) < 0.1
+
+
+@pytest.mark.parametrize("law", ["robust_adaptive_pid_unknown", "adaptive_pd_unknown"])
+def test_unknown_bound_laws_need_the_epsilon_floor_and_leakage_with_the_delay(law):
+    """At the same rate the unknown-bound laws diverge within 5 s (measured 4.5 s): b̂ of (33)
+    only grows and ε of (34) → 0, so the gain of V (32) grows without bound and no linear margin
+    holds. With ε floor 0.1 and σ-leakage 0.5 on b̂ the delayed loop tracks."""
+    rate = recommended_rate(law)
+    _, diverged = reference_loop(law, rate, 1, 5.0)
+    assert diverged is not None, "the paper's unknown-bound law survived 5 s of delayed loop"
+    q, diverged = reference_loop(law, rate, 1, 5.0, {"epsilon_floor": 0.1, "bound_leakage": 0.5})
     assert diverged is None and tracking_error_after(q, rate, 1.0) < 0.1
