@@ -22,8 +22,10 @@ from trajectory_msgs.msg import JointTrajectory
 from robust_pid_control import interface
 from robust_pid_control.bag import messages
 from robust_pid_control.core import config
+from robust_pid_control.core.laws import make_law
+from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.simulation import ControllerStep
-from robust_pid_control.nodes.command_output import StateWatchdog, command_settings
+from robust_pid_control.nodes.command_output import StateWatchdog, command_settings, delay_advice
 from robust_pid_control.nodes.conversions import LATCHED_QOS, JointStateInput, set_stamp, trajectory_message
 
 CONTROLLER = "robust_pid_control.nodes.controller"
@@ -101,6 +103,20 @@ def test_bad_output_parameters_name_the_parameter_and_the_rule(overrides, messag
     with pytest.raises(ValueError) as error:
         command_settings(output_values(**overrides), JOINTS)
     assert str(error.value).startswith(message), str(error.value)
+
+
+@pytest.mark.parametrize(("law", "settings", "delay", "warns"), [
+    ("robust_adaptive_pid_unknown", {}, 1, True),
+    ("adaptive_pd_unknown", {"epsilon_floor": 0.1}, 1, True),              # the floor alone: not enough
+    ("adaptive_pd_unknown", {"epsilon_floor": 0.1, "bound_leakage": 0.5}, 1, False),
+    ("robust_adaptive_pid_unknown", {}, 0, False),                          # arm_sim's loop: no delay
+    ("robust_adaptive_pid_known", {}, 1, False),                            # the linear margin covers it
+])
+def test_delay_advice_for_the_unknown_bound_laws(law, settings, delay, warns):
+    message = delay_advice(make_law(law, TwoLinkPlanarArm(), settings), delay)
+    assert (message is not None) == warns
+    if warns:
+        assert message.startswith(f"law {law} with 1 period(s) of command delay: without epsilon_floor and ")
 
 
 def test_watchdog_trips_once_per_silence_and_only_while_holding():

@@ -157,10 +157,11 @@ class ControllerNode(Node):
         return FixedJointState(law.labels, (len(law.labels), 0, 0), frame_id=law.name)
 
     def _log_sampling(self):
-        message = sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9,
-                                   self._config.command.delay_periods)
-        if message:
-            self.get_logger().warning(message)
+        delay = self._config.command.delay_periods
+        for message in (sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9, delay),
+                        command_output.delay_advice(self.law, delay)):
+            if message:
+                self.get_logger().warning(message)
 
     # -- reference ------------------------------------------------------------------------
     def _on_trajectory(self, msg):
