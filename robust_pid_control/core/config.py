@@ -109,13 +109,15 @@ _LAW_DESCRIPTIONS = {
 COMMAND_OUTPUT = (
     Param("command_type", "joint_state", "node only: joint_state (sensor_msgs/JointState, effort per name: arm_sim) or "
           "float64_multi_array (std_msgs/Float64MultiArray in command_joints order: ros2_control's "
-          "JointGroupEffortController, which applies it at its next update)", ("joint_state", "float64_multi_array")),
+          "JointGroupEffortController, which applies it at its next update: the sampling check counts one "
+          "period of delay)", ("joint_state", "float64_multi_array")),
     Param("command_topic", "", "node only: topic of the commands ('' = joint_command for joint_state, "
           "effort_controller/commands for float64_multi_array)"),
     Param("command_joints", [], "node only: joint order of the command, e.g. the JointGroupEffortController's "
           "joints (a permutation of joint_names; [] = joint_names)", element=""),
-    Param("state_timeout", 0.1, "node only, float64_multi_array: no valid /joint_states for this long, s → publish "
-          "zero torques once and warn (the JointGroupEffortController holds the last command forever; 0 = off)"),
+    Param("state_timeout", 0.1, "node only, float64_multi_array: no valid /joint_states for this long, s of wall "
+          "time → publish zero torques once and warn (the JointGroupEffortController holds the last command "
+          "forever; 0 = off). Zeros are also published on shutdown"),
 )
 
 CONTROLLER = (
