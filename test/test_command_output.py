@@ -4,8 +4,8 @@ out; the state watchdog, zeros on shutdown and the output parameters' validation
 
 The node tests play both ros2_control sides in the test process: a fake joint_state_broadcaster
 publishes states and a fake JointGroupEffortController collects the commands. Each state is
-published once its predecessor's command has arrived, so the n-th command answers the n-th
-state (a Float64MultiArray has no stamp)."""
+published once its predecessor's command has arrived, so the commands answer the states in
+order (a Float64MultiArray has no stamp)."""
 
 import math
 import signal
@@ -81,12 +81,12 @@ def test_command_settings_defaults_and_the_effort_controllers_order():
     default = command_settings(output_values(), JOINTS)
     assert (default.command_type, default.topic, default.joints, default.order) == \
         ("joint_state", "joint_command", ("joint1", "joint2"), None)
-    assert (default.delay_periods, default.watchdog) == (0, False)
+    assert default.delay_periods == 0
     ros2_control = command_settings(output_values(command_type="float64_multi_array",
                                                   command_joints=["joint2", "joint1"]), JOINTS)
     assert (ros2_control.topic, ros2_control.order) == ("effort_controller/commands", (1, 0))
     assert ros2_control.delay_periods == 1
-    assert ros2_control.watchdog and ros2_control.state_timeout_s == 0.1
+    assert ros2_control.state_timeout_s == 0.1
 
 
 @pytest.mark.parametrize(("overrides", "message"), [
@@ -160,18 +160,41 @@ class FakeRos2Control:
         set_stamp(msg.header.stamp, t_ns)
         self.states.publish(msg)
 
-    def command_count(self):
+    def start(self, t_ns, names, position, velocity, effort=()):
+        """The first state, republished until answered: until its publisher has discovered our
+        subscription the controller drops states (min_command_subscribers), and a repeat of an
+        answered stamp gets the same command again. ``next_command`` skips those copies."""
+        def answered():
+            self.publish_state(t_ns, names, position, velocity, effort)
+            return bool(self.commands)
+
+        self.session.wait_until(answered, 30, f"the answer to the first state ({t_ns} ns)")
         with self.session.lock:
-            return len(self.commands)
+            self._first, self._next, self._skip_copies = self.commands[0], 1, True
+        return self._first
+
+    def next_command(self, what):
+        """The next command after those already taken; one writer delivers in order."""
+        def arrived():
+            while self._skip_copies and self._next < len(self.commands) and self.commands[self._next] == self._first:
+                self._next += 1
+            return self._next < len(self.commands)
+
+        self.session.wait_until(arrived, 30, what)
+        with self.session.lock:
+            self._skip_copies = False
+            self._next += 1
+            return self.commands[self._next - 1]
 
     def exchange(self, t_ns, names, position, velocity, effort=()):
-        """Publish a state; the command that answers it."""
-        count = self.command_count()
+        """Publish a state (after ``start``); the command that answers it."""
         self.publish_state(t_ns, names, position, velocity, effort)
-        self.session.wait_until(lambda: len(self.commands) > count, 30, f"the command answering the state at {t_ns} ns")
+        return self.next_command(f"the command answering the state at {t_ns} ns")
+
+    def taken(self):
+        """The commands taken so far, copies of the first answer left out."""
         with self.session.lock:
-            assert len(self.commands) == count + 1, "one state, one command"
-            return self.commands[count]
+            return [self._first] + [c for c in self.commands[1:self._next] if c != self._first]
 
 
 def whole_robot_state(q, qd):
@@ -198,6 +221,8 @@ def test_float64_commands_are_the_offline_laws_torques_in_the_effort_controllers
     with RosSession() as session:
         robot = FakeRos2Control(session)
         with start_controller({"command_joints": ["joint2", "joint1"], "state_timeout": 0.0}) as controller:
+            controller.wait_for_line(r"commands: std_msgs/Float64MultiArray on /effort_controller/commands in the "
+                                     r"order \['joint2', 'joint1'\]; state_timeout off; zeros on shutdown", 30)
             warning = controller.wait_for_line("too low for law", 30)
             assert "1 period(s) of command delay: the sampled loop is predicted to diverge (margin 0.88" in warning
             session.wait_until(lambda: robot.states.get_subscription_count() > 0, 30, "the controller's subscription")
@@ -211,7 +236,7 @@ def test_float64_commands_are_the_offline_laws_torques_in_the_effort_controllers
                     assert robot.exchange(t_ns, names, position, velocity, effort) == last
                     continue
                 expected = offline.command(t_ns, q, qd).tolist()
-                last = robot.exchange(t_ns, *whole_robot_state(q, qd))
+                last = (robot.start if k == 0 else robot.exchange)(t_ns, *whole_robot_state(q, qd))
                 assert last == [expected[1], expected[0]], f"step {k}: not the offline law's torque"
                 assert all(math.isfinite(v) for v in last) and any(last)
             controller.wait_for_line("invalid state at 0.0035 s: velocity has 0 values; expected 4", 30)
@@ -232,18 +257,19 @@ def test_shutdown_zeroes_a_held_effort_command(ros_domain, command_type, signals
         robot = FakeRos2Control(session, command_type=command_type)
         with start_controller({"command_type": command_type}) as controller:
             session.wait_until(lambda: robot.states.get_subscription_count() > 0, 30, "the controller's subscription")
-            torque = robot.exchange(0, JOINTS, [0.6, 0.3], [0.0, 0.0])
+            torque = robot.start(0, JOINTS, [0.6, 0.3], [0.0, 0.0])
             assert any(torque)
             assert controller.stop(signals) == 0, controller.output()
             assert "Traceback" not in controller.stderr
             # The controller exits once the reader acknowledged what it sent: it is in the reader.
             if command_type == "joint_state":
                 assert "zero torques" not in controller.stderr
+                with session.lock:
+                    assert all(command == torque for command in robot.commands), "a command after the last answer"
             else:
-                session.wait_until(lambda: len(robot.commands) == 2, 30, "the shutdown zeros")
+                assert robot.next_command("the shutdown zeros") == [0.0, 0.0]
                 assert "shutting down: published zero torques on /effort_controller/commands" in controller.stderr
-            with session.lock:
-                assert robot.commands == ([torque] if command_type == "joint_state" else [torque, [0.0, 0.0]])
+                assert robot.taken() == [torque, [0.0, 0.0]]
 
 
 def test_watchdog_zeroes_the_command_once_when_states_stop(ros_domain):
@@ -258,20 +284,18 @@ def test_watchdog_zeroes_the_command_once_when_states_stop(ros_domain):
             assert not rejected[1].successful and "read-only" in rejected[1].reason
             assert session.set_parameters("/controller", {"state_timeout": 0.2})[0].successful
             session.wait_until(lambda: robot.states.get_subscription_count() > 0, 30, "the controller's subscription")
-            first = robot.exchange(0, JOINTS, [0.6, 0.3], [0.0, 0.0])
+            first = robot.start(0, JOINTS, [0.6, 0.3], [0.0, 0.0])
             assert any(first)
             # The silence: the watchdog's zeros arrive without any state.
-            session.wait_until(lambda: len(robot.commands) == 2, 30, "the watchdog's zeros")
+            assert robot.next_command("the watchdog's zeros") == [0.0, 0.0]
             controller.wait_for_line(r"no valid state on /joint_states for 0.2 s \(state_timeout\): published zero "
                                      "torques on /effort_controller/commands", 30)
-            assert robot.commands[1] == [0.0, 0.0]
             names, position, _, effort = whole_robot_state([0.6, 0.3], [0.0, 0.0])
             assert robot.exchange(PERIOD_NS, names, position, [], effort) == [0.0, 0.0]
             resumed = robot.exchange(2 * PERIOD_NS, *whole_robot_state([0.61, 0.29], [0.1, -0.1]))
             assert any(resumed) and all(math.isfinite(v) for v in resumed)
             assert controller.stderr.count("published zero torques") == 1, controller.output()
-            with session.lock:
-                assert robot.commands[:3] == [first, [0.0, 0.0], [0.0, 0.0]] and robot.commands[3] == resumed
+            assert robot.taken() == [first, [0.0, 0.0], [0.0, 0.0], resumed]
 
 
 @pytest.mark.parametrize(("parameters", "named"), [

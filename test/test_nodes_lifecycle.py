@@ -133,8 +133,14 @@ def test_controller_says_when_the_states_stop_and_when_they_come_back(ros_domain
             for k in range(3):
                 state = JointState(name=["joint1", "joint2"], position=[0.6, 0.3], velocity=[0.0, 0.0])
                 state.header.stamp.nanosec = k * 500_000
-                states.publish(state)
-                session.wait_until(lambda k=k: any(c[0] == k * 500_000 for c in commands), 10, f"the answer to {k}")
+
+                def answered(k=k, state=state):
+                    # Until its publisher has discovered our subscription the controller drops states
+                    # (min_command_subscribers): republish until answered (a repeat gets the cached answer).
+                    states.publish(state)
+                    return any(c[0] == k * 500_000 for c in commands)
+
+                session.wait_until(answered, 10, f"the answer to {k}")
             controller.wait_for_line(r"no new state on /joint_states for 2 s after sim time 0\.0010 s "
                                      r"\(arm_sim stopped\?\)", 30)
             mark = controller.mark()

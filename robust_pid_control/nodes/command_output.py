@@ -61,10 +61,6 @@ class CommandSettings:
     def delay_periods(self):
         return DELAY_PERIODS[self.command_type]
 
-    @property
-    def watchdog(self):
-        return self.command_type == FLOAT64_MULTI_ARRAY and self.state_timeout_s > 0
-
 
 def command_settings(values, joint_names):
     """``CommandSettings`` from the controller's parameters; ValueError naming the parameter."""
@@ -142,6 +138,10 @@ class CommandOutput:
         self.topic = node.resolve_topic_name(settings.topic)
         self._timer = None
         self.state_timeout_s = settings.state_timeout_s
+        if settings.command_type == FLOAT64_MULTI_ARRAY:
+            watchdog = f"{settings.state_timeout_s:g} s" if settings.state_timeout_s > 0 else "off"
+            node.get_logger().info(f"commands: std_msgs/Float64MultiArray on {self.topic} in the order "
+                                   f"{list(settings.joints)}; state_timeout {watchdog}; zeros on shutdown")
 
     @property
     def state_timeout_s(self):
@@ -149,8 +149,10 @@ class CommandOutput:
 
     @state_timeout_s.setter
     def state_timeout_s(self, seconds):
-        """Change the watchdog's timeout (0 = off), its check timer following."""
+        """Change the watchdog's timeout (0 = off), its check timer following; a held command's
+        silence counts from now."""
         self._watchdog.timeout_s = seconds
+        self._watchdog.fed(time.monotonic(), self._held)
         if self.settings.command_type != FLOAT64_MULTI_ARRAY or seconds <= 0:
             if self._timer is not None:
                 self._timer.cancel()
