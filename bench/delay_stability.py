@@ -9,7 +9,9 @@ Offline, the same loop the nodes run (``core.offline.build_loop``), the command 
 1. per law and control rate: the sampling margin without and with one period of delay
    (``laws.sampling_margin``), and max |e| after 1 s without delay, with one period of delay at
    the default effort limit (2000 N·m) and with no limit (diverged: the time it did);
-2. the K_D (= K_I) that the delayed check accepts at 2 kHz, and how that loop tracks.
+2. the K_D (= K_I) that the delayed check accepts at 2 kHz, and how that loop tracks;
+3. the unknown-bound laws over 10 s with one period of delay, with and without the ε floor and
+   σ-leakage on b̂ (their b̂ only grows and ε → 0 otherwise).
 """
 
 import argparse
@@ -76,6 +78,18 @@ def safe_kd(law, rate_hz):
     return kd * low
 
 
+def remedy_table():
+    print("\nUnknown-bound laws, 10 s, one period of delay, 2000 N·m limit: max |e| over 1..10 s:\n")
+    print("| law | rate Hz | paper (no floor, no leakage) | epsilon_floor 0.1 + bound_leakage 0.5 |")
+    print("|---|---|---|---|")
+    for law in ("robust_adaptive_pid_unknown", "adaptive_pd_unknown"):
+        for rate in (2841.0, 3000.0):
+            plain = loop_parameters(law, rate, 10.0)
+            remedied = loop_parameters(law, rate, 10.0)
+            remedied["controller"].update({"epsilon_floor": 0.1, "bound_leakage": 0.5})
+            print(f"| {law} | {rate:.0f} | {outcome(plain, 1)} | {outcome(remedied, 1)} |", flush=True)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=5.0, help="sim time per run, s")
@@ -99,6 +113,7 @@ def main():
         parameters = loop_parameters(law, 2000.0, duration, kd=kd)
         print(f"| {law} | [{kd[0]:.0f}, {kd[1]:.0f}] | {outcome(parameters, 0)} | {outcome(parameters, 1)} |",
               flush=True)
+    remedy_table()
 
 
 if __name__ == "__main__":
