@@ -26,6 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from robust_pid_control.cli.experiment import recorder_parameters
 from robust_pid_control.ros_env import apply_ros_defaults
 
 PING_PONG = textwrap.dedent('''
@@ -91,11 +92,19 @@ def ping_pong(seconds, env):
     return float(match.group(1))
 
 
-def start_recorder(directory, name, env):
-    """A recorder of the loop's topics into ``directory``, configured as ``experiment`` runs it
-    (sim time), once it says it is recording."""
+def recorder_arguments(parameters):
+    """``-p`` values from a parameter dict (lists as YAML flow sequences)."""
+    def value(v):
+        return "[" + ",".join(v) + "]" if isinstance(v, list | tuple) else str(v).lower() if isinstance(v, bool) \
+            else str(v)
+    return [f"{name}:={value(v)}" for name, v in parameters.items()]
+
+
+def start_recorder(directory, name, env, parameters):
+    """A recorder of the loop's topics into ``directory`` with ``parameters`` (``-p`` values:
+    as ``experiment`` runs it), once it says it is recording."""
     recorder = subprocess.Popen(node_command("recorder", f"output_directory:={directory}", f"bag_name:={name}",
-                                             "use_sim_time:=true"),
+                                             *parameters),
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for line in recorder.stderr:
         if "recording" in line:
@@ -110,11 +119,12 @@ def cpu_seconds(process):
     return usage.ru_utime + usage.ru_stime
 
 
-def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench"):
-    """One run of the loop (recorded when ``record_directory``): (steps/s, {process: CPU s})."""
+def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=()):
+    """One run of the loop (recorded with ``recorder`` parameters when ``record_directory``):
+    (steps/s, {process: CPU s})."""
     duration = f"duration:={float(sim_seconds)}"
     listeners = 2 if record_directory else 1
-    helpers = {"recorder": start_recorder(record_directory, name, env)} if record_directory else {}
+    helpers = {"recorder": start_recorder(record_directory, name, env, recorder)} if record_directory else {}
     helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration), env=env,
                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     helpers["controller"] = subprocess.Popen(
@@ -145,7 +155,8 @@ def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options):
     steps_total = options.sim_seconds * 2000
     print(f"{label}: lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
           f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
-    print(f"{label}: same loop recorded by the recorder (use_sim_time, as in experiment): {_summary(recorded)} steps/s")
+    print(f"{label}: same loop recorded by the recorder ({' '.join(options.recorders[label])}): "
+          f"{_summary(recorded)} steps/s")
     ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
     print(f"{label}: recording overhead: median "
           f"{100 * (1 - statistics.median(recorded) / statistics.median(plain)):+.1f} % "
@@ -156,7 +167,7 @@ def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options):
     print(f"{label}: CPU seconds per run, median (user + system, {steps_total:.0f} steps):")
     for name in ("arm_sim", "controller", "trajectory", "recorder"):
         without = statistics.median([cpu.get(name, 0.0) for cpu in plain_cpu])
-        recorded_s = statistics.median([cpu[name] for cpu in recorded_cpu])
+        recorded_s = statistics.median([cpu.get(name, 0.0) for cpu in recorded_cpu])
         print(f"  {name:<11} {without:6.2f} -> recorded {recorded_s:6.2f}  "
               f"({1e6 * (recorded_s - without) / steps_total:+.0f} µs per step)")
 
@@ -169,7 +180,12 @@ def main():
     parser.add_argument("--law", default="robust_adaptive_pid_known")
     parser.add_argument("--baseline", metavar="DIR", help="also run the nodes of another checkout of this package "
                         "(PYTHONPATH=DIR, e.g. `git worktree add DIR <commit>`), interleaved: before/after")
+    parser.add_argument("--baseline-recorder", nargs="*", default=["use_sim_time:=true"], metavar="NAME:=VALUE",
+                        help="the baseline recorder's parameters, as its experiment ran it (default: "
+                        "use_sim_time:=true, before log_time existed)")
     options = parser.parse_args()
+    options.recorders = {"this code": recorder_arguments(recorder_parameters("lockstep")),
+                         "baseline": options.baseline_recorder}
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "47")
     apply_ros_defaults(env)
@@ -188,7 +204,8 @@ def main():
                 steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env)
                 plain.append(steps)
                 plain_cpu.append(cpu)
-                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}")
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}",
+                                           options.recorders[label])
                 recorded.append(steps)
                 recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")

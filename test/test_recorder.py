@@ -197,6 +197,34 @@ def test_records_every_message_and_the_latched_config(tmp_path, ros_domain, coun
     assert offered["/joint_states"][0]["history"] == "unknown"
 
 
+def test_stamp_log_times_are_each_messages_stamp_or_the_latest_before_it(tmp_path, ros_domain):
+    """log_time:=stamp (experiment's lockstep recording): no /clock needed; a message without a
+    header (the config String) gets the latest stamp written before it (0 before any)."""
+    count = 500
+    publisher = start_publisher(count, 2000.0)
+    recorder = None
+    try:
+        publisher.out.wait_for("config published", 30)
+        recorder = start_recorder(tmp_path, "topics:=[/joint_states,/robust_pid_control/config]", "log_time:=stamp",
+                                  "use_sim_time:=true")   # ignored for the log times: no /clock is published here
+        recorder.err.wait_for(READY, 30)
+        assert publisher.out.wait_for("done", 60).split()[3] == "True"
+        assert stop(recorder) == 0, recorder.err.text()
+    finally:
+        stop(publisher)
+        if recorder is not None and recorder.poll() is None:
+            recorder.kill()
+    with open(tmp_path / "bag" / "bag_0.mcap", "rb") as stream:     # in the order written (= received)
+        written = [(channel.topic, message.log_time, message.publish_time, decoded) for _schema, channel, message,
+                   decoded in make_reader(stream, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                       log_time_order=False)]
+    states = [(log, publish, msg) for topic, log, publish, msg in written if topic == "/joint_states"]
+    assert [(log, publish) for log, publish, _msg in states] == [(i, i) for i in range(count)]
+    [config_at] = [index for index, (topic, *_rest) in enumerate(written) if topic == "/robust_pid_control/config"]
+    before = [stamp for topic, stamp, _publish, _msg in written[:config_at] if topic == "/joint_states"]
+    assert written[config_at][1] == max(before, default=0)
+
+
 def test_sigkill_leaves_a_bag_readable_up_to_the_last_chunk(tmp_path, ros_domain):
     count, chunk_size = 4000, 4096
     # A recorded JointState here takes ~120 bytes: one chunk holds ~34; allow two chunks' worth.

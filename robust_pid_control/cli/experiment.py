@@ -26,6 +26,7 @@ from pathlib import Path
 
 import yaml
 
+from robust_pid_control import interface
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
@@ -36,6 +37,18 @@ ALL_LAWS = (*PAPER_LAWS, "pd_gravity", "computed_torque")
 PROGRESS = r"sim time ([0-9.]+) s in ([0-9.]+) s wall: real-time factor ([0-9.]+)"
 RECORDER_READY = r"recording \d+ topics"
 START_TIMEOUT_S = 60.0
+# What the recorder records: the loop's topics but /clock. In lockstep the log times are the
+# messages' stamps (the sim time each was made at, exactly), so nothing in the bag needs /clock
+# (``ros2 bag play --clock`` makes one from the log times), and arm_sim's 2,000 ticks a second go
+# to no reader at all: the recorder takes a quarter fewer messages and arm_sim delivers one
+# reliable stream less (docs/benchmarks.md).
+RECORDED_TOPICS = tuple(interface.relative_name(name) for name in interface.LOOP_NAMES if name != interface.CLOCK)
+
+
+def recorder_parameters(mode):
+    """The recorder's parameters in an experiment of ``mode`` (lockstep or realtime): stamp log
+    times in lockstep; in real time wall-clock receive times, which analyze's timing block reads."""
+    return {"log_time": "stamp" if mode == "lockstep" else "receive", "topics": list(RECORDED_TOPICS)}
 
 
 class Interrupted(Exception):
@@ -89,10 +102,9 @@ def write_params_file(path, parameters, law, output):
     # No use_sim_time for the controller and the trajectory: the controller times its law by the
     # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
     # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %
-    # of the loop rate each). Their log lines carry wall time. The recorder takes /clock itself.
-    # In real time, the recorder's log times are wall-clock receive times: analyze's timing block.
-    sim_time = parameters["arm_sim"].get("mode", "lockstep") == "lockstep"
-    sections["recorder"] = {"use_sim_time": sim_time, "output_directory": str(output), "bag_name": law}
+    # of the loop rate each). Their log lines carry wall time.
+    mode = parameters["arm_sim"].get("mode", "lockstep")
+    sections["recorder"] = {**recorder_parameters(mode), "output_directory": str(output), "bag_name": law}
     document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False))

@@ -9,10 +9,18 @@ The subscriptions live on a hidden helper node (``_recorder_reader``) that no ex
 steady timer takes every waiting message of every topic each ``POLL_PERIOD_S`` and writes them
 in the order DDS received them. One wake-up per poll instead of one per message is what keeps
 the recorder from slowing the 2 kHz loop it records (8,000 messages/s; see docs/benchmarks.md).
-Messages are never deserialized. Log time is the DDS receive time of each message: system time,
-or under ``use_sim_time`` the latest /clock value received before the message (what the node's
-ROS clock read at that instant). Publish time is ``header.stamp`` read from the CDR bytes for
-types that start with a std_msgs/Header (or Clock), else the log time.
+Messages are never deserialized. Log time (``log_time``):
+
+* ``receive`` (default): the DDS receive time of each message — system time, or under
+  ``use_sim_time`` the latest /clock value received before the message (what the node's ROS
+  clock read at that instant);
+* ``stamp``: the message's own ``header.stamp``; a message without one gets the latest stamp
+  recorded before it. In a lockstep loop that is the sim time at which the message was made,
+  exactly and whatever order DDS delivers the topics in; /clock is then not needed at all (one
+  reader and 2,000 messages a second fewer in the 2 kHz loop: ``experiment`` records that way).
+
+Publish time is ``header.stamp`` read from the CDR bytes for types that start with a
+std_msgs/Header (or Clock), else the log time.
 The latest ``/robust_pid_control/config`` JSON of every node goes into an MCAP metadata record
 named ``robust_pid_control`` when the bag is closed (SIGINT/SIGTERM -> ``close()``, exit 0).
 """
@@ -63,8 +71,11 @@ parameters:
   compression       string    chunk compression: none (rosbag2's default), zstd or lz4
   overwrite         bool      replace an existing bag of the same name (default false)
   queue_depth       int       subscription history depth (default {DEFAULT_QUEUE_DEPTH})
+  log_time          string    receive (the receive time; sim time from /clock under use_sim_time) or
+                              stamp (each message's header.stamp; the latest one for messages without)
   use_sim_time      bool      log times in sim time, from /clock (default false; fixed at start-up)
 """
+LOG_TIMES = ("receive", "stamp")
 
 # name: (default, description); declared read-only at start-up.
 PARAMETERS = {
@@ -75,6 +86,7 @@ PARAMETERS = {
     "compression": ("none", "MCAP chunk compression: none, zstd or lz4"),
     "overwrite": (False, "replace an existing bag of the same name"),
     "queue_depth": (DEFAULT_QUEUE_DEPTH, "subscription history depth"),
+    "log_time": ("receive", "log times: receive (receive time, /clock under use_sim_time) or stamp (header.stamp)"),
 }
 
 
@@ -89,6 +101,7 @@ class RecorderConfig:
     compression: str
     overwrite: bool
     queue_depth: int
+    log_time: str = "receive"
 
 
 def default_bag_name(now=None):
@@ -117,8 +130,11 @@ def validate_config(values):
     depth = values["queue_depth"]
     if depth < 1:
         raise ParameterError(f"queue_depth={depth}: must be at least 1")
+    log_time = values["log_time"]
+    if log_time not in LOG_TIMES:
+        raise ParameterError(f"log_time={log_time!r}: must be one of {', '.join(LOG_TIMES)}")
     return RecorderConfig(tuple(dict.fromkeys(topics)), directory, bag_name, chunk_size, compression,
-                          bool(values["overwrite"]), depth)
+                          bool(values["overwrite"]), depth, log_time)
 
 
 def message_class(type_name):
@@ -201,8 +217,9 @@ def _make_node_class():
             self.exit_code = 0
             self.config = self._read_parameters()
             self._bag = self._open_bag()
-            self._sim_time = self.get_parameter("use_sim_time").value
-            if self._sim_time:
+            self._from_stamps = self.config.log_time == "stamp"
+            self._sim_time = self.get_parameter("use_sim_time").value and not self._from_stamps
+            if self.get_parameter("use_sim_time").value:
                 # Log times come from the /clock messages this node takes itself (_poll). rclpy's
                 # own /clock subscription would only wake the executor 2,000 times a second in
                 # the loop: about half the recorder's CPU (docs/benchmarks.md). ``_time_source``
@@ -211,7 +228,9 @@ def _make_node_class():
                 if time_source is not None:
                     time_source.detach_node()
             self.add_on_set_parameters_callback(_use_sim_time_is_fixed)
-            self._sim_now_ns = 0  # the latest /clock value taken (the ROS clock reads 0 before one)
+            # The latest /clock value taken (the ROS clock reads 0 before one), or with log_time
+            # stamp the latest stamp recorded.
+            self._sim_now_ns = 0
             self._topics = {}
             self._latest_config = {}
             self._unrecordable = set()  # topics whose type is not installed (warned once)
@@ -341,14 +360,19 @@ def _make_node_class():
             for topic in self._topics.values():
                 take_waiting(topic, batch, limit)
             batch.sort(key=itemgetter(0))
-            bag, sim_time = self._bag, self._sim_time
+            bag, sim_time, from_stamps = self._bag, self._sim_time, self._from_stamps
             for received_ns, topic, data in batch:
                 stamp_ns = header_stamp_ns(data) if topic.has_header else None
                 if topic.is_clock and sim_time:
                     self._sim_now_ns = stamp_ns
                 if not topic.record:
                     continue
-                log_time = self._sim_now_ns if sim_time else received_ns
+                if from_stamps:
+                    if stamp_ns is not None and stamp_ns > self._sim_now_ns:
+                        self._sim_now_ns = stamp_ns
+                    log_time = self._sim_now_ns if stamp_ns is None else stamp_ns
+                else:
+                    log_time = self._sim_now_ns if sim_time else received_ns
                 try:
                     if not topic.in_bag:
                         self._add_to_bag(topic)
