@@ -119,16 +119,16 @@ def cpu_seconds(process):
     return usage.ru_utime + usage.ru_stime
 
 
-def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=()):
-    """One run of the loop (recorded with ``recorder`` parameters when ``record_directory``):
-    (steps/s, {process: CPU s})."""
+def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=(), controller=()):
+    """One run of the loop (recorded with ``recorder`` parameters when ``record_directory``;
+    ``controller``: more controller parameters): (steps/s, {process: CPU s})."""
     duration = f"duration:={float(sim_seconds)}"
     listeners = 2 if record_directory else 1
     helpers = {"recorder": start_recorder(record_directory, name, env, recorder)} if record_directory else {}
     helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration), env=env,
                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     helpers["controller"] = subprocess.Popen(
-        node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}"),
+        node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}", *controller),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cpu = {}
     try:
@@ -151,11 +151,11 @@ def _summary(values):
     return f"{statistics.median(values):.0f} (range {min(values):.0f}-{max(values):.0f})"
 
 
-def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options):
+def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options, code):
     steps_total = options.sim_seconds * 2000
     print(f"{label}: lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
           f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
-    print(f"{label}: same loop recorded by the recorder ({' '.join(options.recorders[label])}): "
+    print(f"{label}: same loop recorded by the recorder ({' '.join(options.recorders[code])}): "
           f"{_summary(recorded)} steps/s")
     ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
     print(f"{label}: recording overhead: median "
@@ -183,15 +183,19 @@ def main():
     parser.add_argument("--baseline-recorder", nargs="*", default=["use_sim_time:=true"], metavar="NAME:=VALUE",
                         help="the baseline recorder's parameters, as its experiment ran it (default: "
                         "use_sim_time:=true, before log_time existed)")
+    parser.add_argument("--variant", nargs="+", metavar="NAME:=VALUE", help="also run this code with these "
+                        "controller parameters, interleaved (e.g. internals_decimation:=10)")
     options = parser.parse_args()
-    options.recorders = {"this code": recorder_arguments(recorder_parameters("lockstep")),
-                         "baseline": options.baseline_recorder}
+    ours = recorder_arguments(recorder_parameters("lockstep"))
+    options.recorders = {"this code": ours, "baseline": options.baseline_recorder, "variant": ours}
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "47")
     apply_ros_defaults(env)
-    codes = {"this code": env}
+    codes = {"this code": (env, ())}
     if options.baseline:
-        codes["baseline"] = dict(env, PYTHONPATH=str(Path(options.baseline).resolve()))
+        codes["baseline"] = (dict(env, PYTHONPATH=str(Path(options.baseline).resolve())), ())
+    if options.variant:
+        codes["variant"] = (env, tuple(options.variant))
     start = time.monotonic()
     pings = []
     results = {label: ([], [], [], []) for label in codes}   # plain, recorded and their CPU times
@@ -199,18 +203,19 @@ def main():
         # Interleaved, so that drifts of a shared machine hit every measurement alike.
         for run in range(options.repeats):
             pings.append(ping_pong(options.pingpong_seconds, env))
-            for index, (label, code_env) in enumerate(codes.items()):
+            for index, (label, (code_env, controller)) in enumerate(codes.items()):
                 plain, recorded, plain_cpu, recorded_cpu = results[label]
-                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env)
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, controller=controller)
                 plain.append(steps)
                 plain_cpu.append(cpu)
                 steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}",
-                                           options.recorders[label])
+                                           options.recorders[label], controller)
                 recorded.append(steps)
                 recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
     for label, measured in results.items():
-        _report(label, *measured, statistics.median(pings), options)
+        shown = f"variant ({' '.join(options.variant)})" if label == "variant" else label
+        _report(shown, *measured, statistics.median(pings), options, label)
     print(f"(bench took {time.monotonic() - start:.0f} s)")
 
 

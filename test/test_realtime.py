@@ -130,6 +130,11 @@ def test_realtime_experiment_holds_or_fails_loudly(tmp_path, burners):
         for joint, (rms, reference) in enumerate(zip(measured["rms_error_after_transient"],
                                                      lockstep["metrics"]["rms_error_after_transient"], strict=True)):
             assert rms <= 1.25 * reference, f"exit 0 but joint {joint + 1} tracks at {rms} rad vs {reference}"
+        # And it held its rate: the bag's late steps (an applied torque that is not the answer to the
+        # state just before, exact from the message contents) within max_late_fraction = 0.1 % of
+        # every 0.5 s window — at most one in each 1000 steps.
+        timing = summarize_run(load_run(tmp_path / "runs" / LAW))["timing"]
+        assert timing["late_steps"] <= 0.001 * timing["steps"] + 1, timing
     else:
         assert result.returncode == 1, result.stdout + result.stderr
         reasons = [line for line in result.stderr.splitlines() if line.strip().startswith("arm_sim: error:")]

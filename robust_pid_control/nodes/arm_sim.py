@@ -138,6 +138,11 @@ class ArmSimNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
+        if not self._lockstep:
+            # Before t = 0: mlockall faults every page in (milliseconds), which at the clock's start
+            # made the first steps late; DDS's threads exist already, later ones inherit the priority.
+            apply_os_settings(setup.realtime.priority, setup.realtime.lock_memory, self.get_logger().warning,
+                              whole_process=True)
         ConfigPublisher(self).publish(self.values)
         self.get_logger().info(f"{setup.mode} mode, control period {setup.period_ns * 1e-9:g} s, "
                                f"disturbance {self.values['disturbance.type']}")
@@ -172,10 +177,7 @@ class ArmSimNode(Node):
 
     def _start_clock(self):
         """Realtime: step 1 is due one period after the controller's answer to state 0."""
-        rt = self.setup.realtime
-        logger = self.get_logger()
-        apply_os_settings(rt.priority, rt.lock_memory, logger.warning, whole_process=True)
-        self._stepper = DeadlineStepper(self._period_ns, rt.spin_wait_s, self._realtime_step)
+        self._stepper = DeadlineStepper(self._period_ns, self.setup.realtime.spin_wait_s, self._realtime_step)
         self._awaiting_first = False
         self._start_wall = self._last_rtf_log = time.monotonic()
         self._stepper.start(time.monotonic_ns())
@@ -323,8 +325,11 @@ class ArmSimNode(Node):
             self._stepper.stop()
         done = self.finished and not getattr(self, "failure", None)
         self.get_logger().info(("finished: " if done else "stopped: ") + self.report())
+        # One deadline for both: a killed subscriber never acknowledges (until DDS's lease of its
+        # participant expires), and arm_sim must not wait for it twice.
+        deadline = time.monotonic() + FLUSH_TIMEOUT_S
         for publisher in (self._state_publisher, self._clock_publisher):
-            publisher.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
+            publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
 
 
 HELP = params.help_text(NODE_NAME, "Simulates the two-link arm of eq. (1) and publishes /joint_states and "

@@ -6,6 +6,7 @@ signal is ignored, so shutdown never raises. Startup parameter errors, and argum
 not ROS arguments (``controller --params-file X``), become one readable line and exit status 2.
 """
 
+import gc
 import signal
 import sys
 
@@ -120,6 +121,10 @@ def run_node(name, node_factory, args=None, spin_timeout_s=0.1, help_text="", fa
         if fast_executor:
             from rclpy.experimental import EventsExecutor
             executor = EventsExecutor()
+            # Everything built so far (rclpy, numpy, the node) lives as long as the process: out of
+            # the cyclic collector's sight, a full collection no longer walks it in the middle of a
+            # 2 kHz loop (a real-time step's answer has 0.5 ms).
+            gc.freeze()
         else:
             executor = SingleThreadedExecutor()
         executor.add_node(node)
