@@ -4,7 +4,7 @@ spin_once per message) — the floor any rclpy request/answer loop pays for DDS 
 and as the same loop recorded by the ``recorder`` (the recording overhead, goal <= 10 %).
 
     .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--repeats 5] [--law NAME]
-        [--baseline DIR]
+        [--baseline DIR] [--nice -10]
 
 The ping-pong, the plain and the recorded loop run in turn ``--repeats`` times each (so drifts of
 a shared machine hit all three alike); prints the medians, the ratios of the medians — recorded
@@ -185,7 +185,15 @@ def main():
                         "use_sim_time:=true, before log_time existed)")
     parser.add_argument("--variant", nargs="+", metavar="NAME:=VALUE", help="also run this code with these "
                         "controller parameters, interleaved (e.g. internals_decimation:=10)")
+    parser.add_argument("--nice", type=int, default=0, help="run the bench and every process it starts at this "
+                        "niceness (e.g. -10, needs CAP_SYS_NICE): on a machine loaded by others the loops then get "
+                        "the CPU share they ask for, and the numbers measure the code more than the load")
     options = parser.parse_args()
+    if options.nice:
+        try:
+            os.nice(options.nice)
+        except PermissionError as error:
+            print(f"--nice {options.nice} refused ({error.strerror}); measuring at the normal niceness")
     ours = recorder_arguments(recorder_parameters("lockstep"))
     options.recorders = {"this code": ours, "baseline": options.baseline_recorder, "variant": ours}
     env = dict(os.environ)

@@ -226,7 +226,10 @@ class SampledTrajectory:
 
     # Segment coefficients as float lists, converted a chunk of segments at a time (consecutive
     # samples walk through the segments in order; a long trajectory is never converted whole).
-    _CHUNK = 1024
+    # Small chunks: converting one stalls the caller, and in the 2 kHz real-time loop a stall is a
+    # late answer — 1024 segments took 1.1–1.7 ms (once a second at the default 1 ms sample
+    # period), 32 take ≤ 0.1 ms; the total work is the same.
+    _CHUNK = 32
 
     def _load_chunk(self, k):
         """(first segment, last + 1, c[first:last + 1] of ``_quintic_coefficients`` as one list

@@ -85,6 +85,7 @@ REPUBLISH_AFTER_S = 0.1
 WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
 LOG_THROTTLE_S = 2.0
+WARMUP_ROUND_TRIPS = 200    # realtime: state 0 answered this many times before the clock starts
 FLUSH_TIMEOUT_S = 10.0  # a lost last sample is repaired after a heartbeat (Fast DDS: 3 s); 1 s lost bag tails
 
 
@@ -118,8 +119,8 @@ class ArmSimNode(Node):
         # the controller has answered state 0 (state 0 is republished until then, as in lockstep)
         self._held = None
         self._awaiting_first = not self._lockstep
+        self._warmup_left = WARMUP_ROUND_TRIPS
         self._timing = TimingLog(self._period_ns, setup.realtime.max_late_fraction)
-        self._stepper = None
         self.timeout_steps = 0
         self._zero = np.zeros(n)
         self._applied = self._zero.tolist()  # the torque applied over the last period
@@ -138,11 +139,15 @@ class ArmSimNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
+        self._stepper = None
         if not self._lockstep:
-            # Before t = 0: mlockall faults every page in (milliseconds), which at the clock's start
-            # made the first steps late; DDS's threads exist already, later ones inherit the priority.
+            # Before t = 0, the stepping thread too: mlockall faults every page in and a new thread
+            # takes its time (milliseconds), which at the clock's start made the first steps late.
+            # DDS's threads exist already; later ones inherit the priority.
             apply_os_settings(setup.realtime.priority, setup.realtime.lock_memory, self.get_logger().warning,
                               whole_process=True)
+            self._stepper = DeadlineStepper(self._period_ns, setup.realtime.spin_wait_s, self._realtime_step)
+            self._stepper.prepare()
         ConfigPublisher(self).publish(self.values)
         self.get_logger().info(f"{setup.mode} mode, control period {setup.period_ns * 1e-9:g} s, "
                                f"disturbance {self.values['disturbance.type']}")
@@ -177,7 +182,6 @@ class ArmSimNode(Node):
 
     def _start_clock(self):
         """Realtime: step 1 is due one period after the controller's answer to state 0."""
-        self._stepper = DeadlineStepper(self._period_ns, self.setup.realtime.spin_wait_s, self._realtime_step)
         self._awaiting_first = False
         self._start_wall = self._last_rtf_log = time.monotonic()
         self._stepper.start(time.monotonic_ns())
@@ -214,6 +218,13 @@ class ArmSimNode(Node):
         held, now = self._held, time.monotonic_ns()
         if held is not None and stamp_ns < held[1]:
             return  # overtaken by a newer answer
+        if self._awaiting_first and self._warmup_left:
+            # Round trips of state 0 before the clock starts: the first messages on a path take
+            # milliseconds (measured: the first steps' answers 0.7-1.7 ms late even under SCHED_FIFO).
+            self._warmup_left -= 1
+            self._state_publisher.publish(self._state_bytes)
+            self._last_publish_wall = time.monotonic()
+            return
         self._held = (tau, stamp_ns, now)
         self._timing.answered(stamp_ns, now, self.t_ns)
         if self._awaiting_first:

@@ -155,29 +155,44 @@ class TimingLog:
 class DeadlineStepper:
     """Calls ``step(lateness_ns)`` at every deadline start + k·T (``deadline`` while it runs) from
     a thread of its own until ``step`` returns False or ``stop()``; ``setup()`` runs first in that
-    thread (priority)."""
+    thread (priority).
+
+    ``prepare()`` creates the thread ahead of time, waiting: creating one (its stack faulted in
+    under mlockall's MCL_FUTURE, its first GIL hand-over) took milliseconds, which made the first
+    steps of every run late when it happened at ``start``."""
 
     def __init__(self, period_ns, spin_wait_s, step, setup=lambda: None):
         self.period_ns = period_ns
         self.spin_wait_ns = round(spin_wait_s * 1e9)
         self._step, self._setup = step, setup
         self._stop = threading.Event()
+        self._go = threading.Event()
         self._thread = threading.Thread(target=self._run, name="realtime-stepper", daemon=True)
+        self._start_ns = None
         self.skipped = 0
         self.deadline = None        # the deadline of the step being run (ns)
+
+    def prepare(self):
+        if not self._thread.is_alive():
+            self._thread.start()
 
     def start(self, start_ns):
         self._start_ns = start_ns
         sys.setswitchinterval(SWITCH_INTERVAL_S)
-        self._thread.start()
+        self.prepare()
+        self._go.set()
 
     def stop(self, timeout_s=5.0):
         self._stop.set()
+        self._go.set()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
             self._thread.join(timeout_s)
 
     def _run(self):
         self._setup()
+        self._go.wait()
+        if self._start_ns is None:                        # stopped before it started
+            return
         period, spin = self.period_ns, self.spin_wait_ns
         deadline = self._start_ns + period
         monotonic_ns, sleep = time.monotonic_ns, time.sleep
