@@ -19,11 +19,13 @@ Modes:
   command). While waiting, state k is republished every 0.1 s wall (so a controller that joins
   late, or a lost sample, cannot deadlock the loop; consumers dedupe by stamp) and "waiting for
   controller on /joint_command" is logged every few seconds.
-* ``realtime``: state 0 is published (and republished) until the controller answers it; from
-  then a stepping thread steps at absolute wall-clock deadlines (``nodes/realtime.py``) with the
-  newest valid command held; a command older than ``command_timeout`` means zero torque and a
-  throttled warning. Late steps, jitter, state→command latency and command ages are measured and
-  reported; more than ``realtime.max_late_fraction`` slow steps in 0.5 s stop the run (exit 1).
+* ``realtime``: state 0 is published (and republished) until the controller answers it, then
+  at once again on each answer for ``WARMUP_ROUND_TRIPS`` answers (a warm-up: the first round
+  trips on a path are slow); from then a stepping thread steps at absolute wall-clock deadlines
+  (``nodes/realtime.py``) with the newest valid command held; a command older than
+  ``command_timeout`` means zero torque and a throttled warning. Late steps, jitter,
+  state→command latency and command ages are measured and reported; more than
+  ``realtime.max_late_fraction`` slow steps in 0.5 s stop the run (exit 1).
 
 The safety envelope (``max_tracking_error``, ``max_velocity``, ``max_saturated_time``; 0 = off)
 is checked on every state in both modes; a broken one stops the run with one line and exit 1.
