@@ -225,6 +225,7 @@ class ArmSimNode(Node):
             # milliseconds (measured: the first steps' answers 0.7-1.7 ms late even under SCHED_FIFO).
             self._warmup_left -= 1
             self._state_publisher.publish(self._state_bytes)
+            self._timing.published(self.t_ns, time.monotonic_ns())   # state 0's latency: from its last publication
             self._last_publish_wall = time.monotonic()
             return
         self._held = (tau, stamp_ns, now)
