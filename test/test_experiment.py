@@ -145,11 +145,10 @@ def test_live_loop_bag_reads_back_with_rosbags_and_mcap_losslessly(experiment_ru
             if channel.topic == "/joint_states":
                 state_times.append((message.log_time, message.publish_time))
     assert decoded == sum(count for _type, count in declared.values())
-    # Log times are sim time: ticks of arm_sim's /clock within the run, not wall time. (Which tick
-    # a state gets depends on DDS delivering /clock before it: 98.9-100 % get their own here. The
-    # rule itself, the latest tick received before the message, is test_recorder's, exactly.)
-    ticks = {k * 500_000 for k in range(4001)}
-    assert {log for log, _stamp in state_times} <= ticks
+    # Log times are sim time: experiment records with log_time:=stamp, so every state's log time
+    # is its own step, whatever order DDS delivered the topics in; the bag has no /clock.
+    assert state_times and all(log == stamp for log, stamp in state_times)
+    assert "/clock" not in declared
 
     # Nothing lost: every step's state, command and internals (2 s at 2 kHz = 4000 steps).
     period_ns, steps = 500_000, 4000

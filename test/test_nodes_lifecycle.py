@@ -103,10 +103,11 @@ def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_res
             assert controller.stop() == 0
             mark = arm.mark()
             arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)
-            count = len(states)
-            session.wait_until(lambda: len(states) > count + 100, 10, "states after the controller stopped")
+            # The test's subscriber may lag the 1 kHz loop (more so after the real-time warm-up's 200
+            # republished states 0): wait for the zero-torque states to reach it, however late.
+            session.wait_until(lambda: len(states) > 100 and all(state[3] == [0.0, 0.0] for state in states[-100:]),
+                               60, "100 consecutive zero-torque states after the controller stopped")
             with session.lock:
-                assert all(state[3] == [0.0, 0.0] for state in states[-50:])
                 count = len(states)
             with start_node(NODES["controller"], {"control_period": 0.001}) as restarted:   # resumes
                 session.wait_until(lambda: any(state[3] != [0.0, 0.0] for state in states[count:]), 60,
