@@ -55,7 +55,8 @@ def test_divergence_stops_arm_sim_with_an_error_and_no_nan(ros_domain):
             assert arm.wait(timeout=60) == 1, arm.output()
             assert "arm_sim: error: the arm's state diverged" in arm.stderr
             assert "Traceback" not in arm.stderr and "Error occurred at" not in arm.stderr  # no stack trace
-            errors = [line for line in arm.stderr.splitlines() if "error" in line.lower()]
+            # Error lines only: an INFO line may mention the tracking error (waiting for the reference).
+            errors = [line for line in arm.stderr.splitlines() if "[ERROR]" in line or "error:" in line.lower()]
             assert len(errors) == 1, errors
     assert len(states) > 3
     assert all(math.isfinite(v) for state in states for values in state[1:] for v in values)
@@ -102,12 +103,15 @@ def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_res
                 assert running == sorted(set(running)), "after state 0: one state per tick, increasing stamps"
             assert controller.stop() == 0
             mark = arm.mark()
-            arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 10, mark)
-            # The test's subscriber may lag the 1 kHz loop (more so after the real-time warm-up's 200
-            # republished states 0): wait for the zero-torque states to reach it, however late.
-            session.wait_until(lambda: len(states) > 100 and all(state[3] == [0.0, 0.0] for state in states[-100:]),
-                               60, "100 consecutive zero-torque states after the controller stopped")
+            arm.wait_for_line("no command newer than 0.01 s on /joint_command: applying zero torque", 30, mark)
+            # This process may receive the states well behind arm_sim on a loaded machine: wait for the
+            # zero-torque ones to arrive, then for 100 more, and check the torque stayed zero throughout.
+            session.wait_until(lambda: len(states) >= 50 and all(state[3] == [0.0, 0.0] for state in states[-50:]),
+                               60, "50 zero-torque states in a row after the controller stopped")
+            count = len(states)
+            session.wait_until(lambda: len(states) > count + 100, 60, "states after the controller stopped")
             with session.lock:
+                assert all(state[3] == [0.0, 0.0] for state in states[count - 50:])
                 count = len(states)
             with start_node(NODES["controller"], {"control_period": 0.001}) as restarted:   # resumes
                 session.wait_until(lambda: any(state[3] != [0.0, 0.0] for state in states[count:]), 60,

@@ -55,7 +55,6 @@ import time
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
@@ -79,7 +78,7 @@ from robust_pid_control.nodes.conversions import (
     trajectory_from_message,
 )
 from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
-from robust_pid_control.nodes.runtime import ParameterError, run_node
+from robust_pid_control.nodes.runtime import ParameterError, flush, run_node
 
 NODE_NAME = "arm_sim"
 HOUSEKEEPING_PERIOD_S = 0.1   # republish / start-up checks / reports
@@ -88,7 +87,6 @@ WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
 LOG_THROTTLE_S = 2.0
 WARMUP_ROUND_TRIPS = 200    # realtime: state 0 answered this many times before the clock starts
-FLUSH_TIMEOUT_S = 10.0  # a lost last sample is repaired after a heartbeat (Fast DDS: 3 s); 1 s lost bag tails
 
 
 class ArmSimNode(Node):
@@ -339,11 +337,7 @@ class ArmSimNode(Node):
             self._stepper.stop()
         done = self.finished and not getattr(self, "failure", None)
         self.get_logger().info(("finished: " if done else "stopped: ") + self.report())
-        # One deadline for both: a killed subscriber never acknowledges (until DDS's lease of its
-        # participant expires), and arm_sim must not wait for it twice.
-        deadline = time.monotonic() + FLUSH_TIMEOUT_S
-        for publisher in (self._state_publisher, self._clock_publisher):
-            publisher.wait_for_all_acked(Duration(seconds=max(0.0, deadline - time.monotonic())))
+        flush((self._state_publisher, self._clock_publisher))
 
 
 HELP = params.help_text(NODE_NAME, "Simulates the two-link arm of eq. (1) and publishes /joint_states and "
