@@ -4,7 +4,7 @@ spin_once per message) — the floor any rclpy request/answer loop pays for DDS 
 and as the same loop recorded by the ``recorder`` (the recording overhead, goal <= 10 %).
 
     .venv/bin/python bench/bench_loop.py [--sim-seconds 5] [--pingpong-seconds 3] [--repeats 5] [--law NAME]
-        [--baseline DIR]
+        [--baseline DIR] [--nice -10]
 
 The ping-pong, the plain and the recorded loop run in turn ``--repeats`` times each (so drifts of
 a shared machine hit all three alike); prints the medians, the ratios of the medians — recorded
@@ -26,6 +26,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from robust_pid_control.cli.experiment import recorder_parameters
 from robust_pid_control.ros_env import apply_ros_defaults
 
 PING_PONG = textwrap.dedent('''
@@ -91,11 +92,19 @@ def ping_pong(seconds, env):
     return float(match.group(1))
 
 
-def start_recorder(directory, name, env):
-    """A recorder of the loop's topics into ``directory``, configured as ``experiment`` runs it
-    (sim time), once it says it is recording."""
+def recorder_arguments(parameters):
+    """``-p`` values from a parameter dict (lists as YAML flow sequences)."""
+    def value(v):
+        return "[" + ",".join(v) + "]" if isinstance(v, list | tuple) else str(v).lower() if isinstance(v, bool) \
+            else str(v)
+    return [f"{name}:={value(v)}" for name, v in parameters.items()]
+
+
+def start_recorder(directory, name, env, parameters):
+    """A recorder of the loop's topics into ``directory`` with ``parameters`` (``-p`` values:
+    as ``experiment`` runs it), once it says it is recording."""
     recorder = subprocess.Popen(node_command("recorder", f"output_directory:={directory}", f"bag_name:={name}",
-                                             "use_sim_time:=true"),
+                                             *parameters),
                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     for line in recorder.stderr:
         if "recording" in line:
@@ -110,15 +119,16 @@ def cpu_seconds(process):
     return usage.ru_utime + usage.ru_stime
 
 
-def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench"):
-    """One run of the loop (recorded when ``record_directory``): (steps/s, {process: CPU s})."""
+def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=(), controller=()):
+    """One run of the loop (recorded with ``recorder`` parameters when ``record_directory``;
+    ``controller``: more controller parameters): (steps/s, {process: CPU s})."""
     duration = f"duration:={float(sim_seconds)}"
     listeners = 2 if record_directory else 1
-    helpers = {"recorder": start_recorder(record_directory, name, env)} if record_directory else {}
+    helpers = {"recorder": start_recorder(record_directory, name, env, recorder)} if record_directory else {}
     helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration), env=env,
                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     helpers["controller"] = subprocess.Popen(
-        node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}"),
+        node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}", *controller),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cpu = {}
     try:
@@ -141,11 +151,12 @@ def _summary(values):
     return f"{statistics.median(values):.0f} (range {min(values):.0f}-{max(values):.0f})"
 
 
-def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options):
+def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options, code):
     steps_total = options.sim_seconds * 2000
     print(f"{label}: lockstep loop ({options.law}, arm_sim + controller + trajectory), {options.repeats} runs: "
           f"median {_summary(plain)} steps/s (real-time factor {statistics.median(plain) * 0.0005:.2f} at 2 kHz)")
-    print(f"{label}: same loop recorded by the recorder (use_sim_time, as in experiment): {_summary(recorded)} steps/s")
+    print(f"{label}: same loop recorded by the recorder ({' '.join(options.recorders[code])}): "
+          f"{_summary(recorded)} steps/s")
     ratios = [1 - r / p for p, r in zip(plain, recorded, strict=True)]
     print(f"{label}: recording overhead: median "
           f"{100 * (1 - statistics.median(recorded) / statistics.median(plain)):+.1f} % "
@@ -156,7 +167,7 @@ def _report(label, plain, recorded, plain_cpu, recorded_cpu, ping, options):
     print(f"{label}: CPU seconds per run, median (user + system, {steps_total:.0f} steps):")
     for name in ("arm_sim", "controller", "trajectory", "recorder"):
         without = statistics.median([cpu.get(name, 0.0) for cpu in plain_cpu])
-        recorded_s = statistics.median([cpu[name] for cpu in recorded_cpu])
+        recorded_s = statistics.median([cpu.get(name, 0.0) for cpu in recorded_cpu])
         print(f"  {name:<11} {without:6.2f} -> recorded {recorded_s:6.2f}  "
               f"({1e6 * (recorded_s - without) / steps_total:+.0f} µs per step)")
 
@@ -169,13 +180,30 @@ def main():
     parser.add_argument("--law", default="robust_adaptive_pid_known")
     parser.add_argument("--baseline", metavar="DIR", help="also run the nodes of another checkout of this package "
                         "(PYTHONPATH=DIR, e.g. `git worktree add DIR <commit>`), interleaved: before/after")
+    parser.add_argument("--baseline-recorder", nargs="*", default=["use_sim_time:=true"], metavar="NAME:=VALUE",
+                        help="the baseline recorder's parameters, as its experiment ran it (default: "
+                        "use_sim_time:=true, before log_time existed)")
+    parser.add_argument("--variant", nargs="+", metavar="NAME:=VALUE", help="also run this code with these "
+                        "controller parameters, interleaved (e.g. internals_decimation:=10)")
+    parser.add_argument("--nice", type=int, default=0, help="run the bench and every process it starts at this "
+                        "niceness (e.g. -10, needs CAP_SYS_NICE): on a machine loaded by others the loops then get "
+                        "the CPU share they ask for, and the numbers measure the code more than the load")
     options = parser.parse_args()
+    if options.nice:
+        try:
+            os.nice(options.nice)
+        except PermissionError as error:
+            print(f"--nice {options.nice} refused ({error.strerror}); measuring at the normal niceness")
+    ours = recorder_arguments(recorder_parameters("lockstep"))
+    options.recorders = {"this code": ours, "baseline": options.baseline_recorder, "variant": ours}
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "47")
     apply_ros_defaults(env)
-    codes = {"this code": env}
+    codes = {"this code": (env, ())}
     if options.baseline:
-        codes["baseline"] = dict(env, PYTHONPATH=str(Path(options.baseline).resolve()))
+        codes["baseline"] = (dict(env, PYTHONPATH=str(Path(options.baseline).resolve())), ())
+    if options.variant:
+        codes["variant"] = (env, tuple(options.variant))
     start = time.monotonic()
     pings = []
     results = {label: ([], [], [], []) for label in codes}   # plain, recorded and their CPU times
@@ -183,17 +211,19 @@ def main():
         # Interleaved, so that drifts of a shared machine hit every measurement alike.
         for run in range(options.repeats):
             pings.append(ping_pong(options.pingpong_seconds, env))
-            for index, (label, code_env) in enumerate(codes.items()):
+            for index, (label, (code_env, controller)) in enumerate(codes.items()):
                 plain, recorded, plain_cpu, recorded_cpu = results[label]
-                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env)
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, controller=controller)
                 plain.append(steps)
                 plain_cpu.append(cpu)
-                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}")
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}",
+                                           options.recorders[label], controller)
                 recorded.append(steps)
                 recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
     for label, measured in results.items():
-        _report(label, *measured, statistics.median(pings), options)
+        shown = f"variant ({' '.join(options.variant)})" if label == "variant" else label
+        _report(shown, *measured, statistics.median(pings), options, label)
     print(f"(bench took {time.monotonic() - start:.0f} s)")
 
 

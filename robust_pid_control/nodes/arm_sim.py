@@ -19,12 +19,14 @@ Modes:
   command). While waiting, state k is republished every 0.1 s wall (so a controller that joins
   late, or a lost sample, cannot deadlock the loop; consumers dedupe by stamp) and "waiting for
   controller on /joint_command" is logged every few seconds.
-* ``realtime``: state 0 is published (and republished) until the controller answers it; from
-  then a stepping thread steps at absolute wall-clock deadlines (``nodes/realtime.py``) with the
-  newest valid command held; a command older than ``command_timeout`` (received that long ago, or
-  answering a state that much older than the step) means zero torque and a
-  throttled warning. Late steps, jitter, state→command latency and command ages are measured and
-  reported; more than ``realtime.max_late_fraction`` slow steps in 0.5 s stop the run (exit 1).
+* ``realtime``: state 0 is published (and republished) until the controller answers it, then
+  at once again on each answer for ``WARMUP_ROUND_TRIPS`` answers (a warm-up: the first round
+  trips on a path are slow); from then a stepping thread steps at absolute wall-clock deadlines
+  (``nodes/realtime.py``) with the newest valid command held; a command older than
+  ``command_timeout`` (received that long ago, or answering a state that much older than the
+  step) means zero torque and a throttled warning. Late steps, jitter, state→command latency and
+  command ages are measured and reported; more than ``realtime.max_late_fraction`` slow steps in
+  0.5 s stop the run (exit 1).
 
 The safety envelope (``max_tracking_error``, ``max_velocity``, ``max_saturated_time``; 0 = off)
 is checked on every state in both modes; a broken one stops the run with one line and exit 1.
@@ -85,6 +87,7 @@ REPUBLISH_AFTER_S = 0.1
 WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
 LOG_THROTTLE_S = 2.0
+WARMUP_ROUND_TRIPS = 200    # realtime: state 0 answered this many times before the clock starts
 
 
 class ArmSimNode(Node):
@@ -117,8 +120,8 @@ class ArmSimNode(Node):
         # the controller has answered state 0 (state 0 is republished until then, as in lockstep)
         self._held = None
         self._awaiting_first = not self._lockstep
+        self._warmup_left = WARMUP_ROUND_TRIPS
         self._timing = TimingLog(self._period_ns, setup.realtime.max_late_fraction)
-        self._stepper = None
         self.timeout_steps = 0
         self._zero = np.zeros(n)
         self._applied = self._zero.tolist()  # the torque applied over the last period
@@ -137,6 +140,15 @@ class ArmSimNode(Node):
         self.create_service(Trigger, "~/reset", self._on_reset)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
+        self._stepper = None
+        if not self._lockstep:
+            # Before t = 0, the stepping thread too: mlockall faults every page in and a new thread
+            # takes its time (milliseconds), which at the clock's start made the first steps late.
+            # DDS's threads exist already; later ones inherit the priority.
+            apply_os_settings(setup.realtime.priority, setup.realtime.lock_memory, self.get_logger().warning,
+                              whole_process=True)
+            self._stepper = DeadlineStepper(self._period_ns, setup.realtime.spin_wait_s, self._realtime_step)
+            self._stepper.prepare()
         ConfigPublisher(self).publish(self.values)
         self.get_logger().info(f"{setup.mode} mode, control period {setup.period_ns * 1e-9:g} s, "
                                f"disturbance {self.values['disturbance.type']}")
@@ -171,10 +183,6 @@ class ArmSimNode(Node):
 
     def _start_clock(self):
         """Realtime: step 1 is due one period after the controller's answer to state 0."""
-        rt = self.setup.realtime
-        logger = self.get_logger()
-        apply_os_settings(rt.priority, rt.lock_memory, logger.warning, whole_process=True)
-        self._stepper = DeadlineStepper(self._period_ns, rt.spin_wait_s, self._realtime_step)
         self._awaiting_first = False
         self._start_wall = self._last_rtf_log = time.monotonic()
         self._stepper.start(time.monotonic_ns())
@@ -211,6 +219,14 @@ class ArmSimNode(Node):
         held, now = self._held, time.monotonic_ns()
         if held is not None and stamp_ns < held[1]:
             return  # overtaken by a newer answer
+        if self._awaiting_first and self._warmup_left:
+            # Round trips of state 0 before the clock starts: the first messages on a path take
+            # milliseconds (measured: the first steps' answers 0.7-1.7 ms late even under SCHED_FIFO).
+            self._warmup_left -= 1
+            self._state_publisher.publish(self._state_bytes)
+            self._timing.published(self.t_ns, time.monotonic_ns())   # state 0's latency: from its last publication
+            self._last_publish_wall = time.monotonic()
+            return
         self._held = (tau, stamp_ns, now)
         self._timing.answered(stamp_ns, now, self.t_ns)
         if self._awaiting_first:
