@@ -44,10 +44,11 @@ $(STAMP): requirements-ros.txt requirements-dev.txt requirements-ros-cli.txt set
 	# An editable install skips setup.py's data_files and puts the executables in bin/: link
 	# them into the venv's prefix (rebuilt from scratch: older venvs had directory links here).
 	rm -rf $(PACKAGE_SHARE) $(PACKAGE_LIB)
-	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(PACKAGE_SHARE)/config $(PACKAGE_SHARE)/launch $(PACKAGE_LIB)
+	mkdir -p $(VENV)/share/ament_index/resource_index/packages $(PACKAGE_SHARE)/config $(PACKAGE_SHARE)/launch $(PACKAGE_SHARE)/urdf $(PACKAGE_LIB)
+	for dir in config/robots/*/; do mkdir -p $(PACKAGE_SHARE)/$$dir; done
 	ln -sfn $(CURDIR)/resource/robust_pid_control $(VENV)/share/ament_index/resource_index/packages/
 	ln -sfn $(CURDIR)/package.xml $(PACKAGE_SHARE)/
-	for file in config/*.yaml launch/*.launch.py; do ln -sfn $(CURDIR)/$$file $(PACKAGE_SHARE)/$$file; done
+	for file in config/*.yaml config/robots/*/*.yaml launch/*.launch.py urdf/*.urdf; do ln -sfn $(CURDIR)/$$file $(PACKAGE_SHARE)/$$file; done
 	for name in $$($(BIN)/python -c 'from importlib.metadata import entry_points; print(*(e.name for e in entry_points(group="console_scripts") if e.value.startswith("robust_pid_control.")))'); \
 	do ln -sfn $(abspath $(BIN))/$$name $(PACKAGE_LIB)/$$name; done
 	touch $@

@@ -30,6 +30,8 @@
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>example-robot-data</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 
@@ -37,7 +39,6 @@
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
-  <test_depend>pinocchio</test_depend>
   <test_depend>geometry_msgs</test_depend>
 
   <export>

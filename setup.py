@@ -1,6 +1,7 @@
 """ament_python build of robust_pid_control (colcon on ROS 2 Jazzy, or pip standalone)."""
 
 from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
@@ -25,13 +26,16 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        *((f"share/{PACKAGE}/config/robots/{Path(d).name}", glob(f"{d}/*.yaml")) for d in sorted(glob("config/robots/*"))),
+        (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     # The ROS 2 wheels (rclpy, message packages) are deliberately absent: a ROS install
     # provides them, and the standalone set-up installs them from requirements-ros.txt.
+    # pin (Pinocchio) and example-robot-data: the URDF models (core/urdf_model.py, core/robots.py).
     install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
-                      "zstandard", "lz4"],
-    extras_require={"test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "pin", "catkin_pkg",
+                      "zstandard", "lz4", "pin", "example-robot-data"],
+    extras_require={"test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "catkin_pkg",
                              "colcon-common-extensions", "ruff"]},
     zip_safe=True,
     maintainer="robust_pid_control maintainers",

@@ -3,6 +3,8 @@
     simulate --law robust_adaptive_pid_known --duration 10 --control-rate 2000
     simulate --law adaptive_pd_unknown --config my_params.yaml --json
     simulate --law robust_adaptive_pid_known --output runs/offline   # a rosbag2 MCAP bag
+    simulate --robot ur5 --law adaptive_pd_known      # a shipped robot: config/robots/ur5/
+    simulate --robot my_arm.urdf --config my_gains.yaml
 
 ``--config`` takes ``--params-file`` YAML (sections ``arm_sim:``, ``controller:``,
 ``trajectory:`` with ``ros__parameters:``); the nodes read the same files.
@@ -18,6 +20,7 @@ from robust_pid_control.cli.common import CliError, run_cli, summary_line
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
+from robust_pid_control.core.robots import ROBOTS
 from robust_pid_control.core.simulation import DivergenceError
 
 
@@ -28,6 +31,9 @@ def parser():
                    "robust_adaptive_pid_known)")
     p.add_argument("--duration", type=float, help="simulated time, s (default: the config's, 10)")
     p.add_argument("--control-rate", type=float, help="control rate, Hz (default 2000)")
+    p.add_argument("--robot", metavar="NAME|FILE.urdf",
+                   help=f"a shipped robot ({', '.join(ROBOTS)}; its config/robots/<name>/ gains, reference "
+                   "and payload) or a URDF file (gains from --config); default: the paper's closed-form arm")
     p.add_argument("--config", action="append", default=[], metavar="YAML",
                    help="parameter file(s) in --params-file layout, applied in order")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
@@ -44,7 +50,7 @@ def simulate(argv):
         raise CliError(f"--duration {args.duration}: must be > 0 s")
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
-    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate)
+    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate, args.robot)
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
                                                                   file=sys.stderr, flush=True))

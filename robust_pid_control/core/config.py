@@ -15,8 +15,9 @@ import yaml
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
-from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
+from robust_pid_control.core.robots import ROBOTS, Payload, load_arm
 from robust_pid_control.core.simulation import period_ns_from_seconds
 from robust_pid_control.interface import DEFAULT_JOINT_NAMES
 
@@ -47,9 +48,27 @@ def _model_params(prefix, role):
     )
 
 
+def _urdf_params(role):
+    """The URDF model's parameters (issue 13): they replace the ``plant.*`` / ``nominal.*`` arm."""
+    return (
+        Param("robot", "", f"{role}: a shipped robot ({', '.join(ROBOTS)}) or a URDF file path; '' = the "
+              "paper's closed-form 2-link arm of the r1..g parameters"),
+        Param("robot_description", "", f"{role}: URDF XML (as robot_state_publisher takes it); wins over robot"),
+        Param("locked_joints", "", f"{role}: URDF joints to lock at 0, comma-separated (a shipped robot's own "
+              "locks, e.g. Panda's fingers, always apply)"),
+    )
+
+
 ARM_SIM = (
     JOINTS,
     *_model_params("plant", "simulated arm"),
+    *_urdf_params("simulated arm"),
+    Param("payload.link", "", "URDF plant only: link carrying a point-mass payload the controller's nominal "
+          "model does not know ('' = none)"),
+    Param("payload.mass", 0.0, "URDF plant only: payload mass, kg (>= 0)"),
+    Param("payload.com", [0.0, 0.0, 0.0], "URDF plant only: payload position in payload.link's frame, m"),
+    Param("plant.mass_scale", 1.0, "URDF plant only: every body's mass and inertia times this (> 0; a "
+          "parameter error the nominal model does not know)"),
     Param("initial_position", [0.6, 0.3], "q(0), rad (the paper's [q1 q2] = [0.6 0.3])"),
     Param("initial_velocity", [0.0, 0.0], "q̇(0), rad/s"),
     Param("disturbance.type", "paper", "disturbance model u", tuple(DISTURBANCE_TYPES)),
@@ -108,6 +127,7 @@ CONTROLLER = (
     JOINTS,
     *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),
+    *_urdf_params("controller's nominal model"),
     CONTROL_PERIOD,
     EFFORT_LIMIT,
     Param("internals_decimation", 1, "publish the internals every N-th step (>= 1)"),
@@ -216,16 +236,49 @@ def _joint_vector(parameters, name, n, positive=False):
     return value
 
 
+def urdf_arm(parameters, plant=False):
+    """The ``UrdfArm`` of the ``robot`` / ``robot_description`` parameters (with ``payload.*``
+    and ``plant.mass_scale`` when ``plant``), or None when neither is set (``UrdfError``, a
+    ValueError, names the problem)."""
+    robot, description = parameters.get("robot", ""), parameters.get("robot_description", "")
+    if not (robot or description):
+        return None
+    locked = [name.strip() for name in str(parameters.get("locked_joints", "")).split(",") if name.strip()]
+    payload, scale = None, 1.0
+    if plant:
+        mass, link = float(parameters["payload.mass"]), parameters["payload.link"]
+        if mass != 0 and not link:
+            raise ValueError(f"payload.mass = {mass!r} needs payload.link (the link that carries it)")
+        payload = Payload(link, mass, tuple(float(v) for v in parameters["payload.com"])) if link else None
+        scale = float(parameters["plant.mass_scale"])
+    return load_arm(robot, description, tuple(locked), payload, scale)
+
+
 def joint_names(parameters):
+    """The joint names: a URDF model's (``joint_names`` at its default, or equal to them), else
+    the ``joint_names`` parameter (2 for the paper's closed-form arm; any number for the
+    trajectory node, which has no model)."""
     names = list(parameters["joint_names"])
+    arm = urdf_arm(parameters)
+    if arm is not None:
+        if names not in (list(DEFAULT_JOINT_NAMES), arm.joint_names):
+            raise ValueError(f"joint_names = {names}: the URDF from {arm.source} has the joints {arm.joint_names} "
+                             "(leave joint_names at its default to take them)")
+        return list(arm.joint_names)
     if not names or len(set(names)) != len(names) or not all(names):
         raise ValueError(f"joint_names = {names}: must be non-empty, unique, non-empty strings")
-    if len(names) != TwoLinkPlanarArm.n_joints:
-        raise ValueError(f"joint_names = {names}: the model is a {TwoLinkPlanarArm.n_joints}-joint arm")
+    if "robot" in parameters and len(names) != TwoLinkPlanarArm.n_joints:   # arm_sim, controller
+        raise ValueError(f"joint_names = {names}: the model is a {TwoLinkPlanarArm.n_joints}-joint arm "
+                         "(set robot or robot_description for another arm)")
     return names
 
 
 def model_from(parameters, prefix):
+    """The ``plant`` (arm_sim) or ``nominal`` (controller) model: the URDF's when ``robot`` /
+    ``robot_description`` is set (the plant with its payload and mass scale), else eqs. (40)–(41)."""
+    arm = urdf_arm(parameters, plant=prefix == "plant")
+    if arm is not None:
+        return arm
     try:
         return TwoLinkPlanarArm(**{k: float(parameters[f"{prefix}.{k}"]) for k in ("r1", "r2", "m1", "m2", "g")})
     except ValueError as error:
@@ -285,7 +338,7 @@ def realtime_setup(parameters, period_ns):
 
 @dataclass
 class ArmSetup:
-    model: TwoLinkPlanarArm
+    model: ManipulatorModel
     disturbance: object
     joint_names: list
     initial_position: list

@@ -2,19 +2,31 @@
 trajectory + controller computes, without ROS."""
 
 import warnings
+from pathlib import Path
 
 import numpy as np
 
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import sampling_warning
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
+from robust_pid_control.core.robots import is_shipped, robot_config_files
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
 
 
-def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None):
+def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None, robot=None):
     """{node: parameters} for arm_sim, controller and trajectory: defaults, then ``files``,
-    then the explicit options (law, duration — applied to the sim and the reference —, rate)."""
-    parameters = {node: config.node_parameters(node, files) for node in config.NODE_PARAMETERS}
+    then the explicit options (law, duration — applied to the sim and the reference —, rate).
+
+    ``robot``: a shipped robot's name puts its config/robots/<name>/ files (sim.yaml and the
+    law's) before ``files``; a URDF file path sets arm_sim's and the controller's ``robot``
+    (the gains then come from ``files``)."""
+    overrides = {}
+    if robot and is_shipped(robot):
+        files = [*robot_config_files(robot, law or config.defaults(config.CONTROLLER)["law"]), *files]
+    elif robot:
+        overrides = {"robot": str(Path(robot).resolve())}
+    parameters = {node: config.node_parameters(node, files, overrides if node != "trajectory" else None)
+                  for node in config.NODE_PARAMETERS}
     if law is not None:
         parameters["controller"]["law"] = law
     if duration_s is not None:
