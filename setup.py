@@ -26,7 +26,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
-        *((f"share/{PACKAGE}/config/robots/{Path(d).name}", glob(f"{d}/*.yaml")) for d in sorted(glob("config/robots/*"))),
+        *((f"share/{PACKAGE}/config/robots/{Path(d).name}", glob(f"{d}/*.yaml"))
+          for d in sorted(glob("config/robots/*"))),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],

@@ -205,5 +205,5 @@ def test_invalid_parameters_are_rejected_before_any_node_starts(tmp_path):
     result = run([str(BIN / "experiment"), "--law", LAW, "--config", str(bad), "--output", str(tmp_path / "runs")])
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == ["experiment: error: kp = [-1.0, 400.0]: every entry must be a "
-                                                  "finite number > 0"]
+                                                  "finite number > 0 (joint1: -1.0)"]
     assert not (tmp_path / "runs" / "logs").exists()

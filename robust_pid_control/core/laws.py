@@ -20,13 +20,20 @@ class GainError(ValueError):
     """A gain or setting is invalid; the message names it, the value and the rule."""
 
 
-def _vector(settings, key, length, positive=True):
+def _vector(settings, key, length, positive=True, names=None):
+    """``settings[key]`` as a (length,) array; ``names`` (one per entry: the joints) are named in
+    the error for a wrong length and for the first bad entry."""
     value = np.asarray(settings[key], dtype=float).reshape(-1)
     if value.shape != (length,):
+        listing = f" ({', '.join(names)})" if names else ""
         raise GainError(f"{key} = {value.tolist()}: must have {length} entries (one per "
-                        f"{'joint' if key != 'phi' else 'parameter'}), got {value.size}")
-    if not np.all(np.isfinite(value)) or (positive and not np.all(value > 0)):
-        raise GainError(f"{key} = {value.tolist()}: every entry must be a finite number > 0")
+                        f"{'joint' if key != 'phi' else 'parameter'}{listing}), got {value.size}")
+    good = np.isfinite(value) & (value > 0) if positive else np.isfinite(value)
+    if not np.all(good):
+        first = int(np.argmin(good))
+        where = f" ({names[first]}: {value[first]})" if names else ""
+        raise GainError(f"{key} = {value.tolist()}: every entry must be a finite number{' > 0' if positive else ''}"
+                        f"{where}")
     return value
 
 
@@ -111,8 +118,8 @@ class ControlLaw:
 
     # -- configuration -------------------------------------------------------------------
     def _validate(self, s):
-        self.kp = _vector(s, "kp", self.n)
-        self.kd = _vector(s, "kd", self.n)
+        self.kp = _vector(s, "kp", self.n, names=self.joint_names)
+        self.kd = _vector(s, "kd", self.n, names=self.joint_names)
         self.gamma = _positive(s, "gamma")
 
     def _labels(self):
@@ -239,7 +246,7 @@ class _AdaptiveLaw(ControlLaw):
         self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False)
         if self.integral:
             # An empty ki follows kd: K_I = K_D, condition (28).
-            self.ki = _vector(s, "ki", self.n) if len(s["ki"]) else self.kd.copy()
+            self.ki = _vector(s, "ki", self.n, names=self.joint_names) if len(s["ki"]) else self.kd.copy()
             if not np.array_equal(self.ki, self.kd):
                 message = (f"kd = {self.kd.tolist()} and ki = {self.ki.tolist()} differ: the stability "
                            f"proof of {self.name} needs K_D = K_I (condition (28))")

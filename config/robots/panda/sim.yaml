@@ -1,0 +1,41 @@
+# panda: Franka Emika Panda (example-robot-data panda.urdf, fingers locked) under a payload it does not know.
+# Plant: the URDF plus a 1 kg point mass 10 cm out on panda_hand (the controller's nominal model is the
+# URDF as given); disturbance u = 1 + 2e + 5ė per joint (as the paper's; ‖c‖ = √7, so b1 = 3 in the
+# laws' bound). Reference q_d = offset + 0.4 cos(πt) rad, inside the joint limits (joint4 in
+# [-3.07, -0.07], joint6 in [-0.02, 3.75]) and velocity limits (1.26 of 2.175 rad/s);
+# q(0) = q_d(0) − 0.2 rad. Effort limits: the URDF's.
+# Use: simulate --robot panda --law LAW (this file + config/robots/panda/LAW.yaml),
+#      or --params-file this file and the law's file for arm_sim, controller and trajectory.
+/**/arm_sim:
+  ros__parameters:
+    robot: panda
+    initial_position: [0.2, 0.2, 0.2, -1.5999999999999999, 0.2, 2.0, 1.0000000000000002]
+    initial_velocity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    disturbance:
+      type: paper
+      constant: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+      error_gain: 2.0
+      velocity_error_gain: 5.0
+      amplitude: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    payload:
+      link: "panda_hand"
+      mass: 1.0
+      com: [0.0, 0.0, 0.1]
+    control_period: 0.0005
+    effort_limit: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+/**/controller:
+  ros__parameters:
+    robot: panda
+    control_period: 0.0005
+    effort_limit: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+/**/trajectory:
+  ros__parameters:
+    joint_names: ["panda_joint1", "panda_joint2", "panda_joint3", "panda_joint4", "panda_joint5", "panda_joint6", "panda_joint7"]
+    reference: {type: cosine}
+    cosine:
+      amplitude: [0.4, 0.4, 0.4, 0.4, 0.4, 0.4, 0.4]
+      omega: [3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793, 3.141592653589793]
+      offset: [0.0, 0.0, 0.0, -1.8, 0.0, 1.8, 0.8]
+      phase: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    duration: 10.0
+    sample_period: 0.001
