@@ -1,4 +1,6 @@
 # panda, controller: robust adaptive PID, known disturbance bound (eqs. 3, 7-10).
+# Φ = 1 I: at 5 I and 2 kHz the adaptation loop diverges without the effort limits (it is held only by
+# saturation); at 1 I it stays stable without them and tracks better (late RMS 0.018 vs 0.040 rad, known bound).
 /**/controller:
   ros__parameters:
     law: robust_adaptive_pid_known
@@ -6,7 +8,7 @@
     kd: [60.0, 60.0, 20.0, 60.0, 3.0, 3.0, 1.0]
     ki: []  # [] = K_I = K_D, the condition (28) of the PID laws
     gamma: 5.0
-    phi: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]  # one per barycentric parameter (10 per link)
+    phi: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # one per barycentric parameter (10 per link)
     bound: [3.0, 3.0, 6.0, 1.0]
     lambda1: 40.0
     lambda2: 40.0
