@@ -206,15 +206,17 @@ def _sorted_unique(series):
 
 
 def _joint_names(parameters, states):
+    """The nodes' ``joint_names`` when the states carry them; else (a URDF robot, whose joint
+    names come from the URDF while the parameter keeps its default) the messages' names."""
+    published = next((list(group.names) for group in states.groups if group.names), None)
     for node in ("controller", "arm_sim"):
         names = parameters.get(node, {}).get("joint_names")
-        if names:
+        if names and (published is None or set(map(str, names)) <= set(published)):
             return [str(name) for name in names]
     default = list(interface.DEFAULT_JOINT_NAMES)
-    for group in states.groups:
-        if group.names:
-            # the nodes' default order when the names are those, else the message's order
-            return default if sorted(group.names) == sorted(default) else list(group.names)
+    if published:
+        # the nodes' default order when the names are those, else the message's order
+        return default if sorted(published) == sorted(default) else published
     return default
 
 

@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
@@ -35,7 +36,8 @@ class Param:
 JOINTS = Param("joint_names", list(DEFAULT_JOINT_NAMES), "joint names, in model order")
 CONTROL_PERIOD = Param("control_period", 0.0005, "control period T, s (0.5 ms = 2 kHz; the paper's "
                        "gains need >= 1.5 kHz)")
-EFFORT_LIMIT = Param("effort_limit", [2000.0, 2000.0], "torque saturation per joint, N·m (> 0)")
+EFFORT_LIMIT = Param("effort_limit", [2000.0, 2000.0], "torque saturation per joint, N·m (> 0); left at this "
+                     "default with a URDF model (robot / robot_description): the URDF's <limit effort>")
 
 
 def _model_params(prefix, role):
@@ -312,6 +314,13 @@ def control_period_ns(parameters):
 
 
 def effort_limit(parameters):
+    """``effort_limit``; left at its 2-joint default with a URDF model, the URDF's <limit effort>."""
+    arm = urdf_arm(parameters)
+    if arm is not None and list(parameters["effort_limit"]) == EFFORT_LIMIT.default:
+        if not (np.all(np.isfinite(arm.effort_limit)) and np.all(arm.effort_limit > 0)):
+            raise ValueError(f"effort_limit: the URDF from {arm.source} gives {arm.effort_limit.tolist()} "
+                             "(not all > 0): set effort_limit, one per joint")
+        return arm.effort_limit.tolist()
     return _joint_vector(parameters, "effort_limit", len(joint_names(parameters)), positive=True)
 
 

@@ -9,7 +9,7 @@ import numpy as np
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import sampling_warning
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
-from robust_pid_control.core.robots import is_shipped, robot_config_files
+from robust_pid_control.core.robots import is_shipped, looks_like_path, robot_config_files
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
 
 
@@ -23,8 +23,8 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
     overrides = {}
     if robot and is_shipped(robot):
         files = [*robot_config_files(robot, law or config.defaults(config.CONTROLLER)["law"]), *files]
-    elif robot:
-        overrides = {"robot": str(Path(robot).resolve())}
+    elif robot:     # a path as given on the command line, or a name config.urdf_arm will refuse
+        overrides = {"robot": str(Path(robot).resolve()) if looks_like_path(robot) else robot}
     parameters = {node: config.node_parameters(node, files, overrides if node != "trajectory" else None)
                   for node in config.NODE_PARAMETERS}
     if law is not None:

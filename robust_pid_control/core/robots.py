@@ -95,6 +95,10 @@ def is_shipped(robot):
     return robot in ROBOTS
 
 
+def looks_like_path(robot):
+    return robot.endswith(".urdf") or os.sep in robot
+
+
 def resolve(robot="", robot_description=""):
     """(URDF XML, source, locked joints) for the ``robot`` / ``robot_description`` parameters
     (the description wins); None when both are empty (the paper's closed-form arm)."""
@@ -104,7 +108,7 @@ def resolve(robot="", robot_description=""):
         return None
     if robot in ROBOTS:
         path, locked = robot_urdf_path(robot), ROBOTS[robot].locked_joints
-    elif robot.endswith(".urdf") or os.sep in robot:
+    elif looks_like_path(robot):
         path, locked = Path(robot), {}
     else:
         raise UrdfError(f"robot = {robot!r}: not a shipped robot ({', '.join(ROBOTS)}) nor a URDF file path (*.urdf)")
