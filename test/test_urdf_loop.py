@@ -8,7 +8,7 @@ import pytest
 
 from robust_pid_control.core import config
 from robust_pid_control.core.disturbance import AffineDisturbance
-from robust_pid_control.core.laws import LAWS, GainError, make_law, sampling_warning
+from robust_pid_control.core.laws import LAWS, PAPER_LAWS, GainError, make_law, sampling_warning
 from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline
 from robust_pid_control.core.robots import ROBOTS
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
@@ -61,10 +61,10 @@ def _robot_loop(robot, law, duration_s, rate_hz=None, effort_limit=True, truth=T
 
 
 # (12) is a continuous-time result: sampled, the held sgn term of (9) overshoots x = 0 and V can
-# rise on single steps by O(T²). Measured largest rise over 1 s (relative to V_k), known-bound PID:
-# two_link_paper and ur5 none at 2 kHz; three_link_planar 1.0e-4 at 2 kHz, none at 4 kHz; panda
-# (Φ = I) 2e-5 at 2 kHz, 4.5e-6 at 4 kHz, none at 10 kHz. Each robot runs at its first rate with none.
-LYAPUNOV_RATE_HZ = {"two_link_paper": 2000, "ur5": 2000, "three_link_planar": 4000, "panda": 10000}
+# rise on single steps. Measured over 1 s, steps where V rises (largest rise / V_k), known-bound PID:
+# two_link_paper and ur5 none at 2 kHz; three_link_planar 59 (1.0e-4) at 2 kHz, panda 58 (5.8e-6)
+# at 2 kHz; both none at 4 kHz. Each robot runs at its first rate with none.
+LYAPUNOV_RATE_HZ = {"two_link_paper": 2000, "ur5": 2000, "three_link_planar": 4000, "panda": 4000}
 
 
 @pytest.mark.parametrize("robot", list(ROBOTS))
@@ -102,23 +102,25 @@ def test_shipped_configs_stay_inside_the_joint_limits_and_sampling_margin(robot)
         assert sampling_warning(built, built.model, arm.period_ns * 1e-9) is None, (robot, law)
 
 
-# Late (t ≥ 1 s) RMS error per joint, rad, over 10 s at 2 kHz, under the configs' payloads
-# (UR5: 2 kg on tool0, Panda: 1 kg on panda_hand) the nominal model does not know; measured
-# maxima over the joints 0.0311 (UR5) and 0.0401 (Panda) for robust_adaptive_pid_known,
-# 0.0238 / 0.0384 unknown bound. Bounds: about 1.5x.
-TRACKING_BOUND = {("ur5", "robust_adaptive_pid_known"): 0.05, ("ur5", "robust_adaptive_pid_unknown"): 0.04,
-                  ("panda", "robust_adaptive_pid_known"): 0.06, ("panda", "robust_adaptive_pid_unknown"): 0.06}
+# Late (t ≥ 1 s) RMS error, worst joint, rad, over 10 s at 2 kHz, under the configs' payloads (UR5:
+# 2 kg on tool0, Panda: 1 kg on panda_hand) the nominal model does not know. Measured: UR5 0.0104,
+# 0.0114, 0.0069, 0.0084 and Panda 0.0092, 0.0089, 0.0152, 0.0119 (the four paper laws in PAPER_LAWS
+# order). Bounds: about 1.5x. After 1 s no joint's torque is at its effort limit (measured: none).
+TRACKING_BOUND = {"ur5": (0.016, 0.017, 0.011, 0.013), "panda": (0.014, 0.014, 0.023, 0.018)}
 
 
-@pytest.mark.parametrize(("robot", "law"), list(TRACKING_BOUND))
+@pytest.mark.parametrize("robot", list(TRACKING_BOUND))
+@pytest.mark.parametrize("law", PAPER_LAWS)
 def test_ur5_and_panda_track_under_an_unknown_payload(robot, law):
     parameters = experiment_parameters(law, duration_s=10.0, robot=robot)
     assert parameters["arm_sim"]["payload.mass"] > 0
     log = run_offline(parameters, warn=pytest.fail)
     late = log.t >= 1.0
     rms = np.sqrt(np.mean((log.q - log.q_d)[late] ** 2, axis=0))
-    assert rms.max() < TRACKING_BOUND[robot, law]
-    assert np.all(np.abs(log.tau) <= np.array(parameters["arm_sim"]["effort_limit"]) + 1e-12)
+    assert rms.max() < TRACKING_BOUND[robot][PAPER_LAWS.index(law)]
+    limit = np.array(parameters["arm_sim"]["effort_limit"])
+    assert np.all(np.abs(log.tau) <= limit + 1e-12)
+    assert not np.any(np.abs(log.tau[late]) >= limit)
 
 
 def test_gains_of_the_wrong_length_name_the_robots_joints():

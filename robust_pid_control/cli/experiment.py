@@ -3,6 +3,7 @@
     experiment --law robust_adaptive_pid_known --duration 10
     experiment --law all --output runs            # the paper's comparison (make demo)
     experiment --law adaptive_pd_known --config my_gains.yaml --mode realtime
+    experiment --law all --robot ur5               # a shipped robot (config/robots/ur5/), or FILE.urdf
 
 For each law it starts recorder, trajectory, controller and arm_sim as separate processes on
 your ROS_DOMAIN_ID when it is set (so ``ros2 topic echo`` in your shell sees the run), else on
@@ -30,6 +31,7 @@ from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_pl
 from robust_pid_control.cli.processes import NodeProcess
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
+from robust_pid_control.core.robots import ROBOTS
 from robust_pid_control.ros_env import apply_ros_defaults, experiment_domain_id
 
 ALL_LAWS = (*PAPER_LAWS, "pd_gravity", "computed_torque")
@@ -53,6 +55,9 @@ def parser():
     p.add_argument("--law", required=True, help=f"a law ({', '.join(LAWS)}) or 'all' for the paper's comparison")
     p.add_argument("--config", action="append", default=[], metavar="YAML",
                    help="parameter file(s) (--params-file layout) applied after the defaults")
+    p.add_argument("--robot", metavar="NAME|FILE.urdf",
+                   help=f"a shipped robot ({', '.join(ROBOTS)}; its config/robots/<name>/ files) or a URDF "
+                   "file (gains from --config); default: the paper's closed-form arm")
     p.add_argument("--duration", type=float, default=10.0, help="sim time per law, s (default 10)")
     p.add_argument("--control-rate", type=float, help="control rate, Hz (default 2000)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
@@ -198,7 +203,7 @@ def experiment(argv):
         raise CliError(f"--output {output}: directory is not writable")
     runs = {}
     for law in laws:
-        parameters = experiment_parameters(law, args.config, args.duration, args.control_rate)
+        parameters = experiment_parameters(law, args.config, args.duration, args.control_rate, args.robot)
         parameters["arm_sim"]["mode"] = args.mode
         # The nodes validate the same way; checking here fails fast, before any process starts.
         build_loop(parameters, warn=lambda message, law=law: print(f"experiment: warning: {law}: {message}",

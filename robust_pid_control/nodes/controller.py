@@ -58,7 +58,8 @@ from robust_pid_control.nodes.realtime import apply_os_settings
 from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "controller"
-READ_ONLY = ("joint_names", "control_period", "realtime.priority")
+# robot, robot_description, locked_joints fix the joints (and their number): read-only too.
+READ_ONLY = ("joint_names", "control_period", "realtime.priority", "robot", "robot_description", "locked_joints")
 # Changing only these keeps the running law object.
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
 LOG_THROTTLE_S = 2.0

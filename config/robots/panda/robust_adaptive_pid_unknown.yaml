@@ -1,6 +1,6 @@
 # panda, controller: robust adaptive PID, unknown bound (eqs. 3, 10, 31-34).
-# Φ = 1 I: at 5 I and 2 kHz the adaptation loop diverges without the effort limits (it is held only by
-# saturation); at 1 I it stays stable without them and tracks better (late RMS 0.018 vs 0.040 rad, known bound).
+# Φ = 1 I; λ1 = 1: at the paper's 40 b̂ grows on the sampled chattering until a joint sits at its
+# effort limit ~95 % of the time after 1 s; at 1 none (measured over 10 s).
 /**/controller:
   ros__parameters:
     law: robust_adaptive_pid_unknown
@@ -9,8 +9,8 @@
     ki: []  # [] = K_I = K_D, the condition (28) of the PID laws
     gamma: 5.0
     phi: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # one per barycentric parameter (10 per link)
-    bound: [3.0, 3.0, 6.0, 1.0]
-    lambda1: 40.0
+    bound: [3.0, 1.0, 1.0, 1.0]
+    lambda1: 1.0
     lambda2: 40.0
     p_hat0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     b_hat0: 0.0

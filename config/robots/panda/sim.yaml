@@ -1,6 +1,6 @@
 # panda: Franka Emika Panda (example-robot-data panda.urdf, fingers locked) under a payload it does not know.
 # Plant: the URDF plus a 1 kg point mass 10 cm out on panda_hand (the controller's nominal model is the
-# URDF as given); disturbance u = 1 + 2e + 5ė per joint (as the paper's; ‖c‖ = √7, so b1 = 3 in the
+# URDF as given); disturbance u = 1 + 0.5e + 0.5ė per joint (the paper's form, gains scaled to these arms; ‖c‖ = √7, bound b = (3, 1, 1, 1) in the
 # laws' bound). Reference q_d = offset + 0.4 cos(πt) rad, inside the joint limits (joint4 in
 # [-3.07, -0.07], joint6 in [-0.02, 3.75]) and velocity limits (1.26 of 2.175 rad/s);
 # q(0) = q_d(0) − 0.2 rad. Effort limits: the URDF's.
@@ -9,13 +9,13 @@
 /**/arm_sim:
   ros__parameters:
     robot: panda
-    initial_position: [0.2, 0.2, 0.2, -1.5999999999999999, 0.2, 2.0, 1.0000000000000002]
+    initial_position: [0.2, 0.2, 0.2, -1.6, 0.2, 2.0, 1.0]
     initial_velocity: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     disturbance:
       type: paper
       constant: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
-      error_gain: 2.0
-      velocity_error_gain: 5.0
+      error_gain: 0.5
+      velocity_error_gain: 0.5
       amplitude: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     payload:
       link: "panda_hand"
@@ -23,6 +23,7 @@
       com: [0.0, 0.0, 0.1]
     control_period: 0.0005
     effort_limit: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+    max_saturated_time: 0.5  # the start saturates a joint for up to 0.25 s (computed_torque), the default limit
 /**/controller:
   ros__parameters:
     robot: panda

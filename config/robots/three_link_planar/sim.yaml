@@ -7,7 +7,7 @@
 /**/arm_sim:
   ros__parameters:
     robot: three_link_planar
-    initial_position: [1.1, -0.10000000000000003, 0.6000000000000001]
+    initial_position: [1.1, -0.1, 0.6]
     initial_velocity: [0.0, 0.0, 0.0]
     disturbance:
       type: paper
