@@ -2,10 +2,12 @@
 
     ros2 launch robust_pid_control experiment.launch.py law:=adaptive_pd_known duration:=10.0
     ros2 launch robust_pid_control experiment.launch.py params_file:=/path/my_gains.yaml record:=false
+    ros2 launch robust_pid_control experiment.launch.py robot:=ur5 law:=adaptive_pd_unknown
     ros2 launch robust_pid_control experiment.launch.py --show-args
 
 A thin mirror of the ``experiment`` command, sharing its parameter files in ``config/``:
-sim.yaml (arm_sim), trajectory.yaml (trajectory), <law>.yaml (controller). ``params_file``
+sim.yaml (arm_sim), trajectory.yaml (trajectory), <law>.yaml (controller); with ``robot``
+config/robots/<robot>/sim.yaml (arm_sim, trajectory, controller) and <law>.yaml. ``params_file``
 (optional) is applied after them to every node, so one YAML with ``arm_sim:``,
 ``controller:``, ``trajectory:`` sections can retune anything. The recorder runs on sim time
 from arm_sim's /clock; trajectory and controller need none (trajectory publishes one reference
@@ -39,6 +41,7 @@ from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments
 
 PACKAGE = "robust_pid_control"
 NODE_FILES = ("sim.yaml", "trajectory.yaml")
+ROBOT_SIM_FILE = "sim.yaml"
 # Deaths by launch's own stop signals (a node signalled before its handlers existed): no failure.
 STOPPED_BY_LAUNCH = (-signal.SIGINT, -signal.SIGTERM)
 
@@ -66,6 +69,11 @@ def _nodes(context):
     extra_files = [args["params_file"]] if args["params_file"] else []
     sim_file, trajectory_file = (os.path.join(share, "config", name) for name in NODE_FILES)
     law_file = os.path.join(share, "config", f"{args['law']}.yaml")
+    controller_files = [law_file]
+    if args["robot"]:       # config/robots/<robot>/: sim.yaml (arm_sim, trajectory, controller) and <law>.yaml
+        sim_file = trajectory_file = os.path.join(share, "config", "robots", args["robot"], ROBOT_SIM_FILE)
+        law_file = os.path.join(share, "config", "robots", args["robot"], f"{args['law']}.yaml")
+        controller_files = [sim_file, law_file]
     duration = args["duration"]
     # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost).
     listeners = 2 if args["record"] else 1
@@ -78,7 +86,7 @@ def _nodes(context):
              parameters=[trajectory_file, *extra_files, {"duration": duration} if duration > 0 else {}]),
         # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
-             parameters=[law_file, *extra_files, {"min_command_subscribers": listeners}]),
+             parameters=[*controller_files, *extra_files, {"min_command_subscribers": listeners}]),
     ]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",

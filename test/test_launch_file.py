@@ -10,6 +10,7 @@ import pytest
 
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import LAWS
+from robust_pid_control.core.robots import ROBOTS
 
 ROOT = Path(__file__).resolve().parents[1]
 LAUNCH = ROOT / "launch" / "experiment.launch.py"
@@ -35,8 +36,8 @@ def test_launch_file_declares_and_checks_the_arguments_of_config():
     assert "DeclareLaunchArgument(spec.name" in source and "for spec in LAUNCH_ARGUMENTS" in source
     assert "launch_arguments(" in source
     assert {spec.name for spec in config.LAUNCH_ARGUMENTS} == {
-        "law", "params_file", "mode", "duration", "start_timeout", "record", "output_directory", "bag_name",
-        "overwrite"}
+        "law", "params_file", "robot", "mode", "duration", "start_timeout", "record", "output_directory",
+        "bag_name", "overwrite"}
 
 
 def test_every_parameter_file_the_launch_file_names_exists():
@@ -44,6 +45,11 @@ def test_every_parameter_file_the_launch_file_names_exists():
     assert set(law.choices) == set(LAWS)
     for name in [*(f"{law}.yaml" for law in law.choices), *literal("NODE_FILES")]:
         assert (ROOT / "config" / name).is_file(), name
+    robots = next(spec for spec in config.LAUNCH_ARGUMENTS if spec.name == "robot").choices
+    assert set(robots) == {"", *ROBOTS}
+    for robot in ROBOTS:
+        for name in [*(f"{law}.yaml" for law in law.choices), literal("ROBOT_SIM_FILE")]:
+            assert (ROOT / "config" / "robots" / robot / name).is_file(), (robot, name)
 
 
 def test_launch_file_starts_the_four_nodes_with_experiments_start_up_rule():

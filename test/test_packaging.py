@@ -215,10 +215,10 @@ def test_setup_py_installs_the_ament_marker_manifest_config_and_launch(setup_kwa
     assert installed.get("package.xml") == f"share/{PACKAGE}"
     destinations = {destination for destination, _ in setup_kwargs["data_files"]}
     assert {f"share/{PACKAGE}/config", f"share/{PACKAGE}/launch"} <= destinations
-    for folder in ("config", "launch"):
+    for folder in ("config", "launch", "urdf"):      # each file under its own folder (config/robots/<robot>/)
         tracked = {path for path in repo_files() if path.startswith(f"{folder}/")}
         not_installed = {path for path in tracked
-                         if installed.get(path) != f"share/{PACKAGE}/{folder}"}
+                         if installed.get(path) != f"share/{PACKAGE}/{Path(path).parent.as_posix()}"}
         assert not_installed == set(), f"files in {folder}/ that setup.py does not install"
 
 

@@ -172,6 +172,8 @@ def _spec(specs, name):
 LAUNCH_ARGUMENTS = (
     Param("law", "robust_adaptive_pid_known", "control law (config/<law>.yaml)", tuple(LAWS)),
     Param("params_file", "", "extra --params-file YAML applied after config/ to every node"),
+    Param("robot", "", "a shipped robot: its config/robots/<robot>/ files replace config/ ('' = the paper's "
+          "arm); for a URDF file give robot (or robot_description) in params_file", ("", *ROBOTS)),
     Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
     Param("duration", 10.0, "sim time to run, s (0 = run until stopped)"),
     Param("start_timeout", _spec(ARM_SIM, "start_timeout").default,
