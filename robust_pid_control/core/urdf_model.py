@@ -125,8 +125,9 @@ class UrdfArm(ManipulatorModel):
 
     def __init__(self, xml, source="robot_description", locked_joints=None, payload=None, mass_scale=1.0):
         """``xml``: the URDF text; ``source`` names it in errors. ``locked_joints``: {name: position}
-        (or names, locked at 0) removed from the model. ``payload``: a ``Payload`` added to its link;
-        ``mass_scale``: every body's mass and inertia multiplied by it. UrdfError on bad input."""
+        (or names, locked at 0) removed from the model. ``mass_scale``: every body's mass and inertia
+        multiplied by it; then ``payload`` (a ``Payload``, not scaled) is added to its link.
+        UrdfError on bad input."""
         if isinstance(locked_joints, (list, tuple)):
             locked_joints = dict.fromkeys(locked_joints, 0.0)
         locked = dict(locked_joints or {})
@@ -138,18 +139,18 @@ class UrdfArm(ManipulatorModel):
         for name, leader in mimics.items():
             if name not in locked:
                 raise UrdfError(f"URDF from {source}: joint {name!r} mimics {leader!r}; mimic joints are not "
-                                f"supported: lock it (locked_joints, e.g. {name}: 0.0)")
+                                f"supported: lock it (locked_joints: {name})")
         model = _lock(model, locked, source)
         self._check_joints(model)
         self._check_masses(model)
-        if payload is not None and payload.mass > 0:
-            frame = _link_frame(model, payload.link, source)
-            point = pin.Inertia(payload.mass, np.asarray(payload.com, dtype=float), np.zeros((3, 3)))
-            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(point)
         if mass_scale != 1.0:
             for j in range(1, model.njoints):
                 scaled = mass_scale * model.inertias[j].toDynamicParameters()
                 model.inertias[j] = pin.Inertia.FromDynamicParameters(scaled)
+        if payload is not None and payload.mass > 0:
+            frame = _link_frame(model, payload.link, source)
+            point = pin.Inertia(payload.mass, np.asarray(payload.com, dtype=float), np.zeros((3, 3)))
+            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(point)
         self.model, self.data = model, model.createData()
         self.n_joints = model.nv
         self.n_parameters = PARAMETERS_PER_BODY * self.n_joints
