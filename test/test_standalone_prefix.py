@@ -11,7 +11,9 @@ from test_packaging import EXECUTABLES
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "robust_pid_control"
 PREFIX = Path(sys.prefix)
-SHARED_FILES = {"config": "*.yaml", "launch": "*.launch.py"}  # setup.py's data_files globs
+# setup.py's data_files globs, per share folder
+SHARED_FILES = {"config": "*.yaml", "launch": "*.launch.py", "urdf": "*.urdf",
+                **{f"config/robots/{robot.name}": "*.yaml" for robot in sorted((REPO / "config" / "robots").iterdir())}}
 
 pytestmark = pytest.mark.skipif(not (PREFIX / "share" / "ament_index").is_dir(),
                                 reason=f"{PREFIX} is not the standalone venv with an ament index (make venv)")
@@ -29,7 +31,7 @@ def test_share_files_are_linked_one_by_one_to_the_checkout(folder):
     directory = PREFIX / "share" / PACKAGE / folder
     assert directory.is_dir() and not directory.is_symlink(), f"{directory}: a real directory (make venv)"
     sources = sorted((REPO / folder).glob(SHARED_FILES[folder]))
-    assert sorted(path.name for path in directory.iterdir()) == [path.name for path in sources]
+    assert sorted(path.name for path in directory.iterdir() if not path.is_dir()) == [path.name for path in sources]
     for source in sources:
         assert (directory / source.name).resolve() == source.resolve()
 
