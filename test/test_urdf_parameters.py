@@ -55,6 +55,7 @@ def test_payload_and_mass_scale_change_the_plant_but_not_the_nominal_model():
     ({"robot": "ur5", "plant.mass_scale": -1.0}, r"mass_scale = -1.0: must be a finite number > 0"),
     ({"robot_description": "<robot name='x'"}, r"URDF from robot_description does not parse"),
     ({"joint_names": ["a", "b", "c"]}, r"the model is a 2-joint arm \(set robot or robot_description"),
+    ({"robot_description_topic": "/robot_description"}, r"only the nodes read the URDF from a topic"),
 ])
 def test_misuse_is_one_line_naming_the_parameter(values, message):
     with pytest.raises(ValueError, match=message) as raised:

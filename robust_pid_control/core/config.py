@@ -56,6 +56,9 @@ def _urdf_params(role):
         Param("robot", "", f"{role}: a shipped robot ({', '.join(ROBOTS)}) or a URDF file path; '' = the "
               "paper's closed-form 2-link arm of the r1..g parameters"),
         Param("robot_description", "", f"{role}: URDF XML (as robot_state_publisher takes it); wins over robot"),
+        Param("robot_description_topic", "", f"{role}: node only: when robot and robot_description are empty, "
+              "wait at start-up for the URDF on this topic (e.g. /robot_description: std_msgs/String, reliable + "
+              "transient local, as robot_state_publisher publishes it); '' = off"),
         Param("locked_joints", "", f"{role}: URDF joints to lock at 0, comma-separated (a shipped robot's own "
               "locks, e.g. Panda's fingers, always apply)"),
     )
@@ -246,6 +249,10 @@ def urdf_arm(parameters, plant=False):
     ValueError, names the problem)."""
     robot, description = parameters.get("robot", ""), parameters.get("robot_description", "")
     if not (robot or description):
+        topic = parameters.get("robot_description_topic", "")
+        if topic:
+            raise ValueError(f"robot_description_topic = {topic!r}: only the nodes read the URDF from a topic; "
+                             "give robot or robot_description here")
         return None
     locked = [name.strip() for name in str(parameters.get("locked_joints", "")).split(",") if name.strip()]
     payload, scale = None, 1.0

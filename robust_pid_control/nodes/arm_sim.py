@@ -77,6 +77,7 @@ from robust_pid_control.nodes.conversions import (
     trajectory_from_message,
 )
 from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
+from robust_pid_control.nodes.robot_description import with_robot_description
 from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "arm_sim"
@@ -92,6 +93,7 @@ class ArmSimNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.values = params.declare(self, config.ARM_SIM, read_only=True)
+        self.values = with_robot_description(self, self.values, float(self.values["start_timeout"]))
         setup = self.setup = params.build_or_fail(config.arm_setup, self.values)
         self.min_subscribers = int(self.values["min_subscribers"])
         if self.min_subscribers < 0:

@@ -55,11 +55,13 @@ from robust_pid_control.nodes.conversions import (
     trajectory_from_message,
 )
 from robust_pid_control.nodes.realtime import apply_os_settings
+from robust_pid_control.nodes.robot_description import with_robot_description
 from robust_pid_control.nodes.runtime import ParameterError, run_node
 
 NODE_NAME = "controller"
 # robot, robot_description, locked_joints fix the joints (and their number): read-only too.
-READ_ONLY = ("joint_names", "control_period", "realtime.priority", "robot", "robot_description", "locked_joints")
+READ_ONLY = ("joint_names", "control_period", "realtime.priority", "robot", "robot_description",
+             "robot_description_topic", "locked_joints")
 # Changing only these keeps the running law object.
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority"})
 LOG_THROTTLE_S = 2.0
@@ -81,6 +83,7 @@ class ControllerNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.values = params.declare(self, config.CONTROLLER, READ_ONLY)
+        self.values = with_robot_description(self, self.values)
         built = params.build_or_fail(self._build, self.values)
         self.joint_names = config.joint_names(self.values)
         n = len(self.joint_names)
