@@ -10,13 +10,15 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
-from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
+from robust_pid_control.core.robots import ROBOTS, Payload, load_arm
 from robust_pid_control.core.simulation import period_ns_from_seconds
 from robust_pid_control.interface import DEFAULT_JOINT_NAMES
 
@@ -35,7 +37,8 @@ class Param:
 JOINTS = Param("joint_names", list(DEFAULT_JOINT_NAMES), "joint names, in model order")
 CONTROL_PERIOD = Param("control_period", 0.0005, "control period T, s (0.5 ms = 2 kHz; the paper's "
                        "gains need >= 1.5 kHz)")
-EFFORT_LIMIT = Param("effort_limit", [2000.0, 2000.0], "torque saturation per joint, N·m (> 0)")
+EFFORT_LIMIT = Param("effort_limit", [2000.0, 2000.0], "torque saturation per joint, N·m (> 0); left at this "
+                     "default with a URDF model (robot / robot_description): the URDF's <limit effort>")
 
 
 def _model_params(prefix, role):
@@ -48,9 +51,30 @@ def _model_params(prefix, role):
     )
 
 
+def _urdf_params(role):
+    """The URDF model's parameters (issue 13): they replace the ``plant.*`` / ``nominal.*`` arm."""
+    return (
+        Param("robot", "", f"{role}: a shipped robot ({', '.join(ROBOTS)}) or a URDF file path; '' = the "
+              "paper's closed-form 2-link arm of the r1..g parameters"),
+        Param("robot_description", "", f"{role}: URDF XML (as robot_state_publisher takes it); wins over robot"),
+        Param("robot_description_topic", "", f"{role}: node only: when robot and robot_description are empty, "
+              "wait at start-up for the URDF on this topic (e.g. /robot_description: std_msgs/String, reliable + "
+              "transient local, as robot_state_publisher publishes it); '' = off"),
+        Param("locked_joints", "", f"{role}: URDF joints to lock at 0, comma-separated (a shipped robot's own "
+              "locks, e.g. Panda's fingers, always apply)"),
+    )
+
+
 ARM_SIM = (
     JOINTS,
     *_model_params("plant", "simulated arm"),
+    *_urdf_params("simulated arm"),
+    Param("payload.link", "", "URDF plant only: link carrying a point-mass payload the controller's nominal "
+          "model does not know ('' = none)"),
+    Param("payload.mass", 0.0, "URDF plant only: payload mass, kg (>= 0)"),
+    Param("payload.com", [0.0, 0.0, 0.0], "URDF plant only: payload position in payload.link's frame, m"),
+    Param("plant.mass_scale", 1.0, "URDF plant only: every body's mass and inertia times this (> 0; a "
+          "parameter error the nominal model does not know)"),
     Param("initial_position", [0.6, 0.3], "q(0), rad (the paper's [q1 q2] = [0.6 0.3])"),
     Param("initial_velocity", [0.0, 0.0], "q̇(0), rad/s"),
     Param("disturbance.type", "paper", "disturbance model u", tuple(DISTURBANCE_TYPES)),
@@ -126,6 +150,7 @@ CONTROLLER = (
     JOINTS,
     *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),
+    *_urdf_params("controller's nominal model"),
     CONTROL_PERIOD,
     EFFORT_LIMIT,
     Param("internals_decimation", 1, "publish the internals every N-th step (>= 1)"),
@@ -169,6 +194,8 @@ def _spec(specs, name):
 LAUNCH_ARGUMENTS = (
     Param("law", "robust_adaptive_pid_known", "control law (config/<law>.yaml)", tuple(LAWS)),
     Param("params_file", "", "extra --params-file YAML applied after config/ to every node"),
+    Param("robot", "", "a shipped robot: its config/robots/<robot>/ files replace config/ ('' = the paper's "
+          "arm); for a URDF file give robot (or robot_description) in params_file", ("", *ROBOTS)),
     Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
     Param("duration", 10.0, "sim time to run, s (0 = run until stopped)"),
     Param("start_timeout", _spec(ARM_SIM, "start_timeout").default,
@@ -235,16 +262,53 @@ def _joint_vector(parameters, name, n, positive=False):
     return value
 
 
+def urdf_arm(parameters, plant=False):
+    """The ``UrdfArm`` of the ``robot`` / ``robot_description`` parameters (with ``payload.*``
+    and ``plant.mass_scale`` when ``plant``), or None when neither is set (``UrdfError``, a
+    ValueError, names the problem)."""
+    robot, description = parameters.get("robot", ""), parameters.get("robot_description", "")
+    if not (robot or description):
+        topic = parameters.get("robot_description_topic", "")
+        if topic:
+            raise ValueError(f"robot_description_topic = {topic!r}: only the nodes read the URDF from a topic; "
+                             "give robot or robot_description here")
+        return None
+    locked = [name.strip() for name in str(parameters.get("locked_joints", "")).split(",") if name.strip()]
+    payload, scale = None, 1.0
+    if plant:
+        mass, link = float(parameters["payload.mass"]), parameters["payload.link"]
+        if mass != 0 and not link:
+            raise ValueError(f"payload.mass = {mass!r} needs payload.link (the link that carries it)")
+        payload = Payload(link, mass, tuple(float(v) for v in parameters["payload.com"])) if link else None
+        scale = float(parameters["plant.mass_scale"])
+    return load_arm(robot, description, tuple(locked), payload, scale)
+
+
 def joint_names(parameters):
+    """The joint names: a URDF model's (``joint_names`` at its default, or equal to them), else
+    the ``joint_names`` parameter (2 for the paper's closed-form arm; any number for the
+    trajectory node, which has no model)."""
     names = list(parameters["joint_names"])
+    arm = urdf_arm(parameters)
+    if arm is not None:
+        if names not in (list(DEFAULT_JOINT_NAMES), arm.joint_names):
+            raise ValueError(f"joint_names = {names}: the URDF from {arm.source} has the joints {arm.joint_names} "
+                             "(leave joint_names at its default to take them)")
+        return list(arm.joint_names)
     if not names or len(set(names)) != len(names) or not all(names):
         raise ValueError(f"joint_names = {names}: must be non-empty, unique, non-empty strings")
-    if len(names) != TwoLinkPlanarArm.n_joints:
-        raise ValueError(f"joint_names = {names}: the model is a {TwoLinkPlanarArm.n_joints}-joint arm")
+    if "robot" in parameters and len(names) != TwoLinkPlanarArm.n_joints:   # arm_sim, controller
+        raise ValueError(f"joint_names = {names}: the model is a {TwoLinkPlanarArm.n_joints}-joint arm "
+                         "(set robot or robot_description for another arm)")
     return names
 
 
 def model_from(parameters, prefix):
+    """The ``plant`` (arm_sim) or ``nominal`` (controller) model: the URDF's when ``robot`` /
+    ``robot_description`` is set (the plant with its payload and mass scale), else eqs. (40)–(41)."""
+    arm = urdf_arm(parameters, plant=prefix == "plant")
+    if arm is not None:
+        return arm
     try:
         return TwoLinkPlanarArm(**{k: float(parameters[f"{prefix}.{k}"]) for k in ("r1", "r2", "m1", "m2", "g")})
     except ValueError as error:
@@ -278,6 +342,13 @@ def control_period_ns(parameters):
 
 
 def effort_limit(parameters):
+    """``effort_limit``; left at its 2-joint default with a URDF model, the URDF's <limit effort>."""
+    arm = urdf_arm(parameters)
+    if arm is not None and list(parameters["effort_limit"]) == EFFORT_LIMIT.default:
+        if not (np.all(np.isfinite(arm.effort_limit)) and np.all(arm.effort_limit > 0)):
+            raise ValueError(f"effort_limit: the URDF from {arm.source} gives {arm.effort_limit.tolist()} "
+                             "(not all > 0): set effort_limit, one per joint")
+        return arm.effort_limit.tolist()
     return _joint_vector(parameters, "effort_limit", len(joint_names(parameters)), positive=True)
 
 
@@ -304,7 +375,7 @@ def realtime_setup(parameters, period_ns):
 
 @dataclass
 class ArmSetup:
-    model: TwoLinkPlanarArm
+    model: ManipulatorModel
     disturbance: object
     joint_names: list
     initial_position: list

@@ -1,0 +1,17 @@
+# ur5, controller: robust adaptive PID, unknown bound (eqs. 3, 10, 31-34).
+# Φ = 1 I; λ1 = 1: at the paper's 40 b̂ grows on the sampled chattering until a joint sits at its
+# effort limit ~95 % of the time after 1 s; at 1 none (measured over 10 s).
+/**/controller:
+  ros__parameters:
+    law: robust_adaptive_pid_unknown
+    kp: [1000.0, 1000.0, 500.0, 100.0, 100.0, 20.0]
+    kd: [100.0, 100.0, 50.0, 10.0, 10.0, 2.0]
+    ki: []  # [] = K_I = K_D, the condition (28) of the PID laws
+    gamma: 5.0
+    phi: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]  # one per barycentric parameter (10 per link)
+    bound: [3.0, 1.0, 1.0, 1.0]
+    lambda1: 1.0
+    lambda2: 40.0
+    p_hat0: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    b_hat0: 0.0
+    epsilon0: 1.0
