@@ -82,3 +82,12 @@ def test_defaults_are_the_papers_experiment():
     assert law.name == "robust_adaptive_pid_known" and law.labels[-1] == "lyapunov"
     trajectory = config.trajectory_from(config.defaults(config.TRAJECTORY))
     assert trajectory.duration_ns == 10_000_000_000
+
+
+def test_spin_wait_must_be_shorter_than_the_period_only_in_real_time():
+    fast = {**config.defaults(config.ARM_SIM), "control_period": 1e-4}    # 10 kHz, default spin_wait 0.2 ms
+    assert config.arm_setup(fast).period_ns == 100_000                     # lockstep never spins
+    with pytest.raises(ValueError, match=r"realtime.spin_wait = 0.0002: must be >= 0 s and shorter than"):
+        config.arm_setup({**fast, "mode": "realtime"})
+    with pytest.raises(ValueError, match=r"realtime.spin_wait = -1.0"):
+        config.arm_setup({**fast, "realtime.spin_wait": -1.0})

@@ -361,12 +361,13 @@ class RealtimeSetup:
 
 
 def realtime_setup(parameters, period_ns):
-    """arm_sim's real-time mode settings, validated."""
+    """arm_sim's real-time mode settings, validated (spin_wait against the period only in real
+    time: lockstep never waits, so the default 0.2 ms must not refuse a 10 kHz lockstep run)."""
     fraction, spin = float(parameters["realtime.max_late_fraction"]), float(parameters["realtime.spin_wait"])
     priority = int(parameters["realtime.priority"])
     if not 0 <= fraction <= 1:
         raise ValueError(f"realtime.max_late_fraction = {fraction!r}: must be in [0, 1] (0 = off)")
-    if not 0 <= spin < period_ns * 1e-9:
+    if not spin >= 0 or (parameters["mode"] == "realtime" and not spin < period_ns * 1e-9):
         raise ValueError(f"realtime.spin_wait = {spin!r}: must be >= 0 s and shorter than control_period")
     if not 0 <= priority <= 99:
         raise ValueError(f"realtime.priority = {priority}: must be 0 (off) or a SCHED_FIFO priority 1..99")
