@@ -9,9 +9,11 @@ A thin mirror of the ``experiment`` command, sharing its parameter files in ``co
 sim.yaml (arm_sim), trajectory.yaml (trajectory), <law>.yaml (controller); with ``robot``
 config/robots/<robot>/sim.yaml (arm_sim, trajectory, controller) and <law>.yaml. ``params_file``
 (optional) is applied after them to every node, so one YAML with ``arm_sim:``,
-``controller:``, ``trajectory:`` sections can retune anything. The recorder runs on sim time
-from arm_sim's /clock; trajectory and controller need none (trajectory publishes one reference
-anchored at sim time 0, the controller times its law by the state stamps).
+``controller:``, ``trajectory:`` sections can retune anything. The recorder records as
+``experiment`` does (``cli.experiment.recorder_parameters``): the loop's topics without /clock,
+log times = the messages' stamps in lockstep, wall receive times in real time; no node needs
+sim time (trajectory publishes one reference anchored at sim time 0, the controller times its law
+by the state stamps).
 
 Arguments are checked before any node starts (``core.config.launch_arguments``: one line
 naming the argument and what is valid; a ``params_file`` that is missing or not a parameter
@@ -37,6 +39,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from robust_pid_control.cli.experiment import recorder_parameters
 from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments
 
 PACKAGE = "robust_pid_control"
@@ -95,7 +98,7 @@ def _nodes(context):
     ]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",
-                          parameters=[{"use_sim_time": True, "bag_name": args["bag_name"],
+                          parameters=[{**recorder_parameters(args["mode"]), "bag_name": args["bag_name"],
                                        "output_directory": args["output_directory"],
                                        "overwrite": args["overwrite"]}]))
     handlers = [RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_node_exit)) for node in nodes]

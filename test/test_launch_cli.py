@@ -39,17 +39,26 @@ def launch(workdir, *args):
     return ros2_launch(list(args), workdir, workdir / "log")
 
 
-def joint_state_stamps(bag):
-    """header.stamp (ns) of every /joint_states message, read with rosbags (not our reader)."""
+def joint_state_stamps(bag, with_log_times=False):
+    """header.stamp (ns) of every /joint_states message (with its log time), read with rosbags
+    (not our reader)."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
         connections = [c for c in reader.connections if c.topic == interface.JOINT_STATES_TOPIC]
-        stamps = [store.deserialize_cdr(raw, c.msgtype).header.stamp
-                  for c, _t, raw in reader.messages(connections=connections)]
-    return [stamp.sec * 10**9 + stamp.nanosec for stamp in stamps]
+        stamped = [(store.deserialize_cdr(raw, c.msgtype).header.stamp, log_time)
+                   for c, log_time, raw in reader.messages(connections=connections)]
+    stamps = [stamp.sec * 10**9 + stamp.nanosec for stamp, _ in stamped]
+    return list(zip(stamps, (log_time for _, log_time in stamped), strict=True)) if with_log_times else stamps
+
+
+def recorded_topics(bag):
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        return {connection.topic for connection in reader.connections}
 
 
 def assert_no_traceback(output):
@@ -65,6 +74,9 @@ def test_running_the_launch_twice_in_one_directory_records_two_complete_bags(wor
     assert len(bags) == 2 and all(BAG_NAME.match(bag.name) for bag in bags), bags
     for bag in bags:
         assert set(joint_state_stamps(bag)) == EXPECTED_STAMPS_NS, bag
+        # Recorded as experiment records a lockstep run: no /clock, log time = the state's stamp.
+        assert interface.CLOCK_TOPIC not in recorded_topics(bag)
+        assert all(stamp == log_time for stamp, log_time in joint_state_stamps(bag, with_log_times=True))
 
 
 def test_an_existing_bag_name_fails_the_launch_unless_overwrite(workdir):
