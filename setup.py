@@ -15,6 +15,7 @@ EXECUTABLES = {
     "simulate": "robust_pid_control.cli.simulate:main",
     "analyze": "robust_pid_control.cli.analyze:main",
     "experiment": "robust_pid_control.cli.experiment:main",
+    "sweep": "robust_pid_control.cli.sweep:main",
 }
 
 setup(
@@ -25,14 +26,17 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config/sweeps", glob("config/sweeps/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     # The ROS 2 wheels (rclpy, message packages) are deliberately absent: a ROS install
     # provides them, and the standalone set-up installs them from requirements-ros.txt.
     install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
                       "zstandard", "lz4"],
-    extras_require={"test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "pin", "catkin_pkg",
-                             "colcon-common-extensions", "ruff"]},
+    # sweep writes Parquet (pyarrow); --ray needs ray. Both optional: sweep says how to install them.
+    extras_require={"sweep": ["pyarrow"], "ray": ["pyarrow", "ray"],
+                    "test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "pin", "catkin_pkg",
+                             "colcon-common-extensions", "ruff", "pyarrow", "ray"]},
     zip_safe=True,
     maintainer="robust_pid_control maintainers",
     maintainer_email="maintainers@robust-pid-control.invalid",

@@ -17,6 +17,7 @@
       omega: 6.283185307179586
       hold: 0.0005
       seed: 0
+    sensor_noise: {position_sigma: 0.0, velocity_sigma: 0.0, seed: 0}
     control_period: 0.0005
     rk4_substeps: 1
     effort_limit: [2000.0, 2000.0]

@@ -43,6 +43,10 @@ KNOWN_IMPORTS = {
     "catkin_pkg": ("python3-catkin-pkg", "catkin_pkg"),
     "pinocchio": ("pinocchio", "pin"),
 }
+# Optional dependencies: {module: setup.py extra}. Only the feature that needs one imports it, and
+# says how to install it when it is missing (sweep: pyarrow; sweep --ray: ray); neither has a
+# rosdep key (no Debian package), so package.xml does not name them.
+OPTIONAL_IMPORTS = {"pyarrow": "sweep", "ray": "ray"}
 
 
 def declared_executables():
@@ -167,7 +171,13 @@ def test_package_xml_exec_depends_cover_what_the_installed_code_imports(manifest
     sources = [*sorted((REPO / PACKAGE).rglob("*.py")), *sorted((REPO / "launch").glob("*.py"))]
     declared = {dep.name for dep in manifest.exec_depends}
     pip_declared = requirement_names(setup_kwargs.get("install_requires", []))
-    problems = missing_dependencies(third_party_imports(sources), declared, pip_declared)
+    imports = third_party_imports(sources)
+    problems = missing_dependencies({k: v for k, v in imports.items() if k not in OPTIONAL_IMPORTS},
+                                    declared, pip_declared)
+    extras = setup_kwargs.get("extras_require", {})
+    problems += [f"{where} imports optional {name!r}: setup.py's extra {OPTIONAL_IMPORTS[name]!r} must require it"
+                 for name, where in imports.items() if name in OPTIONAL_IMPORTS
+                 and normalized(name) not in requirement_names(extras.get(OPTIONAL_IMPORTS[name], []))]
     assert not problems, "\n".join(problems)
 
 
@@ -176,7 +186,12 @@ def test_package_xml_declares_what_the_tests_import(manifest, setup_kwargs):
     declared = {dep.name for dep in [*manifest.exec_depends, *manifest.test_depends]}
     pip_declared = requirement_names([*setup_kwargs.get("install_requires", []),
                                       *setup_kwargs.get("extras_require", {}).get("test", [])])
-    problems = missing_dependencies(third_party_imports(sources), declared, pip_declared)
+    imports = third_party_imports(sources)
+    problems = missing_dependencies({k: v for k, v in imports.items() if k not in OPTIONAL_IMPORTS},
+                                    declared, pip_declared)
+    problems += [f"{where} imports optional {name!r}: setup.py's test extra must require it"
+                 for name, where in imports.items()
+                 if name in OPTIONAL_IMPORTS and normalized(name) not in pip_declared]
     assert not problems, "\n".join(problems)
 
 
@@ -218,7 +233,7 @@ def test_setup_py_installs_the_ament_marker_manifest_config_and_launch(setup_kwa
     for folder in ("config", "launch"):
         tracked = {path for path in repo_files() if path.startswith(f"{folder}/")}
         not_installed = {path for path in tracked
-                         if installed.get(path) != f"share/{PACKAGE}/{folder}"}
+                         if installed.get(path) != f"share/{PACKAGE}/{path.rsplit('/', 1)[0]}"}
         assert not_installed == set(), f"files in {folder}/ that setup.py does not install"
 
 

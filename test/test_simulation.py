@@ -10,6 +10,7 @@ import pytest
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.laws import make_law
 from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.reference import CosineReference, MultiSineReference, SampledTrajectory
 from robust_pid_control.core.simulation import (
     ArmPlant,
@@ -270,3 +271,30 @@ def test_two_joint_effort_clamp_equals_clamp_effort():
     assert plant.applied_torque(np.array([1.0, 5.0])).tolist() == [0.5, 5.0]
     three = ArmPlant(ARM, NoDisturbance(), effort_limit=[1.0, 1.0, 1.0])
     assert three.applied_torque(np.array([2.0, 0.0, -2.0])).tolist() == [1.0, 0.0, -1.0]
+
+
+def test_sensor_noise_is_seen_by_the_controller_only_and_is_seeded():
+    """With σ > 0 the law sees q + σ_q z, q̇ + σ_q̇ z for z of default_rng([seed, k // 1024]) (row
+    k % 1024); the log keeps the true state, which the plant integrates. σ = 0 is no noise at all."""
+    def run(noise):
+        law = make_law("adaptive_pd_known", ARM)
+        plant = ArmPlant(ARM, AffineDisturbance(), TRAJECTORY, sensor_noise=noise)
+        log = simulate_loop(plant, ControllerStep(law, TRAJECTORY), [0.6, 0.3], [0.0, 0.0], 500_000, 600_000_000,
+                            ["j1", "j2"])
+        return log, law
+
+    clean, _ = run(None)
+    silent, _ = run(SensorNoise(0.0, 0.0, seed=9))
+    assert np.array_equal(clean.q, silent.q) and np.array_equal(clean.tau, silent.tau)
+    noisy, law = run(SensorNoise(1e-3, 2e-2, seed=9))
+    z = np.concatenate([np.random.default_rng([9, 0]).standard_normal((1024, 4)),
+                        np.random.default_rng([9, 1]).standard_normal((1024, 4))])[:1200]
+    e = noisy.internals[:, [law.labels.index("e/joint1"), law.labels.index("e/joint2")]]
+    de = noisy.internals[:, [law.labels.index("de/joint1"), law.labels.index("de/joint2")]]
+    assert np.allclose(e, noisy.q + 1e-3 * z[:, :2] - noisy.q_d, rtol=0, atol=1e-15)
+    assert np.allclose(de, noisy.qd + 2e-2 * z[:, 2:] - noisy.qd_d, rtol=0, atol=1e-14)
+    assert np.array_equal(noisy.q[0], clean.q[0]) and not np.array_equal(noisy.q[1], clean.q[1])
+    again, _ = run(SensorNoise(1e-3, 2e-2, seed=9))
+    assert np.array_equal(again.q, noisy.q)
+    with pytest.raises(ValueError, match=r"sensor_noise\.position_sigma = -1\.0: must be a finite number >= 0"):
+        SensorNoise(-1.0, 0.0)

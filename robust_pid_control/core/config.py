@@ -16,6 +16,7 @@ from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
 from robust_pid_control.core.simulation import period_ns_from_seconds
 from robust_pid_control.interface import DEFAULT_JOINT_NAMES
@@ -60,6 +61,10 @@ ARM_SIM = (
     Param("disturbance.omega", 2 * math.pi, "sinusoidal: angular frequency, rad/s"),
     Param("disturbance.hold", 0.0005, "random: hold time of each random draw, s"),
     Param("disturbance.seed", 0, "random: seed"),
+    Param("sensor_noise.position_sigma", 0.0, "Gaussian noise σ on the measured q (published and seen by the "
+          "controller; the plant integrates the true state), rad (0 = off)"),
+    Param("sensor_noise.velocity_sigma", 0.0, "Gaussian noise σ on the measured q̇, rad/s (0 = off)"),
+    Param("sensor_noise.seed", 0, "sensor noise: seed (the noise of state k depends only on seed and k)"),
     CONTROL_PERIOD,
     Param("rk4_substeps", 1, "RK4 sub-steps per control period (>= 1; 1 is within 4e-10 rad of 8 "
           "on the paper's run)"),
@@ -299,6 +304,7 @@ class ArmSetup:
     start_timeout_s: float
     envelope: SafetyEnvelope
     realtime: RealtimeSetup
+    sensor_noise: SensorNoise
 
 
 def arm_setup(parameters):
@@ -321,7 +327,14 @@ def arm_setup(parameters):
                     _joint_vector(parameters, "initial_position", len(names)),
                     _joint_vector(parameters, "initial_velocity", len(names)),
                     period_ns, substeps, limits, parameters["mode"], timeout, round(duration * 1e9),
-                    start_timeout, envelope, realtime_setup(parameters, period_ns))
+                    start_timeout, envelope, realtime_setup(parameters, period_ns), sensor_noise_from(parameters))
+
+
+def sensor_noise_from(parameters):
+    """The measurement noise of arm_sim (inactive with the default σ = 0)."""
+    return SensorNoise(float(parameters["sensor_noise.position_sigma"]),
+                       float(parameters["sensor_noise.velocity_sigma"]), int(parameters["sensor_noise.seed"]),
+                       len(joint_names(parameters)))
 
 
 # What 0 s means for the times where 0 is a special value.

@@ -27,6 +27,9 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
         period_s = round(1e9 / float(control_rate_hz)) / 1e9
         for node in ("arm_sim", "controller"):
             parameters[node]["control_period"] = period_s
+        # arm_sim's real-time busy wait must be shorter than the period (offline it never waits).
+        arm = parameters["arm_sim"]
+        arm["realtime.spin_wait"] = min(float(arm["realtime.spin_wait"]), period_s / 2)
     return parameters
 
 
@@ -41,7 +44,8 @@ def build_loop(parameters, warn=None):
     message = sampling_warning(law, law.model, period_ns * 1e-9)
     if message:
         warn(message)
-    plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit)
+    plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit,
+                     sensor_noise=arm.sensor_noise)
     controller = ControllerStep(law, trajectory, effort_limit, period_ns)
     return plant, controller, arm
 

@@ -16,7 +16,12 @@ from robust_pid_control.core.reference import NS_PER_S
 
 
 class DivergenceError(RuntimeError):
-    """The simulated state left any sensible range (non-finite or beyond ``state_limit``)."""
+    """The simulated state left any sensible range (non-finite or beyond ``state_limit``);
+    ``t_s`` is the sim time (s) at which it was found."""
+
+    def __init__(self, message, t_s=None):
+        super().__init__(message)
+        self.t_s = t_s
 
 
 def _floats(a):
@@ -71,17 +76,24 @@ class ArmPlant:
     u(t, e, ė) is evaluated at every RK4 stage with the reference sampled at the stage time."""
 
     def __init__(self, model, disturbance, trajectory=None, substeps=1, effort_limit=None,
-                 state_limit=1e6):
+                 state_limit=1e6, sensor_noise=None):
         if int(substeps) < 1:
             raise ValueError(f"rk4_substeps = {substeps!r}: must be an integer >= 1")
         self.model, self.disturbance, self.trajectory = model, disturbance, trajectory
         self.substeps = int(substeps)
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float)
         self.state_limit = state_limit
+        # ``SensorNoise`` on what is measured (None or inactive: the true state).
+        self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
         # The 2-DOF closed form (TwoLinkPlanarArm.acceleration) runs RK4 on Python floats.
         self._two_link = model.n_joints == 2 and callable(getattr(model, "acceleration", None))
         self._rk4 = (None,) * 6       # (model, disturbance, trajectory, substeps, period, RK4)
         self._limit = _EffortLimit()
+
+    def measure(self, k, q, qd):
+        """The measured (q, q̇) of state k (at t = k·T): the state itself without sensor noise."""
+        noise = self.sensor_noise
+        return (q, qd) if noise is None else noise.measure(k, q, qd)
 
     def applied_torque(self, tau):
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
@@ -237,7 +249,8 @@ class ArmPlant:
         if not max(np.abs(q).max(), np.abs(qd).max()) < self.state_limit:
             raise DivergenceError(
                 f"the arm's state diverged at t = {t_ns * 1e-9:.4f} s (q = {q.tolist()}, "
-                f"q̇ = {qd.tolist()}): the loop is unstable — raise the control rate or lower the gains")
+                f"q̇ = {qd.tolist()}): the loop is unstable — raise the control rate or lower the gains",
+                t_ns * 1e-9)
 
 
 class ControllerStep:
@@ -278,7 +291,8 @@ class ControllerStep:
             tau = np.full(len(q), np.nan)
         values = tau.tolist()
         if not all(map(math.isfinite, values)):
-            raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
+            raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s",
+                                  t_ns * 1e-9)
         effort_limit = self.effort_limit
         return tau if effort_limit is None else self._limit.clamp(tau, effort_limit, values)
 
@@ -313,7 +327,7 @@ class SimulationLog:
 def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_names, on_step=None):
     """Run the closed loop for ``duration_ns`` (whole periods) from (q0, q̇0); a ``SimulationLog``.
 
-    Per step k: τ_k = controller(t_k, q_k, q̇_k); applied = plant.applied_torque(τ_k);
+    Per step k: τ_k = controller(t_k, measured q_k, q̇_k); applied = plant.applied_torque(τ_k);
     (q, q̇)_{k+1} = plant.step(...). ``on_step(k, t_ns, q, qd, applied, snapshot)`` observes."""
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
@@ -325,9 +339,10 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     record = records.append
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
     q, qd = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)
+    measure = None if plant.sensor_noise is None else plant.measure
     for k in range(steps):
         t = k * period_ns
-        tau = applied_torque(command(t, q, qd))
+        tau = applied_torque(command(t, q, qd) if measure is None else command(t, *measure(k, q, qd)))
         snapshot = law._snapshot
         record((q, qd, tau, snapshot, controller._reference))
         if on_step is not None:

@@ -98,7 +98,8 @@ class ArmSimNode(Node):
             raise ParameterError(f"min_subscribers = {self.min_subscribers}: must be an integer >= 0")
         self.finished = False
         self.exit_code = 0
-        self.plant = ArmPlant(setup.model, setup.disturbance, None, setup.substeps, setup.effort_limit)
+        self.plant = ArmPlant(setup.model, setup.disturbance, None, setup.substeps, setup.effort_limit,
+                           sensor_noise=setup.sensor_noise)
         self._needs_reference = isinstance(setup.disturbance, AffineDisturbance)
         self._envelope = setup.envelope
         self._reference = None      # the reference the envelope's tracking error is measured against
@@ -267,7 +268,8 @@ class ArmSimNode(Node):
 
     def _publish_state(self):
         t_ns = self.t_ns
-        self._state_bytes = self._state_codec.encode(t_ns, self.q.tolist(), self.qd.tolist(), self._applied)
+        q, qd = self.plant.measure(t_ns // self._period_ns, self.q, self.qd)    # as simulate_loop
+        self._state_bytes = self._state_codec.encode(t_ns, q.tolist(), qd.tolist(), self._applied)
         self._clock_publisher.publish(clock_cdr(t_ns))
         self._state_publisher.publish(self._state_bytes)
         if not self._lockstep:

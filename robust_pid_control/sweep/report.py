@@ -1,0 +1,185 @@
+"""The statistics of a sweep: per law and factor level the median and IQR of every metric, and
+for each paper pair (PID law / its PD baseline, same bound) the paired ratio PID/PD per case
+with a bootstrap 95 % confidence interval of its median. Computation only: ``sweep_report``
+returns a ``SweepReport``; ``write_report`` writes report.json, report.md and (plots.py) figures.
+
+Continuous random factors are cut into ``BINS`` quantile bins (their levels are the bins'
+medians); grid factors' levels are their values. Diverged scenarios count as diverged and are
+left out of the medians; a ratio needs both laws of the pair to have finished.
+"""
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from robust_pid_control.core.metrics import METRIC_NAMES
+from robust_pid_control.sweep.store import load_manifest, pyarrow_modules
+
+PAIRS = (("robust_adaptive_pid_known", "adaptive_pd_known"), ("robust_adaptive_pid_unknown", "adaptive_pd_unknown"))
+HEADLINE = ("rms_error", "rms_error_after_transient", "max_error_after_transient", "torque_variation_per_s")
+BINS = 4
+BOOTSTRAP_RESAMPLES = 2000
+CONFIDENCE = 0.95
+
+
+@dataclass
+class Level:
+    """One factor level: its value, and per law {metric: {median, q25, q75, n}} and diverged count;
+    per pair {metric: {median, low, high, n, pid_better}} of the ratio PID/PD."""
+
+    factor: str
+    value: object
+    laws: dict = field(default_factory=dict)
+    ratios: dict = field(default_factory=dict)
+
+
+@dataclass
+class SweepReport:
+    scenarios: int
+    laws: list
+    metrics: list
+    pairs: list
+    levels: list          # [Level]; factor "all" is the whole design
+    factors: dict         # {factor: "grid" | "binned"}
+
+
+def bootstrap_median(values, rng, resamples=BOOTSTRAP_RESAMPLES, confidence=CONFIDENCE):
+    """(median, low, high): the percentile bootstrap interval of the median of ``values``."""
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return math.nan, math.nan, math.nan
+    draws = rng.integers(0, values.size, size=(resamples, values.size))
+    medians = np.median(values[draws], axis=1)
+    tail = 100 * (1 - confidence) / 2
+    return float(np.median(values)), float(np.percentile(medians, tail)), float(np.percentile(medians, 100 - tail))
+
+
+def _summary(values):
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return {"median": math.nan, "q25": math.nan, "q75": math.nan, "n": 0}
+    q25, median, q75 = np.percentile(finite, (25, 50, 75))
+    return {"median": float(median), "q25": float(q25), "q75": float(q75), "n": int(finite.size)}
+
+
+def _levels(name, values, grid):
+    """[(level value, mask)] of a factor column."""
+    if grid:
+        return [(v, values == v) for v in sorted(set(values.tolist()))]
+    edges = np.quantile(values, np.linspace(0, 1, BINS + 1))
+    index = np.clip(np.searchsorted(edges, values, side="right") - 1, 0, BINS - 1)
+    return [(float(np.median(values[index == b])), index == b) for b in range(BINS) if (index == b).any()]
+
+
+def _level(columns, factor, value, mask, laws, metrics, pairs, rng):
+    level = Level(factor, value)
+    law_column, case_column = columns["law"], columns["case_id"]
+    for law in laws:
+        rows = mask & (law_column == law)
+        ok = rows & ~columns["diverged"]
+        level.laws[law] = {"scenarios": int(rows.sum()), "diverged": int((rows & columns["diverged"]).sum()),
+                           **{m: _summary(columns[m][ok]) for m in metrics}}
+    for pid, pd in pairs:
+        pid_rows = mask & (law_column == pid) & ~columns["diverged"]
+        pd_rows = (law_column == pd) & ~columns["diverged"]
+        _, pid_at, pd_at = np.intersect1d(case_column[pid_rows], case_column[pd_rows], return_indices=True)
+        pid_index, pd_index = np.flatnonzero(pid_rows)[pid_at], np.flatnonzero(pd_rows)[pd_at]
+        stats = {}
+        for m in metrics:
+            a, b = columns[m][pid_index], columns[m][pd_index]
+            good = np.isfinite(a) & np.isfinite(b) & (b > 0)
+            median, low, high = bootstrap_median(a[good] / b[good], rng)
+            stats[m] = {"median": median, "low": low, "high": high, "n": int(good.sum()),
+                        "pid_better": float(np.mean(a[good] < b[good])) if good.any() else math.nan}
+        level.ratios[f"{pid}/{pd}"] = stats
+    return level
+
+
+def sweep_report(results_path, spec, seed=0):
+    """The ``SweepReport`` of a results.parquet (``spec``: the normalized spec it was run with)."""
+    _, pq = pyarrow_modules()
+    table = pq.read_table(results_path)
+    columns = {name: np.asarray(table.column(name).to_numpy(zero_copy_only=False)) for name in table.column_names}
+    joints = sorted({name.split("/", 1)[1] for name in columns if name.startswith("rms_error/")})
+    metrics = [f"{m}/{j}" for m in METRIC_NAMES for j in joints]
+    laws = list(spec["laws"])
+    pairs = [pair for pair in PAIRS if set(pair) <= set(laws)]
+    rng = np.random.default_rng(seed)
+    everything = np.ones(table.num_rows, dtype=bool)
+    levels = [_level(columns, "all", "all", everything, laws, metrics, pairs, rng)]
+    factors = {}
+    renamed = {"duration": "duration_s", "control_rate_hz": "control_rate_hz", "transient": "transient_s"}
+    for name, distribution in spec["factors"].items():
+        grid = "values" in distribution or "choice" in distribution or "integers" in distribution
+        factors[name] = "grid" if grid else "binned"
+        values = columns[renamed.get(name, name)]
+        for value, mask in _levels(name, values, grid):
+            levels.append(_level(columns, name, value, mask, laws, metrics, pairs, rng))
+    return SweepReport(table.num_rows, laws, metrics, [f"{a}/{b}" for a, b in pairs], levels, factors)
+
+
+def _number(value):
+    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3g}"
+
+
+def markdown(report, title):
+    """report.md: per factor level, the PID/PD ratio of the headline metrics with its 95 % CI, and
+    the per-law medians [IQR]."""
+    headline = [m for m in report.metrics if m.split("/")[0] in HEADLINE]
+    lines = [f"# Sweep report: {title}", "",
+             f"{report.scenarios} scenarios; laws: {', '.join(report.laws)}. Medians over the scenarios of each "
+             "level (diverged ones left out and counted); ratio = PID / PD per case, its median with a bootstrap "
+             f"{CONFIDENCE:.0%} CI; 'PID better' = share of cases with PID < PD. All statistics for every metric "
+             "are in report.json.", ""]
+    for pair in report.pairs:
+        lines += [f"## Ratio {pair}", "", "| factor | level | " + " | ".join(headline) + " |",
+                  "|---|---|" + "---|" * len(headline)]
+        for level in report.levels:
+            cells = []
+            for m in headline:
+                s = level.ratios[pair][m]
+                cells.append(f"{_number(s['median'])} [{_number(s['low'])}, {_number(s['high'])}] "
+                             f"({_number(100 * s['pid_better'])} %)" if s["n"] else "—")
+            lines.append(f"| {level.factor} | {_number(level.value) if level.factor != 'all' else 'all'} | "
+                         + " | ".join(cells) + " |")
+        lines.append("")
+    lines += ["## Per law: median [q25, q75]", "", "| factor | level | law | diverged | " + " | ".join(headline) + " |",
+              "|---|---|---|---|" + "---|" * len(headline)]
+    for level in report.levels:
+        for law, stats in level.laws.items():
+            cells = [f"{_number(stats[m]['median'])} [{_number(stats[m]['q25'])}, {_number(stats[m]['q75'])}]"
+                     for m in headline]
+            value = "all" if level.factor == "all" else _number(level.value)
+            lines.append(f"| {level.factor} | {value} | {law} | {stats['diverged']}/{stats['scenarios']} | "
+                         + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, np.generic):
+        return _json_safe(value.item())
+    return value
+
+
+def write_report(results_path, directory, figures=True):
+    """report.json, report.md and (with matplotlib) figures/ in ``directory``; the paths written."""
+    directory = Path(directory)
+    spec = load_manifest(directory)
+    report = sweep_report(results_path, spec)
+    written = [directory / "report.json", directory / "report.md"]
+    written[0].write_text(json.dumps(_json_safe(asdict(report)), indent=1) + "\n")
+    written[1].write_text(markdown(report, spec.get("name") or directory.name))
+    if figures:
+        from robust_pid_control.sweep.plots import plot_report
+
+        written += plot_report(report, directory / "figures")
+    return written

@@ -1,0 +1,105 @@
+"""One result row per scenario: its factors, the run settings, ``diverged`` and the metrics of
+``simulate --json`` flattened to ``<metric>/<joint>`` columns.
+
+A scenario diverged when its state blew up (the simulation stops: metrics NaN) or when it left
+arm_sim's safety envelope (a ROS run would stop there; the offline run goes on, its metrics are
+kept): the time and the reason are in ``divergence_time_s`` and ``failure``."""
+
+import math
+import warnings
+
+import numpy as np
+
+from robust_pid_control.core import config
+from robust_pid_control.core.metrics import METRIC_NAMES
+from robust_pid_control.core.offline import run_offline, summarize
+from robust_pid_control.core.simulation import DivergenceError
+from robust_pid_control.sweep.robots import robot_from
+from robust_pid_control.sweep.scenarios import scenario_parameters, settings
+
+
+def metric_columns(robot, n_parameters=3):
+    """The metric columns of a robot's rows, in order."""
+    columns = [f"{metric}/{joint}" for metric in METRIC_NAMES for joint in robot.joint_names]
+    columns += [f"parameter_estimate_final/p{i + 1}" for i in range(n_parameters)]
+    return [*columns, "final_b_hat", "final_epsilon"]
+
+
+def columns(spec):
+    """(name, kind) of every column; kind is int, float, bool or str."""
+    factor_kinds = []
+    for name, distribution in spec["factors"].items():
+        values = next(iter(distribution.values()))
+        kind = str if isinstance(values[0], str) else int if all(isinstance(v, int) for v in values) else float
+        factor_kinds.append((name, kind))
+    base = [("scenario_id", int), ("case_id", int), ("law", str), ("duration_s", float),
+            ("control_rate_hz", float), ("transient_s", float)]
+    base += [(name, kind) for name, kind in factor_kinds if name not in ("duration", "control_rate_hz", "transient")]
+    base += [("diverged", bool), ("divergence_time_s", float), ("failure", str)]
+    return base + [(name, float) for name in metric_columns(robot_from(spec["robot"]))]
+
+
+def summary_values(summary):
+    """{metric column: value} of a ``simulate --json`` summary."""
+    metrics, joints = summary["metrics"], summary["joints"]
+    values = {f"{metric}/{joint}": value for metric in METRIC_NAMES
+              for joint, value in zip(joints, metrics[metric], strict=True)}
+    estimate = metrics["parameter_estimate_final"] or []
+    values.update((f"parameter_estimate_final/p{i + 1}", v) for i, v in enumerate(estimate))
+    final = summary.get("final_estimates", {})
+    values.update(final_b_hat=final.get("b_hat", math.nan), final_epsilon=final.get("epsilon", math.nan))
+    return values
+
+
+def envelope_breach(envelope, period_ns, q, qd, q_d, tau):
+    """(t s, reason) of the first state k >= 1 outside ``envelope`` (a ``SafetyEnvelope``), or None:
+    ``SafetyEnvelope.check`` on the whole log at once — state k = (q, q̇)[k] against q_d[k], with
+    the torque tau[k − 1] applied over the period before it (test_sweep.py checks the two agree)."""
+    broken = np.zeros(len(q), dtype=bool)
+    if envelope.max_tracking_error:
+        broken[1:] |= ~(np.abs(q[1:] - q_d[1:]) <= envelope.max_tracking_error).all(axis=1)
+    if envelope.max_velocity:
+        broken[1:] |= ~(np.abs(qd[1:]) <= envelope.max_velocity).all(axis=1)
+    if envelope.max_saturated_ns:
+        pinned = np.zeros(len(q), dtype=bool)
+        pinned[1:] = (np.abs(tau[:-1]) >= np.asarray(envelope.effort_limit)).any(axis=1)
+        # Length of the run of pinned states ending at k (0 where not pinned).
+        starts = np.maximum.accumulate(np.where(pinned, 0, np.arange(len(q))))
+        broken |= pinned & ((np.arange(len(q)) - starts) * period_ns > envelope.max_saturated_ns)
+    if not broken.any():
+        return None
+    k = int(np.argmax(broken))
+    return k * period_ns * 1e-9, "safety envelope broken (max_tracking_error, max_velocity or max_saturated_time)"
+
+
+def make_row(spec, item, summary=None, failure=None):
+    """The row of a scenario from its summary and ``failure``: None, a ``DivergenceError`` (no
+    summary) or (time s, reason) of an envelope breach."""
+    row = {"scenario_id": item.scenario_id, "case_id": item.case_id, "law": item.law, **settings(spec, item.factors)}
+    row.update((name, value) for name, value in item.factors.items()
+               if name not in ("duration", "control_rate_hz", "transient"))
+    if isinstance(failure, tuple):
+        failure_time, failure = failure
+    else:
+        failure_time = math.nan if failure is None or failure.t_s is None else failure.t_s
+    row.update(diverged=failure is not None, failure="" if failure is None else str(failure),
+               divergence_time_s=failure_time)
+    values = {} if summary is None else summary_values(summary)
+    for name, kind in columns(spec):
+        if kind is float and name not in row:
+            row[name] = float(values.get(name, math.nan))
+    return row
+
+
+def run_single(spec, item):
+    """A scenario's row computed by ``simulate``'s own code (``run_offline`` + ``summarize``)."""
+    parameters = scenario_parameters(spec, item)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # sampling-margin warnings: a diverged row says it all
+        try:
+            log = run_offline(parameters, warn=lambda message: None)
+        except DivergenceError as error:
+            return make_row(spec, item, failure=error)
+    arm = config.arm_setup(parameters["arm_sim"])
+    breach = envelope_breach(arm.envelope, arm.period_ns, log.q, log.qd, log.q_d, log.tau)
+    return make_row(spec, item, summarize(log, settings(spec, item.factors)["transient_s"]), breach)

@@ -1,0 +1,115 @@
+"""Running a sweep: chunks of scenarios on local worker processes (or Ray tasks, ray_backend.py),
+each finished chunk saved at once, a progress line with ETA on stderr.
+
+A chunk is computed by ``run_chunk`` wherever it runs: its scenarios grouped by what a batch must
+share (law, rate, duration, disturbance type), each group by the batched engine when the robot
+and the scenarios allow it, else scenario by scenario with ``simulate``'s own code.
+"""
+
+import os
+import signal
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+from robust_pid_control.sweep.rows import columns, run_single
+from robust_pid_control.sweep.scenarios import scenario
+from robust_pid_control.sweep.store import SweepStore
+
+ENGINES = ("auto", "single")
+
+
+def run_chunk(spec, ids, engine="auto"):
+    """{column: list} of the rows of scenarios ``ids`` (a range), in id order."""
+    items = [scenario(spec, i) for i in ids]
+    rows = {item.scenario_id: run_single(spec, item) for item in items}
+    names = [name for name, _ in columns(spec)]
+    ordered = [rows[i] for i in ids]
+    return {name: [row[name] for row in ordered] for name in names}
+
+
+class Progress:
+    """``sweep: 120/400 scenarios (30 %), 41.2/s, ETA 0:00:07`` on one refreshed stderr line."""
+
+    def __init__(self, total, done, stream=sys.stderr, interval_s=0.5):
+        self.total, self.done, self.start_done = total, done, done
+        self.stream, self.interval_s = stream, interval_s
+        self.started = self.last = time.monotonic()
+        self.tty = getattr(stream, "isatty", lambda: False)()
+
+    def advance(self, count):
+        self.done += count
+        now = time.monotonic()
+        if now - self.last >= self.interval_s or self.done == self.total:
+            self.last = now
+            self.show(now)
+
+    def show(self, now=None):
+        elapsed = (now or time.monotonic()) - self.started
+        rate = (self.done - self.start_done) / elapsed if elapsed > 0 else 0.0
+        left = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = time.strftime("%H:%M:%S", time.gmtime(left)) if left == left else "?"
+        text = (f"sweep: {self.done}/{self.total} scenarios ({100 * self.done / self.total:.0f} %), "
+                f"{rate:.1f}/s, ETA {eta}")
+        self.stream.write(("\r" + text) if self.tty else text + "\n")
+        self.stream.flush()
+
+    def close(self):
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _ignore_sigint():
+    """Workers leave SIGINT to the parent, which cancels and saves what has finished."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _local(store, pending, engine, workers, on_done):
+    """Run chunk indexes ``pending`` on ``workers`` processes (in this process for 1), at most
+    2 × workers chunks in flight (bounded memory)."""
+    spec = store.spec
+    if workers == 1:
+        for index in pending:
+            on_done(index, run_chunk(spec, store.chunk_ids(index), engine))
+        return
+    queue = list(reversed(pending))
+    with ProcessPoolExecutor(workers, initializer=_ignore_sigint) as pool:
+        running = {}
+        try:
+            while queue or running:
+                while queue and len(running) < 2 * workers:
+                    index = queue.pop()
+                    running[pool.submit(run_chunk, spec, store.chunk_ids(index), engine)] = index
+                finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    on_done(running.pop(future), future.result())
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+
+
+def run_sweep(spec, output, workers=None, engine="auto", ray_address=None, stream=sys.stderr):
+    """Run (or resume) the sweep into ``output``; returns the ``SweepStore`` once results.parquet exists."""
+    store = SweepStore(output, spec).open()
+    done = store.done()
+    pending = [i for i in range(store.chunks) if i not in done]
+    progress = Progress(store.scenarios, sum(len(store.chunk_ids(i)) for i in done), stream)
+    if done and pending:
+        stream.write(f"sweep: resuming: {len(done)} of {store.chunks} chunks already done\n")
+
+    def on_done(index, rows):
+        store.write_part(index, rows)
+        progress.advance(len(store.chunk_ids(index)))
+
+    try:
+        if ray_address is not None:
+            from robust_pid_control.sweep.ray_backend import run_on_ray
+
+            run_on_ray(store, pending, engine, ray_address, on_done)
+        else:
+            _local(store, pending, engine, workers or os.cpu_count() or 1, on_done)
+    finally:
+        progress.close()
+    store.merge()
+    return store
