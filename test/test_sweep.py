@@ -228,3 +228,17 @@ def test_without_pyarrow_the_sweep_refuses_in_one_line_before_running(tmp_path):
     assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
     assert "the Python package pyarrow is needed (pip install pyarrow" in result.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_batched_engine_gives_the_rows_of_simulates_own_code(tmp_path):
+    """Every column, to the bit, for all six laws, with sensor noise, a random nominal error and a
+    rate at which the loop breaks the safety envelope."""
+    document = {**SMALL, "laws": list(config.LAWS), "duration": 0.6, "samples": 2, "chunk_size": 8,
+                "factors": {"control_rate_hz": {"values": [1000, 2000]}, "nominal_error.r1": {"uniform": [-0.2, 0.2]},
+                            "velocity_noise_sigma": {"values": [0.0, 0.01]}}}
+    spec = normalize(document)
+    for engine in ("single", "batched"):
+        run_sweep(spec, tmp_path / engine, workers=1, engine=engine, stream=open(os.devnull, "w"))
+    single, batched = rows(tmp_path / "single"), rows(tmp_path / "batched")
+    assert single == batched
+    assert any(r["diverged"] for r in single) and not all(r["diverged"] for r in single)

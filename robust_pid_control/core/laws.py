@@ -12,6 +12,8 @@ from operator import mul, sub, truediv
 
 import numpy as np
 
+from robust_pid_control.core.batch import LawBatch
+
 # Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
 PER_JOINT = ("e", "de", "ie", "x", "tau")
 
@@ -76,7 +78,8 @@ DEFAULT_SETTINGS = {
 
 
 class ControlLaw:
-    """Common state handling. Subclasses set ``name``, ``equations`` and implement ``_torque``."""
+    """Common state handling. Subclasses set ``name``, ``equations`` and the flags below; the
+    equations of every law in array form are ``core.batch.LawBatch``'s."""
 
     name = ""
     equations = ""
@@ -105,6 +108,7 @@ class ControlLaw:
         self._truth_cache = (None, None)
         self._psi_cache = (None, None)      # (model, its regressor_function())
         self._decay_cache = (None, None, None)  # (λ₂, dt, e^{−λ₂ dt}) of (34)
+        self._batch = None      # the law as a batch of one (core/batch.py): the array form
         self._validate(merged)
         self.labels = self._labels()
         self.reset()
@@ -154,17 +158,26 @@ class ControlLaw:
         ∫e, b̂ and ε restart (they belong to one law's proof and would jolt the new law)."""
 
     def update(self, q, qd, reference, dt):
-        """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d); then advance by ``dt`` s.
+        """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d) (float sequences); then advance
+        by ``dt`` s."""
+        return self.update_generic(q, qd, reference, dt)
 
-        q and q̇ may be any float sequences (the nodes decode tuples); the array form needs arrays."""
-        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
-        q_d, qd_d, qdd_d = reference
-        e = q - q_d
-        de = qd - qd_d
-        tau, x, rates = self._torque(q, qd, e, de, qd_d, qdd_d)
-        self._record(e, de, x, tau)
-        self._advance(e, rates, dt)
-        return tau
+    def update_generic(self, q, qd, reference, dt):
+        """``update`` in n-DOF array form: the law as a batch of one scenario (``core.batch.LawBatch``,
+        the code a sweep's batches run), for any ``ManipulatorModel``."""
+        q, qd = (np.asarray(v, dtype=float).reshape(1, -1) for v in (q, qd))
+        q_d, qd_d, qdd_d = (np.asarray(v, dtype=float).reshape(1, -1) for v in reference)
+        batch = self._batch
+        if batch is None or batch.model.models[0] is not self.model:
+            batch = self._batch = LawBatch([self])
+        else:
+            batch.load([self])
+        tau, e, de, x, pending = batch.torque(q, qd, q_d, qd_d, qdd_d)
+        self._q = q[0]
+        self._record(e[0], de[0], x[0], tau[0])
+        batch.advance(e, x, pending, dt)
+        batch.store([self])
+        return tau[0]
 
     def snapshot(self):
         """The law's internals at the last update, a vector ordered like ``labels``."""
@@ -183,9 +196,6 @@ class ControlLaw:
             parts.append((self.lyapunov(x, e),))
         self._snapshot = np.concatenate(parts)
 
-    def _advance(self, e, rates, dt):
-        pass
-
 
 class PDGravity(ControlLaw):
     """PD plus gravity compensation with the nominal model: τ = −K_P e − K_D ė + Ĝ(q)."""
@@ -195,10 +205,6 @@ class PDGravity(ControlLaw):
 
     def velocity_gain(self, mass_matrix):
         return np.linalg.solve(mass_matrix, np.diag(self.kd))
-
-    def _torque(self, q, qd, e, de, qd_d, qdd_d):
-        tau = -self.kp * e - self.kd * de + self.model.gravity_vector(q)
-        return tau, de + self.gamma * e, None
 
 
 class ComputedTorque(ControlLaw):
@@ -212,12 +218,6 @@ class ComputedTorque(ControlLaw):
 
     def velocity_gain(self, mass_matrix):
         return np.diag(self.kd)
-
-    def _torque(self, q, qd, e, de, qd_d, qdd_d):
-        model = self.model
-        acceleration = qdd_d - self.kd * de - self.kp * e
-        tau = model.mass_matrix(q) @ acceleration + model.coriolis_matrix(q, qd) @ qd + model.gravity_vector(q)
-        return tau, de + self.gamma * e, None
 
 
 class _AdaptiveLaw(ControlLaw):
@@ -289,49 +289,6 @@ class _AdaptiveLaw(ControlLaw):
         if getattr(other, "adaptive", False) and other.m == self.m:
             self.parameter_estimate = other.parameter_estimate
 
-    def _norms(self, e, de):
-        ie = self.integral_error
-        return math.sqrt(e @ e), math.sqrt(de @ de), math.sqrt(ie @ ie) if self.integral else 0.0
-
-    def update_generic(self, q, qd, reference, dt):
-        """``update`` in n-DOF array form."""
-        self._q = q
-        return ControlLaw.update(self, q, qd, reference, dt)
-
-    def _torque(self, q, qd, e, de, qd_d, qdd_d):
-        ie = self.integral_error
-        if self.integral:
-            x = de + self.gamma * e + ie                      # (3)
-            qd_k = qd_d - self.gamma * e - ie                 # (3)
-            qdd_k = qdd_d - self.gamma * de - e               # d/dt of (3)
-            feedback = -self.kp * e - self.kd * de - self.ki * ie
-        else:
-            x = de + self.gamma * e                           # [25], [26]
-            qd_k = qd_d - self.gamma * e
-            qdd_k = qdd_d - self.gamma * de
-            feedback = -self.kp * e - self.kd * de
-        psi = self.model.regressor(q, qd, qd_k, qdd_k)
-        norms = self._norms(e, de)
-        robust = self._robust_term(x, norms)
-        tau = feedback + psi @ self.parameter_estimate + robust   # (7) / (31)
-        return tau, x, (psi, norms)
-
-    def _advance(self, e, rates, dt):
-        psi, norms = rates
-        x = self._snapshot[3 * self.n:4 * self.n]
-        # (10), forward Euler over the control period.
-        self.parameter_estimate = self.parameter_estimate - dt * (self.phi @ (psi.T @ x))   # (10)
-        if self.integral:
-            self.integral_error = self.integral_error + dt * e
-        if self.bound_adaptive:
-            self._advance_bound(norms, math.sqrt(x @ x), dt)
-
-    def _advance_bound(self, norms, x_norm, dt):
-        xi = max(1.0, *norms)
-        rate = self.lambda1 * xi * x_norm - self.bound_leakage * self.bound_estimate     # (33)
-        self.bound_estimate = self.bound_estimate + dt * rate
-        self.epsilon = max(self.epsilon * math.exp(-self.lambda2 * dt), self.epsilon_floor)   # (34)
-
     def lyapunov(self, x, e):
         """(12) / (35) with the true model and bound; the PD analogue drops the ∫e terms."""
         true_model = self.truth[0]
@@ -365,7 +322,7 @@ class _AdaptiveLaw(ControlLaw):
 
     def update(self, q, qd, reference, dt):
         """As ``ControlLaw.update``. A 2-joint law runs the scalar form below: the same
-        equations on Python floats (test_laws.py checks it against ``update_generic``)."""
+        equations on Python floats (test_batch.py checks it against ``update_generic``, to the bit)."""
         if self.n != 2:
             return self.update_generic(q, qd, reference, dt)
         # Sequences other than arrays are unpacked as two floats (ValueError for another length).
@@ -399,7 +356,7 @@ class _AdaptiveLaw(ControlLaw):
         psi1, psi2 = psi(q1, q2, v1, v2, qdk1, qdk2, qddk1, qddk2)                 # Ψ of (5)
         e_norm, de_norm = math.sqrt(e1 * e1 + e2 * e2), math.sqrt(de1 * de1 + de2 * de2)
         bound_adaptive = self.bound_adaptive
-        if bound_adaptive:      # (32) as _UnknownBound._factor, ξ and ‖x‖ kept for (33)
+        if bound_adaptive:      # (32): (b̂ξ)² / ((b̂ξ)‖x‖ + ε²), 0 for 0/0; ξ and ‖x‖ kept for (33)
             b_hat, epsilon = self.bound_estimate, self.epsilon
             xi, x_norm = max(1.0, e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2)
             bxi = b_hat * xi
@@ -440,7 +397,7 @@ class _AdaptiveLaw(ControlLaw):
                                         for p, row in zip(p_hat, self._phi_rows, strict=True)]
         if integral:
             self._integral_error = [i1 + dt * e1, i2 + dt * e2]
-        if bound_adaptive:      # _advance_bound with ξ, ‖x‖ from above
+        if bound_adaptive:      # (33), (34) with ξ, ‖x‖ from above
             self.bound_estimate = b_hat + dt * (self.lambda1 * xi * x_norm - self.bound_leakage * b_hat)   # (33)
             # e^{−λ₂ dt} is kept for the last (λ₂, dt): dt is the control period throughout a run.
             lambda2, (cached_lambda2, cached_dt, decay) = self.lambda2, self._decay_cache
@@ -487,21 +444,11 @@ class _AdaptiveLaw(ControlLaw):
 
 
 class _KnownBound(_AdaptiveLaw):
-    def _robust_term(self, x, norms):
-        """(9): v_i = −(b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖) sgn(x_i); sat(x_i/φ) with a boundary layer φ."""
-        gain = self._gain(norms)
-        if self.boundary_layer > 0:
-            return -gain * np.clip(x / self.boundary_layer, -1.0, 1.0)
-        return -gain * np.sign(x)
-
-    def _gain(self, norms):
-        b1, b2, b3, b4 = self._bound
-        return b1 + b2 * norms[0] + b3 * norms[1] + b4 * norms[2]
-
     def _robust_pair(self, x1, x2, e_norm, de_norm, ie_norm):
-        """``_robust_term`` for two joints on floats (norms ‖e‖, ‖ė‖, ‖∫e‖)."""
+        """(9) for two joints on floats (norms ‖e‖, ‖ė‖, ‖∫e‖): v_i = −(b1 + b2‖e‖ + b3‖ė‖ +
+        b4‖∫e‖) sgn(x_i), or sat(x_i/φ) with a boundary layer φ."""
         b1, b2, b3, b4 = self._bound
-        gain = b1 + b2 * e_norm + b3 * de_norm + b4 * ie_norm                       # as _gain
+        gain = b1 + b2 * e_norm + b3 * de_norm + b4 * ie_norm
         if self.boundary_layer > 0:
             layer = self.boundary_layer
             return -gain * min(max(x1 / layer, -1.0), 1.0), -gain * min(max(x2 / layer, -1.0), 1.0)
@@ -516,16 +463,6 @@ class _KnownBound(_AdaptiveLaw):
 
 class _UnknownBound(_AdaptiveLaw):
     bound_adaptive = True
-
-    def _factor(self, norms, x_norm):
-        """(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) of (32), ξ = max(1, ‖e‖, ‖ė‖, ‖∫e‖); 0 when that is 0/0."""
-        bxi = self.bound_estimate * max(1.0, *norms)
-        denominator = bxi * x_norm + self.epsilon**2
-        return 0.0 if denominator == 0.0 else bxi * bxi / denominator
-
-    def _robust_term(self, x, norms):
-        """(32): V = −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) · x."""
-        return -self._factor(norms, math.sqrt(x @ x)) * x
 
 
 class RobustAdaptivePIDKnown(_KnownBound):

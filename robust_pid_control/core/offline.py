@@ -33,15 +33,18 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
     return parameters
 
 
-def build_loop(parameters, warn=None):
-    """(plant, controller step, arm setup) from {node: parameters}; ValueError on bad values."""
+def build_loop(parameters, warn=None, trajectory=None):
+    """(plant, controller step, arm setup) from {node: parameters}; ValueError on bad values.
+    ``trajectory``: the reference already built from ``parameters["trajectory"]`` (a sweep shares
+    one); without ``warn`` the sampling-margin check is also skipped when ``warn`` is False."""
+    check_sampling = warn is not False
     warn = warn or (lambda message: warnings.warn(message, stacklevel=2))
     arm = config.arm_setup(parameters["arm_sim"])
-    trajectory = config.trajectory_from(parameters["trajectory"])
+    trajectory = trajectory or config.trajectory_from(parameters["trajectory"])
     controller_parameters = parameters["controller"]
     period_ns, effort_limit, _ = config.controller_checks(controller_parameters)
     law = config.law_from(controller_parameters, warn=warn)
-    message = sampling_warning(law, law.model, period_ns * 1e-9)
+    message = sampling_warning(law, law.model, period_ns * 1e-9) if check_sampling else None
     if message:
         warn(message)
     plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit,
@@ -71,7 +74,14 @@ def summarize(log, transient_s=DEFAULT_TRANSIENT_S):
     labels = log.labels
     p_hat = [i for i, label in enumerate(labels) if label.startswith("p_hat/")]
     last = log.internals[-1]
-    estimates = final_estimates(labels, last)
-    return run_summary(log.law, log.joint_names, log.t, log.q - log.q_d, log.qd - log.qd_d, log.tau,
-                       last[p_hat] if p_hat else None, log.parameter_true, transient_s,
+    return summary_of(log.law, log.joint_names, log.t, log.q - log.q_d, log.qd - log.qd_d, log.tau,
+                      last[p_hat] if p_hat else None, final_estimates(labels, last), log.parameter_true,
+                      transient_s)
+
+
+def summary_of(law, joint_names, t, error, velocity_error, tau, p_hat_last, estimates, parameter_true,
+               transient_s=DEFAULT_TRANSIENT_S):
+    """``summarize`` from the arrays (what a batch of runs has instead of logs): t (N,) s, e, ė
+    (N, n), τ (N, n), P̂ and {b_hat, epsilon} of the last sample (None / {} when the law has none)."""
+    return run_summary(law, joint_names, t, error, velocity_error, tau, p_hat_last, parameter_true, transient_s,
                        extra={"final_estimates": estimates} if estimates else None)

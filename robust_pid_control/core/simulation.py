@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robust_pid_control.core.batch import DisturbanceBatch, model_batch, rk4_step
 from robust_pid_control.core.reference import NS_PER_S
 
 
@@ -89,6 +90,7 @@ class ArmPlant:
         self._two_link = model.n_joints == 2 and callable(getattr(model, "acceleration", None))
         self._rk4 = (None,) * 6       # (model, disturbance, trajectory, substeps, period, RK4)
         self._limit = _EffortLimit()
+        self._batch = None        # (model, disturbance, their batch forms) for step_generic
 
     def measure(self, k, q, qd):
         """The measured (q, q̇) of state k (at t = k·T): the state itself without sensor noise."""
@@ -98,15 +100,6 @@ class ArmPlant:
     def applied_torque(self, tau):
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
         return tau if self.effort_limit is None else self._limit.clamp(tau, self.effort_limit)
-
-    def _acceleration(self, t_ns, q, qd, tau):
-        """q̈ of eq. (1) at (t, q, q̇) with τ held."""
-        if self.trajectory is not None:
-            q_d, qd_d, _ = self.trajectory.sample_ns(t_ns)
-            u = self.disturbance(t_ns * 1e-9, q - q_d, qd - qd_d)
-        else:
-            u = self.disturbance(t_ns * 1e-9, None, None)
-        return self.model.forward_dynamics(q, qd, tau - u)
 
     def _stage_plan(self, period_ns):
         """[(t0, h, h/2, h/6, t0 + h/2, t0 + h)] of the RK4 sub-steps of one period: stage time
@@ -223,24 +216,15 @@ class ArmPlant:
         return self.step_generic(t_ns, period_ns, q, qd, tau)
 
     def step_generic(self, t_ns, period_ns, q, qd, tau):
-        """``step`` in n-DOF array form (the 2-DOF float path is checked against it)."""
-        q, qd, tau = (np.asarray(a, dtype=float) for a in (q, qd, tau))
-        h_ns = period_ns // self.substeps
-        for i in range(self.substeps):
-            t0 = t_ns + i * h_ns
-            h = (h_ns if i < self.substeps - 1 else period_ns - (self.substeps - 1) * h_ns) * 1e-9
-            half_ns = t0 + round(h * NS_PER_S / 2)
-            half = 0.5 * h
-            # dq/dt = q̇, so the position stages are the velocity stages of the previous slope.
-            k1v = self._acceleration(t0, q, qd, tau)
-            v2 = qd + half * k1v
-            k2v = self._acceleration(half_ns, q + half * qd, v2, tau)
-            v3 = qd + half * k2v
-            k3v = self._acceleration(half_ns, q + half * v2, v3, tau)
-            v4 = qd + h * k3v
-            k4v = self._acceleration(t0 + round(h * NS_PER_S), q + h * v3, v4, tau)
-            q = q + (h / 6.0) * (qd + 2.0 * (v2 + v3) + v4)
-            qd = qd + (h / 6.0) * (k1v + 2.0 * (k2v + k3v) + k4v)
+        """``step`` in n-DOF array form: the plant as a batch of one (``core.batch.rk4_step``, the
+        code a sweep's batches run), for any ``ManipulatorModel``."""
+        q, qd, tau = (np.asarray(a, dtype=float).reshape(1, -1) for a in (q, qd, tau))
+        batch = self._batch
+        if batch is None or batch[0] is not self.model or batch[1] is not self.disturbance:
+            batch = self._batch = (self.model, self.disturbance, model_batch([self.model]),
+                                   DisturbanceBatch([self.disturbance], q.shape[1]))
+        q, qd = rk4_step(batch[2], batch[3], self.trajectory, self.substeps, t_ns, period_ns, q, qd, tau)
+        q, qd = q[0], qd[0]
         self.check_state(t_ns + period_ns, q, qd)
         return q, qd
 

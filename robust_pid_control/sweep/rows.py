@@ -80,8 +80,12 @@ def make_row(spec, item, summary=None, failure=None):
                if name not in ("duration", "control_rate_hz", "transient"))
     if isinstance(failure, tuple):
         failure_time, failure = failure
+    elif failure is not None:       # the same text from every engine
+        failure_time = math.nan if failure.t_s is None else failure.t_s
+        failure = (f"diverged at t = {failure_time:.4f} s: a torque or the state not finite or beyond "
+                   "the state limit")
     else:
-        failure_time = math.nan if failure is None or failure.t_s is None else failure.t_s
+        failure_time = math.nan
     row.update(diverged=failure is not None, failure="" if failure is None else str(failure),
                divergence_time_s=failure_time)
     values = {} if summary is None else summary_values(summary)

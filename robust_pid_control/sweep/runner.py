@@ -1,9 +1,8 @@
 """Running a sweep: chunks of scenarios on local worker processes (or Ray tasks, ray_backend.py),
 each finished chunk saved at once, a progress line with ETA on stderr.
 
-A chunk is computed by ``run_chunk`` wherever it runs: its scenarios grouped by what a batch must
-share (law, rate, duration, disturbance type), each group by the batched engine when the robot
-and the scenarios allow it, else scenario by scenario with ``simulate``'s own code.
+A chunk is computed by ``run_chunk`` wherever it runs: batched (batched.py) when the robot has a
+batched model, else scenario by scenario with ``simulate``'s own code.
 """
 
 import os
@@ -12,17 +11,23 @@ import sys
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+from robust_pid_control.sweep.batched import run_batched
+from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import columns, run_single
 from robust_pid_control.sweep.scenarios import scenario
 from robust_pid_control.sweep.store import SweepStore
 
-ENGINES = ("auto", "single")
+ENGINES = ("auto", "single", "batched")
 
 
 def run_chunk(spec, ids, engine="auto"):
-    """{column: list} of the rows of scenarios ``ids`` (a range), in id order."""
+    """{column: list} of the rows of scenarios ``ids`` (a range), in id order: batched (auto, when
+    the robot has a batched model), or one by one by ``simulate``'s code (single)."""
     items = [scenario(spec, i) for i in ids]
-    rows = {item.scenario_id: run_single(spec, item) for item in items}
+    if engine == "batched" or (engine == "auto" and robot_from(spec["robot"]).batched):
+        rows = run_batched(spec, items)
+    else:
+        rows = {item.scenario_id: run_single(spec, item) for item in items}
     names = [name for name, _ in columns(spec)]
     ordered = [rows[i] for i in ids]
     return {name: [row[name] for row in ordered] for name in names}

@@ -1,0 +1,179 @@
+"""The batched form (core/batch.py) against the other forms: the 2-joint scalar fast path of the
+laws and the plant, a batch of one (``update_generic``, ``step_generic``) and batches of many
+different scenarios agree to the bit on the paper's arm; any ``ManipulatorModel`` (n joints, no
+batched methods) runs through the same code scenario by scenario."""
+
+import numpy as np
+import pytest
+from test_core_edges import ArrayOnlyArm
+
+from robust_pid_control.core.batch import (
+    DisturbanceBatch,
+    LawBatch,
+    ModelBatch,
+    TwoLinkBatch,
+    model_batch,
+    rk4_step,
+    simulate_batch,
+)
+from robust_pid_control.core.disturbance import AffineDisturbance, RandomDisturbance, SinusoidalDisturbance
+from robust_pid_control.core.laws import LAWS, make_law
+from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
+from robust_pid_control.core.noise import SensorNoise
+from robust_pid_control.core.reference import CosineReference, SampledTrajectory
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
+
+pytestmark = pytest.mark.core
+
+DT = 0.0005
+TRAJECTORY = SampledTrajectory.from_reference(CosineReference(), 1.0, 0.001)
+PHI_FULL = [5.0, 1.0, 0.0, 1.0, 4.0, 0.5, 0.0, 0.5, 3.0]
+VARIANTS = [{}, {"phi": PHI_FULL}, {"boundary_layer": 0.05}, {"epsilon_floor": 0.1, "bound_leakage": 0.5},
+            {"kp": [800.0, 500.0], "kd": [150.0, 120.0], "gamma": 3.0, "p_hat0": [0.5, 0.1, 0.2]}]
+ARMS = [TwoLinkPlanarArm(), TwoLinkPlanarArm(r1=1.2, m2=0.8), TwoLinkPlanarArm(r2=0.6, m1=0.3, g=9.7)]
+
+
+def varying_states(count, seed=5):
+    rng = np.random.default_rng(seed)
+    return [(rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2), CosineReference().sample(k * DT)) for k in range(count)]
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+@pytest.mark.parametrize("settings", VARIANTS)
+def test_scalar_path_and_batch_of_one_agree_to_the_bit(name, settings):
+    """τ and the internals to the bit; the Lyapunov value (a diagnostic outside the loop, computed
+    as x M x + ... with matrix products in the array form) to 1e-12."""
+    fast, generic = (make_law(name, ARMS[1], settings, truth=(ARMS[0], 12.0)) for _ in range(2))
+    loop = [i for i, label in enumerate(fast.labels) if label != "lyapunov"]
+    for q, qd, reference in varying_states(200):
+        assert np.array_equal(fast.update(q, qd, reference, DT), generic.update_generic(q, qd, reference, DT))
+        assert np.array_equal(fast.snapshot()[loop], generic.snapshot()[loop])
+        assert fast.snapshot() == pytest.approx(generic.snapshot(), rel=1e-12, abs=1e-12)
+    if fast.adaptive:
+        assert np.array_equal(fast.parameter_estimate, generic.parameter_estimate)
+        assert np.array_equal(fast.integral_error, generic.integral_error)
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_a_batch_of_different_laws_equals_each_law_run_alone(name):
+    """Each scenario its own gains and nominal model: the batch's τ and state are each law's own."""
+    laws = [make_law(name, arm, settings) for arm in ARMS for settings in VARIANTS
+            if name in ("pd_gravity", "computed_torque") or "phi" not in settings]
+    alone = [make_law(name, law.model, {k: law.settings[k] for k in VARIANTS[4]} | {
+        k: law.settings[k] for k in ("boundary_layer", "epsilon_floor", "bound_leakage")}) for law in laws]
+    batch = LawBatch(laws)
+    for q, qd, reference in varying_states(100, seed=7):
+        qs = np.array([q + 0.01 * i for i in range(len(laws))])
+        refs = [np.tile(np.asarray(v, dtype=float), (len(laws), 1)) for v in reference]
+        tau, e, _, x, pending = batch.torque(qs, np.tile(qd, (len(laws), 1)), *refs)
+        batch.advance(e, x, pending, DT)
+        for i, law in enumerate(alone):
+            assert np.array_equal(tau[i], law.update(qs[i], qd, reference, DT)), i
+    batch.store(laws)
+    for law, single in zip(laws, alone, strict=True):
+        if law.adaptive:
+            assert np.array_equal(law.parameter_estimate, single.parameter_estimate)
+        if law.bound_adaptive:
+            assert (law.bound_estimate, law.epsilon) == (single.bound_estimate, single.epsilon)
+
+
+@pytest.mark.parametrize("disturbance", [AffineDisturbance((1.0, -2.0), 3.0, 4.0),
+                                         SinusoidalDisturbance((2.0, 1.0), 5.0), RandomDisturbance((3.0, 3.0), seed=4)])
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_batched_rk4_equals_the_float_path_and_step_generic_for_each_plant(disturbance, substeps):
+    plants = [ArmPlant(arm, disturbance, TRAJECTORY, substeps) for arm in ARMS]
+    rng = np.random.default_rng(2)
+    q, qd, tau = rng.uniform(-1, 1, (3, 2)), rng.uniform(-2, 2, (3, 2)), rng.uniform(-20, 20, (3, 2))
+    for t_ns in (0, 123_500_000, 999_000_000):
+        batched = rk4_step(TwoLinkBatch(ARMS), DisturbanceBatch([disturbance] * 3, 2), TRAJECTORY, substeps, t_ns,
+                           500_000, q, qd, tau)
+        for i, plant in enumerate(plants):
+            fast = plant.step(t_ns, 500_000, q[i], qd[i], tau[i])
+            generic = plant.step_generic(t_ns, 500_000, q[i], qd[i], tau[i])
+            for a, b, c in zip(fast, generic, (batched[0][i], batched[1][i]), strict=True):
+                assert np.array_equal(a, b) and np.array_equal(a, c)
+
+
+def test_closed_form_batch_equals_the_models_own_array_methods():
+    batch, generic = TwoLinkBatch(ARMS), ModelBatch(ARMS)
+    rng = np.random.default_rng(9)
+    q, qd, a, b = (rng.uniform(-2, 2, (3, 2)) for _ in range(4))
+    assert np.array_equal(batch.regressor(q, qd, a, b), generic.regressor(q, qd, a, b))
+    assert np.array_equal(batch.forward_dynamics(q, qd, a), generic.forward_dynamics(q, qd, a))
+    for method, args in (("mass_matrix", (q,)), ("coriolis_matrix", (q, qd)), ("gravity_vector", (q,))):
+        assert np.allclose(getattr(batch, method)(*args), getattr(generic, method)(*args), rtol=1e-15, atol=1e-15)
+    assert type(model_batch(ARMS)) is TwoLinkBatch and type(model_batch([ArrayOnlyArm()])) is ModelBatch
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_simulate_batch_reproduces_simulate_loop_to_the_bit(name):
+    """Three different plants, nominal models, disturbances, initial states and sensor noises."""
+    noises = [None, SensorNoise(1e-3, 1e-2, seed=3), SensorNoise(0.0, 5e-3, seed=4)]
+    disturbances = [AffineDisturbance(), AffineDisturbance((2.0, 0.5), 4.0, 1.0), AffineDisturbance((0.0, 0.0), 0, 0)]
+    laws, plants, logs = [], [], []
+    for i, arm in enumerate(ARMS):
+        nominal = ARMS[(i + 1) % 3]
+        limit = [2000.0, 60.0 + 40 * i]
+        for batch_side in (True, False):
+            law = make_law(name, nominal, VARIANTS[i % 3] if "phi" not in VARIANTS[i % 3] else {})
+            plant = ArmPlant(arm, disturbances[i], TRAJECTORY, effort_limit=limit, sensor_noise=noises[i])
+            if batch_side:
+                laws.append(law)
+                plants.append(plant)
+            else:
+                logs.append(simulate_loop(plant, ControllerStep(law, TRAJECTORY, limit), [0.6 + 0.1 * i, 0.3],
+                                          [0.0, 0.1 * i], 500_000, 600_000_000, ["j1", "j2"]))
+    run = simulate_batch(laws, plants, TRAJECTORY, [[0.6 + 0.1 * i, 0.3] for i in range(3)],
+                         [[0.0, 0.1 * i] for i in range(3)], 500_000, 1200)
+    for i, log in enumerate(logs):
+        assert np.array_equal(run.q[:, i], log.q) and np.array_equal(run.qd[:, i], log.qd)
+        assert np.array_equal(run.tau[:, i], log.tau) and np.array_equal(run.q_d, log.q_d)
+        assert np.array_equal(run.final_q[i], log.final_q)
+        if laws[i].adaptive:
+            p_hat = [j for j, label in enumerate(log.labels) if label.startswith("p_hat/")]
+            assert np.array_equal(run.last["parameter_estimate"][i], log.internals[-1, p_hat])
+    assert np.isnan(run.diverged_at_s).all()
+
+
+class ThreeMasses(ManipulatorModel):
+    """Three decoupled joints: M = diag(P), C = 0, G_i = P_i g cos q_i, so Ψ = diag(q̈k_i + g cos q_i)."""
+
+    n_joints = n_parameters = 3
+
+    def __init__(self, masses=(1.0, 2.0, 0.5), g=9.81):
+        self.p, self.g = np.array(masses, dtype=float), g
+
+    def mass_matrix(self, q):
+        return np.diag(self.p)
+
+    def coriolis_matrix(self, q, qd):
+        return np.zeros((3, 3))
+
+    def gravity_vector(self, q):
+        return self.p * self.g * np.cos(q)
+
+    def regressor(self, q, qd, qd_k, qdd_k):
+        return np.diag(qdd_k + self.g * np.cos(q))
+
+    def parameters(self):
+        return self.p.copy()
+
+
+@pytest.mark.parametrize("name", list(LAWS))
+def test_any_n_joint_model_runs_through_the_same_code_alone_and_batched(name):
+    """A 3-joint model without batched methods: ``update``/``step`` (a batch of one) and a batch of
+    two (scenario by scenario through the model's methods) give the same run; it tracks."""
+    model = ThreeMasses()
+    settings = {"kp": [100.0] * 3, "kd": [40.0] * 3, "phi": [2.0] * 3}
+    trajectory = SampledTrajectory.from_reference(CosineReference((0.5,) * 3, (1.0,) * 3, (0.0,) * 3, (0.0,) * 3),
+                                                  2.0, 0.001)
+    def plant():
+        return ArmPlant(model, AffineDisturbance((0.5, 0.5, 0.5), 1.0, 1.0), trajectory)
+    controller = ControllerStep(make_law(name, model, settings), trajectory, default_period_ns=1_000_000)
+    log = simulate_loop(plant(), controller, [0.2] * 3, [0.0] * 3, 1_000_000, 2_000_000_000, ["a", "b", "c"])
+    run = simulate_batch([make_law(name, model, settings) for _ in range(2)], [plant(), plant()], trajectory,
+                         [[0.2] * 3] * 2, [[0.0] * 3] * 2, 1_000_000, 2000)
+    for i in range(2):
+        assert np.array_equal(run.q[:, i], log.q) and np.array_equal(run.tau[:, i], log.tau)
+    late = log.t >= 1.0
+    assert np.abs(log.q - log.q_d)[late].max() < 0.05
