@@ -57,10 +57,10 @@ def main():
                       "samples": args.scenarios, "chunk_size": args.chunk_size,
                       "factors": {"payload": {"uniform": [0.0, 0.5]}}})
     if args.ray:
+        os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"      # Ray binds 127.0.0.1 only
         import ray
 
-        ray.init(address="local", num_cpus=args.workers, include_dashboard=False, _node_ip_address="127.0.0.1",
-                 log_to_driver=False)
+        ray.init(num_cpus=args.workers, include_dashboard=False, _node_ip_address="127.0.0.1", log_to_driver=False)
     rates = {"single simulate (1 process)": [], "batched sweep, 1 worker": [],
              f"batched sweep, {args.workers} workers": []}
     if args.ray:

@@ -53,9 +53,13 @@ def sweep(argv):
     try:
         spec = load_spec(args.target)
         pyarrow_modules()
+        if args.ray is not None:
+            from robust_pid_control.sweep.ray_backend import connect
+
+            connect(args.ray)
         store = SweepStore(args.output, spec)
         store.open()
-    except (SpecError, ImportError) as error:
+    except (SpecError, ImportError, ConnectionError) as error:
         raise CliError(str(error)) from None
     try:
         store = run_sweep(spec, args.output, args.workers, args.engine, args.ray)
