@@ -10,7 +10,7 @@ transient: 1.0
 control_rate_hz: 2000
 seed: 1
 samples: 20
-chunk_size: 20
+chunk_size: 50
 factors:
   disturbance_scale: {values: [0.5, 1, 2, 4, 8]}
   payload: {uniform: [0.0, 0.5]}

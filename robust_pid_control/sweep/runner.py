@@ -5,11 +5,11 @@ A chunk is computed by ``run_chunk`` wherever it runs: batched (batched.py) when
 batched model, else scenario by scenario with ``simulate``'s own code.
 """
 
+import multiprocessing
 import os
 import signal
 import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
 from robust_pid_control.sweep.batched import run_batched
 from robust_pid_control.sweep.robots import robot_from
@@ -70,28 +70,31 @@ def _ignore_sigint():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _chunk_task(arguments):
+    index, spec, ids, engine = arguments
+    return index, run_chunk(spec, ids, engine)
+
+
 def _local(store, pending, engine, workers, on_done):
-    """Run chunk indexes ``pending`` on ``workers`` processes (in this process for 1), at most
-    2 × workers chunks in flight (bounded memory)."""
+    """Run chunk indexes ``pending`` on ``workers`` processes (in this process for 1); results
+    arrive chunk by chunk (a chunk's rows are the only ones in memory). On an interrupt the
+    workers are terminated at once: their running chunks are lost, the saved ones stay."""
     spec = store.spec
     if workers == 1:
         for index in pending:
             on_done(index, run_chunk(spec, store.chunk_ids(index), engine))
         return
-    queue = list(reversed(pending))
-    with ProcessPoolExecutor(workers, initializer=_ignore_sigint) as pool:
-        running = {}
-        try:
-            while queue or running:
-                while queue and len(running) < 2 * workers:
-                    index = queue.pop()
-                    running[pool.submit(run_chunk, spec, store.chunk_ids(index), engine)] = index
-                finished, _ = wait(running, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    on_done(running.pop(future), future.result())
-        except BaseException:
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
+    pool = multiprocessing.Pool(workers, initializer=_ignore_sigint)
+    try:
+        tasks = ((index, spec, store.chunk_ids(index), engine) for index in pending)
+        for index, rows in pool.imap_unordered(_chunk_task, tasks):
+            on_done(index, rows)
+        pool.close()
+    except BaseException:
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
 
 
 def run_sweep(spec, output, workers=None, engine="auto", ray_address=None, stream=sys.stderr):
