@@ -20,25 +20,25 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 CORE_TESTS = ["test/test_laws.py", "test/test_laws_terms.py", "test/test_model.py", "test/test_simulation.py"]
 LAWS = "robust_pid_control/core/laws.py"
+BATCH = "robust_pid_control/core/batch.py"      # the array form of the laws (batches and n != 2)
 
 # (name, file, text, replacement): the text must occur exactly once.
 BUGS = [
     ("bound_leakage sign flipped (scalar form)", LAWS,
      "xi * x_norm - self.bound_leakage * b_hat)", "xi * x_norm + self.bound_leakage * b_hat)"),
-    ("bound_leakage sign flipped (array form)", LAWS,
-     "- self.bound_leakage * self.bound_estimate", "+ self.bound_leakage * self.bound_estimate"),
+    ("bound_leakage sign flipped (array form)", BATCH,
+     "xi * x_norm - self.bound_leakage * b_hat)", "xi * x_norm + self.bound_leakage * b_hat)"),
     ("epsilon_floor ignored (scalar form)", LAWS,
      "self.epsilon = max(epsilon * decay, self.epsilon_floor)", "self.epsilon = epsilon * decay"),
-    ("epsilon_floor ignored (array form)", LAWS,
-     "self.epsilon = max(self.epsilon * math.exp(-self.lambda2 * dt), self.epsilon_floor)",
-     "self.epsilon = self.epsilon * math.exp(-self.lambda2 * dt)"),
+    ("epsilon_floor ignored (array form)", BATCH,
+     "self.epsilon = np.maximum(self.epsilon * self._decay[1], self.epsilon_floor)",
+     "self.epsilon = self.epsilon * self._decay[1]"),
     ("xi without the norm of the integral error (scalar form)", LAWS,
      "max(1.0, e_norm, de_norm, ie_norm)", "max(1.0, e_norm, de_norm)"),
-    ("xi without the norm of the integral error (array form, V of (32))", LAWS,
-     "bxi = self.bound_estimate * max(1.0, *norms)", "bxi = self.bound_estimate * max(1.0, *norms[:2])"),
-    ("xi without the norm of the integral error (array form, rate (33))", LAWS,
-     "xi = max(1.0, *norms)", "xi = max(1.0, *norms[:2])"),
-    ("PD + gravity without G(q) (its only form)", LAWS,
+    ("xi without the norm of the integral error (array form, (32) and (33))", BATCH,
+     "xi = np.maximum(np.maximum(np.maximum(1.0, e_norm), de_norm), ie_norm)",
+     "xi = np.maximum(np.maximum(1.0, e_norm), de_norm)"),
+    ("PD + gravity without G(q) (its only form)", BATCH,
      "tau = -self.kp * e - self.kd * de + self.model.gravity_vector(q)", "tau = -self.kp * e - self.kd * de"),
 ]
 
