@@ -16,6 +16,7 @@ EXECUTABLES = {
     "simulate": "robust_pid_control.cli.simulate:main",
     "analyze": "robust_pid_control.cli.analyze:main",
     "experiment": "robust_pid_control.cli.experiment:main",
+    "sweep": "robust_pid_control.cli.sweep:main",
 }
 
 setup(
@@ -28,6 +29,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         *((f"share/{PACKAGE}/config/robots/{Path(d).name}", glob(f"{d}/*.yaml"))
           for d in sorted(glob("config/robots/*"))),
+        (f"share/{PACKAGE}/config/sweeps", glob("config/sweeps/*.yaml")),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
@@ -36,8 +38,10 @@ setup(
     # pin (Pinocchio) and example-robot-data: the URDF models (core/urdf_model.py, core/robots.py).
     install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
                       "zstandard", "lz4", "pin", "example-robot-data"],
-    extras_require={"test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "catkin_pkg",
-                             "colcon-common-extensions", "ruff"]},
+    # sweep writes Parquet (pyarrow); --ray needs ray. Both optional: sweep says how to install them.
+    extras_require={"sweep": ["pyarrow"], "ray": ["pyarrow", "ray"],
+                    "test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "catkin_pkg",
+                             "colcon-common-extensions", "ruff", "pyarrow", "ray"]},
     zip_safe=True,
     maintainer="robust_pid_control maintainers",
     maintainer_email="maintainers@robust-pid-control.invalid",

@@ -13,11 +13,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robust_pid_control.core.batch import DisturbanceBatch, model_batch, rk4_step
 from robust_pid_control.core.reference import NS_PER_S
 
 
 class DivergenceError(RuntimeError):
-    """The simulated state left any sensible range (non-finite or beyond ``state_limit``)."""
+    """The simulated state left any sensible range (non-finite or beyond ``state_limit``);
+    ``t_s`` is the sim time (s) at which it was found."""
+
+    def __init__(self, message, t_s=None):
+        super().__init__(message)
+        self.t_s = t_s
 
 
 def _floats(a):
@@ -72,30 +78,29 @@ class ArmPlant:
     u(t, e, ė) is evaluated at every RK4 stage with the reference sampled at the stage time."""
 
     def __init__(self, model, disturbance, trajectory=None, substeps=1, effort_limit=None,
-                 state_limit=1e6):
+                 state_limit=1e6, sensor_noise=None):
         if int(substeps) < 1:
             raise ValueError(f"rk4_substeps = {substeps!r}: must be an integer >= 1")
         self.model, self.disturbance, self.trajectory = model, disturbance, trajectory
         self.substeps = int(substeps)
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float)
         self.state_limit = state_limit
+        # ``SensorNoise`` on what is measured (None or inactive: the true state).
+        self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
         # The 2-DOF closed form (TwoLinkPlanarArm.acceleration) runs RK4 on Python floats.
         self._two_link = model.n_joints == 2 and callable(getattr(model, "acceleration", None))
         self._rk4 = (None,) * 6       # (model, disturbance, trajectory, substeps, period, RK4)
         self._limit = _EffortLimit()
+        self._batch = None        # (model, disturbance, their batch forms) for step_generic
+
+    def measure(self, k, q, qd):
+        """The measured (q, q̇) of state k (at t = k·T): the state itself without sensor noise."""
+        noise = self.sensor_noise
+        return (q, qd) if noise is None else noise.measure(k, q, qd)
 
     def applied_torque(self, tau):
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
         return tau if self.effort_limit is None else self._limit.clamp(tau, self.effort_limit)
-
-    def _acceleration(self, t_ns, q, qd, tau):
-        """q̈ of eq. (1) at (t, q, q̇) with τ held."""
-        if self.trajectory is not None:
-            q_d, qd_d, _ = self.trajectory.sample_ns(t_ns)
-            u = self.disturbance(t_ns * 1e-9, q - q_d, qd - qd_d)
-        else:
-            u = self.disturbance(t_ns * 1e-9, None, None)
-        return self.model.forward_dynamics(q, qd, tau - u)
 
     def _stage_plan(self, period_ns):
         """[(t0, h, h/2, h/6, t0 + h/2, t0 + h)] of the RK4 sub-steps of one period: stage time
@@ -212,24 +217,15 @@ class ArmPlant:
         return self.step_generic(t_ns, period_ns, q, qd, tau)
 
     def step_generic(self, t_ns, period_ns, q, qd, tau):
-        """``step`` in n-DOF array form (the 2-DOF float path is checked against it)."""
-        q, qd, tau = (np.asarray(a, dtype=float) for a in (q, qd, tau))
-        h_ns = period_ns // self.substeps
-        for i in range(self.substeps):
-            t0 = t_ns + i * h_ns
-            h = (h_ns if i < self.substeps - 1 else period_ns - (self.substeps - 1) * h_ns) * 1e-9
-            half_ns = t0 + round(h * NS_PER_S / 2)
-            half = 0.5 * h
-            # dq/dt = q̇, so the position stages are the velocity stages of the previous slope.
-            k1v = self._acceleration(t0, q, qd, tau)
-            v2 = qd + half * k1v
-            k2v = self._acceleration(half_ns, q + half * qd, v2, tau)
-            v3 = qd + half * k2v
-            k3v = self._acceleration(half_ns, q + half * v2, v3, tau)
-            v4 = qd + h * k3v
-            k4v = self._acceleration(t0 + round(h * NS_PER_S), q + h * v3, v4, tau)
-            q = q + (h / 6.0) * (qd + 2.0 * (v2 + v3) + v4)
-            qd = qd + (h / 6.0) * (k1v + 2.0 * (k2v + k3v) + k4v)
+        """``step`` in n-DOF array form: the plant as a batch of one (``core.batch.rk4_step``, the
+        code a sweep's batches run), for any ``ManipulatorModel``."""
+        q, qd, tau = (np.asarray(a, dtype=float).reshape(1, -1) for a in (q, qd, tau))
+        batch = self._batch
+        if batch is None or batch[0] is not self.model or batch[1] is not self.disturbance:
+            batch = self._batch = (self.model, self.disturbance, model_batch([self.model]),
+                                   DisturbanceBatch([self.disturbance], q.shape[1]))
+        q, qd = rk4_step(batch[2], batch[3], self.trajectory, self.substeps, t_ns, period_ns, q, qd, tau)
+        q, qd = q[0], qd[0]
         self.check_state(t_ns + period_ns, q, qd)
         return q, qd
 
@@ -238,7 +234,8 @@ class ArmPlant:
         if not max(np.abs(q).max(), np.abs(qd).max()) < self.state_limit:
             raise DivergenceError(
                 f"the arm's state diverged at t = {t_ns * 1e-9:.4f} s (q = {q.tolist()}, "
-                f"q̇ = {qd.tolist()}): the loop is unstable — raise the control rate or lower the gains")
+                f"q̇ = {qd.tolist()}): the loop is unstable — raise the control rate or lower the gains",
+                t_ns * 1e-9)
 
 
 class ControllerStep:
@@ -279,7 +276,8 @@ class ControllerStep:
             tau = np.full(len(q), np.nan)
         values = tau.tolist()
         if not all(map(math.isfinite, values)):
-            raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s")
+            raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s",
+                                  t_ns * 1e-9)
         effort_limit = self.effort_limit
         return tau if effort_limit is None else self._limit.clamp(tau, effort_limit, values)
 
@@ -341,7 +339,7 @@ class SimulationLog:
 def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_names, on_step=None):
     """Run the closed loop for ``duration_ns`` (whole periods) from (q0, q̇0); a ``SimulationLog``.
 
-    Per step k: τ_k = controller(t_k, q_k, q̇_k); applied = plant.applied_torque(τ_k);
+    Per step k: τ_k = controller(t_k, measured q_k, q̇_k); applied = plant.applied_torque(τ_k);
     (q, q̇)_{k+1} = plant.step(...). ``on_step(k, t_ns, q, qd, applied, snapshot)`` observes."""
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
@@ -353,9 +351,10 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     record = records.append
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
     q, qd = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)
+    measure = None if plant.sensor_noise is None else plant.measure
     for k in range(steps):
         t = k * period_ns
-        tau = applied_torque(command(t, q, qd))
+        tau = applied_torque(command(t, q, qd) if measure is None else command(t, *measure(k, q, qd)))
         snapshot = law._snapshot
         record((q, qd, tau, snapshot, controller._reference))
         if on_step is not None:
