@@ -30,6 +30,7 @@ import yaml
 from robust_pid_control import interface
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
+from robust_pid_control.core.config import nested_parameters
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
 from robust_pid_control.core.robots import ROBOTS
@@ -81,15 +82,6 @@ def parser():
     return p
 
 
-def _nested(flat):
-    tree = {}
-    for name, value in flat.items():
-        node = tree
-        *parents, leaf = name.split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return tree
 
 
 class _NoAliasDumper(yaml.SafeDumper):
@@ -110,7 +102,7 @@ def write_params_file(path, parameters, law, output):
     # of the loop rate each). Their log lines carry wall time.
     mode = parameters["arm_sim"].get("mode", "lockstep")
     sections["recorder"] = {**recorder_parameters(mode), "output_directory": str(output), "bag_name": law}
-    document = {node: {"ros__parameters": _nested(values)} for node, values in sections.items()}
+    document = {node: {"ros__parameters": nested_parameters(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False))
     return path

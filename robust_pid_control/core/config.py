@@ -501,18 +501,36 @@ def _flatten(tree, prefix=""):
     return flat
 
 
+def read_yaml(path, what, error=ValueError):
+    """The YAML document of ``path``; ``error`` naming ``what`` and the path if it cannot be read
+    or parsed."""
+    try:
+        return yaml.safe_load(Path(path).read_text())
+    except OSError as failure:
+        raise error(f"cannot read {what} {path}: {failure.strerror}") from None
+    except yaml.YAMLError as failure:
+        raise error(f"{what} {path} is not valid YAML: {' '.join(str(failure).split())}") from None
+
+
+def nested_parameters(flat):
+    """{"a.b": v} → {"a": {"b": v}}: the ``--params-file`` layout the nodes and rcl read."""
+    tree = {}
+    for name, value in flat.items():
+        *parents, leaf = name.split(".")
+        node = tree
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return tree
+
+
 def load_parameter_file(path):
     """{node_name: {dotted.parameter: value}} from a ``--params-file`` YAML (``node: ros__parameters:``).
 
     ``/**`` (all nodes) sections apply to every node; ``/controller``, ``controller`` and
     ``/**/controller`` (the controller in any namespace, the form config/ uses) all mean ``controller``."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise ValueError(f"cannot read parameter file {path}: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise ValueError(f"parameter file {path} is not valid YAML: {error}") from None
+    document = read_yaml(path, "parameter file")
     if not isinstance(document, dict):
         raise ValueError(f"parameter file {path}: expected 'node_name: ros__parameters: ...' mappings")
     result = {}

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import yaml
 
+from robust_pid_control.core.config import nested_parameters
 from robust_pid_control.core.offline import experiment_parameters
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.spec import case_count, grid_factors, random_factors
@@ -111,22 +112,12 @@ def scenario_parameters(spec, item):
     return parameters
 
 
-def _nested(flat):
-    """{"a.b": v} → {"a": {"b": v}} (the --params-file layout the nodes and rcl read)."""
-    tree = {}
-    for name, value in flat.items():
-        *path, leaf = name.split(".")
-        node = tree
-        for part in path:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return tree
 
 
 def scenario_yaml(spec, item, source):
     """The scenario as a ``simulate --config`` file (all three nodes' parameters), with the command."""
     run = settings(spec, item.factors)
-    document = {f"/**/{node}": {"ros__parameters": _nested(values)}
+    document = {f"/**/{node}": {"ros__parameters": nested_parameters(values)}
                 for node, values in scenario_parameters(spec, item).items()}
     header = (f"# Scenario {item.scenario_id} of the sweep in {source}: law {item.law}, case {item.case_id}\n"
               f"# factors: {item.factors}\n"

@@ -26,9 +26,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-
-from robust_pid_control.core.config import load_parameter_file
+from robust_pid_control.core.config import load_parameter_file, read_yaml
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.sweep.robots import robot_from
@@ -201,13 +199,7 @@ def normalize(document, base=Path(".")):
 def load_spec(path):
     """The normalized spec of a YAML file (``SpecError`` for a missing file, bad YAML, bad content)."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise SpecError(f"cannot read sweep spec {path}: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise SpecError(f"sweep spec {path} is not valid YAML: {' '.join(str(error).split())}") from None
-    return normalize(document, path.parent)
+    return normalize(read_yaml(path, "sweep spec", SpecError), path.parent)
 
 
 def spec_hash(spec):
