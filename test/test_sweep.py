@@ -191,7 +191,9 @@ def test_simulate_config_of_a_printed_scenario_reproduces_its_row(tmp_path, law_
 
 
 def test_sigint_saves_finished_chunks_and_the_same_command_resumes(tmp_path):
-    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "chunk_size": 1, "duration": 0.5})
+    # 32 one-scenario chunks: the interrupt (at most 0.1 s after the first saved chunk) lands
+    # mid-sweep on any machine; a sweep done before it would have nothing to resume.
+    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "chunk_size": 1, "duration": 0.5, "samples": 8})
     out = tmp_path / "run"
     command = [sys.executable, "-m", "robust_pid_control.cli.sweep", str(spec_path), "--output", str(out),
                "--workers", "2", "--no-report"]
@@ -210,10 +212,10 @@ def test_sigint_saves_finished_chunks_and_the_same_command_resumes(tmp_path):
         pytest.skip("the sweep finished before the interrupt arrived (nothing to resume)")
     assert process.returncode == 130 and "run the same command again to resume" in stderr, stderr
     saved = len(list((out / "parts").glob("*.parquet")))
-    assert 1 <= saved < 8 and not (out / "results.parquet").exists()
+    assert 1 <= saved < 32 and not (out / "results.parquet").exists()
     resumed = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"resuming: {saved} of 8 chunks already done" in resumed.stderr
+    assert f"resuming: {saved} of 32 chunks already done" in resumed.stderr
     reference = tmp_path / "reference"
     run_sweep(normalize(yaml.safe_load(spec_path.read_text())), reference, workers=1, stream=open(os.devnull, "w"))
     assert rows(out) == rows(reference)
