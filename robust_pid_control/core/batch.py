@@ -147,6 +147,10 @@ class LawBatch:
         self.kind, self.size = type(first), len(laws)
         self.adaptive, self.integral, self.bound_adaptive = first.adaptive, first.integral, first.bound_adaptive
         self.model = models if models is not None else model_batch(law.model for law in laws)
+        # The paper arm's batch must equal its scalar float path bit for bit: sums left to right.
+        # Other models (URDF arms: m = 10 per body) have no scalar path; einsum there, as the
+        # left-to-right loop over 60-70 parameters cost ~25x a UR5 step's model calls.
+        self._ordered = isinstance(self.model, TwoLinkBatch)
         stack = lambda name: np.array([getattr(law, name) for law in laws], dtype=float)   # noqa: E731
         self.kp, self.kd, self.gamma = stack("kp"), stack("kd"), stack("gamma")[:, None]
         self.minus_kp = -self.kp
@@ -233,7 +237,10 @@ class LawBatch:
             else:
                 robust = -gain * np.sign(x)
         p_hat = self.parameter_estimate
-        estimate = _sum([0.0, *(psi[:, :, j] * p_hat[:, j, None] for j in range(p_hat.shape[1]))])
+        if self._ordered:
+            estimate = _sum([0.0, *(psi[:, :, j] * p_hat[:, j, None] for j in range(p_hat.shape[1]))])
+        else:
+            estimate = np.einsum("bij,bj->bi", psi, p_hat)
         tau = feedback + estimate + robust                 # (7) / (31)
         return tau, e, de, x, (psi, xi, x_norm)
 
@@ -243,12 +250,16 @@ class LawBatch:
             return
         psi, xi, x_norm = pending
         p_hat = self.parameter_estimate
-        psi_t_x = np.stack([_sum(x[:, i] * psi[:, i, j] for i in range(x.shape[1])) for j in range(p_hat.shape[1])],
-                           axis=1)                         # Ψᵀx
+        if self._ordered:
+            psi_t_x = np.stack([_sum(x[:, i] * psi[:, i, j] for i in range(x.shape[1]))
+                                for j in range(p_hat.shape[1])], axis=1)                      # Ψᵀx
+        else:
+            psi_t_x = np.einsum("bij,bi->bj", psi, x)
         if self.phi_diagonal is not None:
             self.parameter_estimate = p_hat - dt * (self.phi_diagonal * psi_t_x)     # (10)
         else:
-            rate = _sum([0.0, *(self.phi[:, :, j] * psi_t_x[:, j, None] for j in range(psi_t_x.shape[1]))])
+            rate = (_sum([0.0, *(self.phi[:, :, j] * psi_t_x[:, j, None] for j in range(psi_t_x.shape[1]))])
+                    if self._ordered else np.einsum("bjk,bk->bj", self.phi, psi_t_x))
             self.parameter_estimate = p_hat - dt * rate
         if self.integral:
             self.integral_error = self.integral_error + dt * e
