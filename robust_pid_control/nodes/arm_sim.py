@@ -124,6 +124,7 @@ class ArmSimNode(Node):
         self._held = None
         self._awaiting_first = not self._lockstep
         self._warmup_left = WARMUP_ROUND_TRIPS
+        self._command_timeout_ns = setup.command_timeout_s * 1e9   # compared with ns each real-time step
         self._timing = TimingLog(self._period_ns, setup.realtime.max_late_fraction)
         self.timeout_steps = 0
         self._zero = np.zeros(n)
@@ -239,7 +240,7 @@ class ArmSimNode(Node):
         """One deadline of the real-time clock (stepping thread); False ends the clock."""
         if self.finished:
             return False
-        held, timeout_ns = self._held, self.setup.command_timeout_s * 1e9
+        held, timeout_ns = self._held, self._command_timeout_ns
         # Too old by receipt (the controller went quiet) or by stamp (it answers a state of long ago:
         # a command delivered late, e.g. repaired after a DDS heartbeat, is no answer to this state).
         if held is None or time.monotonic_ns() - held[2] > timeout_ns or self.t_ns - held[1] > timeout_ns:
