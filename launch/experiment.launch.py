@@ -83,18 +83,22 @@ def _nodes(context):
         law_file = os.path.join(share, "config", "robots", args["robot"], f"{args['law']}.yaml")
         controller_files = [sim_file, law_file]
     duration = args["duration"]
-    # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost).
+    # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost),
+    # by name: a viewer started early must not make up the count.
     listeners = 2 if args["record"] else 1
+    recorder = ["recorder"] if args["record"] else []
     nodes = [
         Node(package=PACKAGE, executable="arm_sim", name="arm_sim", output="screen",
              parameters=[sim_file, *extra_files,
                          {"mode": args["mode"], "duration": duration, "min_subscribers": listeners,
+                          "subscriber_nodes": ["controller", *recorder],
                           "start_timeout": args["start_timeout"]}]),
         Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
              parameters=[trajectory_file, *extra_files, {"duration": duration} if duration > 0 else {}]),
         # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
-             parameters=[*controller_files, *extra_files, {"min_command_subscribers": listeners}]),
+             parameters=[*controller_files, *extra_files,
+                         {"min_command_subscribers": listeners, "command_subscriber_nodes": ["arm_sim", *recorder]}]),
     ]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",

@@ -1,6 +1,7 @@
 """Node start-up, as ``ros2 launch`` and ``ros2 run`` start the nodes (console scripts):
-a stop signal while a node is still importing ends it quietly, and arm_sim waiting for the
-loop gives up after ``start_timeout`` with an error instead of waiting forever."""
+a stop signal while a node is still importing ends it quietly, arm_sim waits for the
+subscribers it names (a viewer does not make up the count) and, waiting for the loop, gives up
+after ``start_timeout`` with an error instead of waiting forever."""
 
 import re
 import signal
@@ -10,7 +11,11 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from node_helpers import NodeProcess
+from node_helpers import NodeProcess, RosSession, start_node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+
+from robust_pid_control.nodes.conversions import stamp_ns
 
 ARM_SIM = Path(sys.executable).with_name("arm_sim")  # the console script, as lib/<pkg>/arm_sim links it
 WAIT_S = 120.0
@@ -57,6 +62,24 @@ def test_arm_sim_interrupted_while_importing_rclpy_prints_no_traceback(ros_domai
         assert status == 0, node.output()
         assert not [line for line in significant(node.stderr) if "Traceback" in line or "Interrupt" in line], \
             node.output()
+
+
+def test_arm_sim_waits_for_the_nodes_it_names_not_for_whoever_makes_up_the_count(ros_domain):
+    # A viewer subscribed first (ros2 topic echo, Foxglove): with only min_subscribers = 1 the
+    # run would start without the "recorder", whose bag would then lack the first states.
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+    with RosSession("viewer") as viewer:
+        viewed = viewer.collect(JointState, "/joint_states", qos, lambda msg: stamp_ns(msg.header.stamp))
+        with start_node("robust_pid_control.nodes.arm_sim", {"disturbance.type": "none", "min_subscribers": 1,
+                                                             "subscriber_nodes": ["recorder"]}) as arm:
+            arm.wait_for_line(r"waiting for recorder to subscribe to /joint_states", WAIT_S)
+            with viewer.lock:
+                assert viewed == [], "arm_sim published before the node it waits for subscribed"
+            with RosSession("recorder") as recorder:
+                recorded = recorder.collect(JointState, "/joint_states", qos, lambda msg: stamp_ns(msg.header.stamp))
+                # Lockstep without a controller: state 0, republished until answered.
+                recorder.wait_until(lambda: 0 in recorded, WAIT_S, "state 0 at the named subscriber")
+            arm.wait_for_line(r"starting at sim time 0", WAIT_S)
 
 
 def test_arm_sim_gives_up_after_start_timeout_naming_what_it_waited_for(ros_domain):

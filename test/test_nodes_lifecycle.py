@@ -36,6 +36,7 @@ def test_help_lists_the_parameters(node, parameter):
     ("controller", {"law": "nope"}, "law"),
     ("controller", {"kp": [1.0, -2.0]}, "kp"),
     ("controller", {"kp": "fast"}, "kp"),
+    ("controller", {"command_subscriber_nodes": ["arm sim"]}, "command_subscriber_nodes"),
     ("trajectory", {"sample_period": 0.0}, "sample_period"),
 ])
 def test_startup_parameter_error_is_one_line_and_exit_2(ros_domain, node, parameters, named):

@@ -94,8 +94,10 @@ class _NoAliasDumper(yaml.SafeDumper):
 def write_params_file(path, parameters, law, output):
     """The run's --params-file: every node's full parameter set, plus the experiment's wiring."""
     sections = {node: dict(values) for node, values in parameters.items()}
-    sections["arm_sim"]["min_subscribers"] = 2            # controller + recorder, so nothing of t = 0 is lost
-    sections["controller"]["min_command_subscribers"] = 2  # arm_sim + recorder
+    # Nothing of t = 0 is lost: the loop starts once the controller and the recorder are matched
+    # (by name: a user's viewer on the run's domain must not make up the count).
+    sections["arm_sim"].update(min_subscribers=2, subscriber_nodes=["controller", "recorder"])
+    sections["controller"].update(min_command_subscribers=2, command_subscriber_nodes=["arm_sim", "recorder"])
     # No use_sim_time for the controller and the trajectory: the controller times its law by the
     # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
     # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %

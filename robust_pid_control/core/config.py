@@ -115,6 +115,9 @@ ARM_SIM = (
           "at effort_limit this long, s (0 = off)"),
     Param("min_subscribers", 1, "node only: publish state 0 once /joint_states has this many "
           "subscribers (controller + recorder = 2)"),
+    Param("subscriber_nodes", [], "node only: and once each of these nodes subscribes (names relative to "
+          "this node's namespace, or /ns/name) and every subscription is matched — a viewer such as ros2 "
+          "topic echo can make up the count while the recorder is not matched yet", element=""),
     Param("start_timeout", 30.0, "node only: give up (error, exit 1) when the start-up conditions "
           "are not met after this many s of wall time (0 = wait forever)"),
 )
@@ -163,6 +166,9 @@ CONTROLLER = (
           "model and sum(bound) as the truth"),
     Param("min_command_subscribers", 1, "node only: answer states once /joint_command has this many "
           "subscribers (arm_sim + recorder = 2)"),
+    Param("command_subscriber_nodes", [], "node only: and once each of these nodes subscribes to it "
+          "(relative names, or /ns/name) and every subscription is matched (see arm_sim's subscriber_nodes)",
+          element=""),
     Param("realtime.priority", 0, "node only: SCHED_FIFO priority 1..99 of the node's threads, for arm_sim's "
           "real-time mode (0 = normal scheduling; a refusal by the OS is a warning)"),
     *COMMAND_OUTPUT,

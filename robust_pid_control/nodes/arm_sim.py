@@ -68,6 +68,7 @@ from robust_pid_control.core import config
 from robust_pid_control.core.disturbance import AffineDisturbance
 from robust_pid_control.core.simulation import ArmPlant, DivergenceError
 from robust_pid_control.nodes import parameters as params
+from robust_pid_control.nodes import subscribers
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
 from robust_pid_control.nodes.conversions import (
     LATCHED_SUBSCRIPTION_QOS,
@@ -100,6 +101,7 @@ class ArmSimNode(Node):
         self.min_subscribers = int(self.values["min_subscribers"])
         if self.min_subscribers < 0:
             raise ParameterError(f"min_subscribers = {self.min_subscribers}: must be an integer >= 0")
+        self.subscriber_nodes = subscribers.node_names(self.values, "subscriber_nodes")
         self.finished = False
         self.exit_code = 0
         self.plant = ArmPlant(setup.model, setup.disturbance, None, setup.substeps, setup.effort_limit,
@@ -162,11 +164,7 @@ class ArmSimNode(Node):
         if self._needs_reference and self.plant.trajectory is None:
             return (f"waiting for {self.resolve_topic_name(interface.TRAJECTORY)} (the "
                     f"{self.values['disturbance.type']} disturbance depends on the tracking error)")
-        have = self._state_publisher.get_subscription_count()
-        if have < self.min_subscribers:
-            return (f"waiting for {self.min_subscribers} subscribers on {self._state_publisher.topic_name} "
-                    f"(have {have})")
-        return None
+        return subscribers.waiting_for(self, self._state_publisher, self.min_subscribers, self.subscriber_nodes)
 
     def _waited_too_long(self, now, blocker):
         """After ``start_timeout`` s (wall, since construction; 0 = never) of ``blocker``, end the

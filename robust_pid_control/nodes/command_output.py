@@ -167,9 +167,6 @@ class CommandOutput:
             self._timer.timer_period_ns = period_ns
             self._timer.reset()
 
-    def subscription_count(self):
-        return self.publisher.get_subscription_count()
-
     def publish(self, state_ns, effort=None):
         """The command answering state ``state_ns``: ``effort`` (N·m, joint_names order) from the
         law, or None for the last valid command (zeros after the watchdog tripped)."""

@@ -49,7 +49,7 @@ from robust_pid_control.bag.messages import FixedJointState
 from robust_pid_control.core import config
 from robust_pid_control.core.laws import sampling_warning
 from robust_pid_control.core.simulation import ControllerStep, DivergenceError
-from robust_pid_control.nodes import command_output
+from robust_pid_control.nodes import command_output, subscribers
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
 from robust_pid_control.nodes.conversions import (
@@ -69,8 +69,8 @@ NODE_NAME = "controller"
 READ_ONLY = ("joint_names", "control_period", "realtime.priority", "robot", "robot_description",
              "robot_description_topic", "locked_joints", "command_type", "command_topic", "command_joints")
 # Changing only these keeps the running law object.
-NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "realtime.priority",
-                     "state_timeout"})
+NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "command_subscriber_nodes",
+                     "realtime.priority", "state_timeout"})
 LOG_THROTTLE_S = 2.0
 STATE_WATCH_PERIOD_S = 0.5
 STATES_STOPPED_AFTER_S = 2.0
@@ -83,6 +83,7 @@ class ControllerConfig:
     effort_limit: list
     decimation: int
     min_command_subscribers: int
+    command_subscriber_nodes: list
     command: command_output.CommandSettings
 
 
@@ -132,11 +133,12 @@ class ControllerNode(Node):
     def _build(self, values):
         law = config.law_from(values, warn=self.get_logger().warning)
         period_ns, effort_limit, decimation = config.controller_checks(values)
-        subscribers = int(values["min_command_subscribers"])
-        if subscribers < 0:
-            raise ValueError(f"min_command_subscribers = {subscribers}: must be an integer >= 0")
+        minimum = int(values["min_command_subscribers"])
+        if minimum < 0:
+            raise ValueError(f"min_command_subscribers = {minimum}: must be an integer >= 0")
         command = command_output.command_settings(values, config.joint_names(values))
-        return ControllerConfig(law, period_ns, effort_limit, decimation, subscribers, command)
+        return ControllerConfig(law, period_ns, effort_limit, decimation, minimum,
+                                subscribers.node_names(values, "command_subscriber_nodes"), command)
 
     def _apply(self, built, values, changed):
         if any(name not in NOT_LAW for name in changed):
@@ -245,10 +247,10 @@ class ControllerNode(Node):
         flush((self._output.publisher, self._internals_publisher))
 
     def _check_subscribers(self):
-        have, need = self._output.subscription_count(), self._config.min_command_subscribers
-        if have < need:
-            self.get_logger().info(f"waiting for {need} subscribers on {self._output.topic} "
-                                   f"(have {have})", throttle_duration_sec=LOG_THROTTLE_S)
+        blocker = subscribers.waiting_for(self, self._output.publisher, self._config.min_command_subscribers,
+                                                 self._config.command_subscriber_nodes)
+        if blocker:
+            self.get_logger().info(blocker, throttle_duration_sec=LOG_THROTTLE_S)
             return False
         self._subscribers_ready = True
         return True

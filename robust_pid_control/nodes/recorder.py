@@ -43,6 +43,7 @@ from robust_pid_control.bag.writer import (
     offered_qos,
 )
 from robust_pid_control.nodes.runtime import ParameterError, run_node
+from robust_pid_control.nodes.subscribers import reader_node_name
 
 NODE_NAME = "recorder"
 CONFIG_METADATA_NAME = "robust_pid_control"
@@ -53,7 +54,6 @@ DEFAULT_QUEUE_DEPTH = 10000
 DISCOVERY_PERIOD_S = 0.5
 # How often the waiting messages are taken: the bag lags the topics by about this much.
 POLL_PERIOD_S = 0.005
-READER_NODE_NAME = f"_{NODE_NAME}_reader"  # a leading underscore hides a node from `ros2 node list`
 # At shutdown, time allowed for writing messages already received but not yet handled.
 DRAIN_BUDGET_S = 5.0
 MIN_CHUNK_SIZE = 1024
@@ -238,7 +238,7 @@ def _make_node_class():
             self._ready = False  # True once the "recording N topics" line is out
             # Not spun: its subscriptions are emptied by _poll. Own arguments only, so that a
             # global use_sim_time:=true does not give it a /clock subscription of its own.
-            self._reader = Node(READER_NODE_NAME, namespace=self.get_namespace(), context=self.context,
+            self._reader = Node(reader_node_name(self.get_name()), namespace=self.get_namespace(), context=self.context,
                                 use_global_arguments=False, enable_rosout=False, start_parameter_services=False)
             self._subscribe_available()
             steady = Clock(clock_type=ClockType.STEADY_TIME)
