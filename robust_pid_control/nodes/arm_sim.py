@@ -288,7 +288,10 @@ class ArmSimNode(Node):
         t_ns = self.t_ns
         q, qd = self.plant.measure(t_ns // self._period_ns, self.q, self.qd)    # as simulate_loop
         self._state_bytes = self._state_codec.encode(t_ns, q.tolist(), qd.tolist(), self._applied)
-        self._clock_publisher.publish(clock_cdr(t_ns))
+        # A publish costs ~15 µs even to no one (Fast DDS, this machine); nobody listens to /clock
+        # in an experiment. A subscriber counts from its match on, when it would receive anyway.
+        if self._clock_publisher.get_subscription_count():
+            self._clock_publisher.publish(clock_cdr(t_ns))
         self._state_publisher.publish(self._state_bytes)
         if not self._lockstep:
             self._timing.published(t_ns, time.monotonic_ns())

@@ -222,7 +222,9 @@ class ControllerNode(Node):
             self.failure, self.finished = str(error), True
             return
         self._output.publish(state_ns, tau.tolist())
-        if self._steps % self._config.decimation == 0:
+        # Skipped while nobody subscribes (as /clock in arm_sim): the snapshot and the publish cost
+        # ~25 µs of a ~250 µs loop step.
+        if self._steps % self._config.decimation == 0 and self._internals_publisher.get_subscription_count():
             self._internals_publisher.publish(self._internals_codec.encode(state_ns, self.law.snapshot().tolist()))
         self._steps += 1
 
