@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -190,34 +191,43 @@ def test_simulate_config_of_a_printed_scenario_reproduces_its_row(tmp_path, law_
     assert (out / "report.md").exists() and (out / "figures" / "payload.png").exists()
 
 
-def test_sigint_saves_finished_chunks_and_the_same_command_resumes(tmp_path):
-    # 32 one-scenario chunks: the interrupt (at most 0.1 s after the first saved chunk) lands
-    # mid-sweep on any machine; a sweep done before it would have nothing to resume.
-    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "chunk_size": 1, "duration": 0.5, "samples": 8})
+def _as_in_a_terminal():
+    """preexec_fn: SIGINT at its default, as for a terminal's foreground job (a background job
+    of a non-interactive shell, e.g. a CI runner's, inherits it ignored; so does Python then)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_signal_saves_finished_chunks_and_the_same_command_resumes(tmp_path, stop):
+    # 32 one-scenario chunks (~0.2 s each): the signal, within 0.02 s of the first saved chunk,
+    # lands mid-sweep on any machine.
+    chunks = 32
+    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "chunk_size": 1, "duration": 0.5, "samples": chunks // 4})
     out = tmp_path / "run"
     command = [sys.executable, "-m", "robust_pid_control.cli.sweep", str(spec_path), "--output", str(out),
                "--workers", "2", "--no-report"]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=_as_in_a_terminal)
     try:
-        # Waits (up to 10 minutes) for the first saved chunk, then interrupts.
-        deadline_polls = 6000
-        while not list((out / "parts").glob("*.parquet")) and process.poll() is None and deadline_polls:
-            deadline_polls -= 1
-            subprocess.run(["sleep", "0.1"])
-        process.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + 600
+        while not list((out / "parts").glob("*.parquet")) and process.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        process.send_signal(stop)
         _, stderr = process.communicate(timeout=300)
     finally:
         process.kill()
-    if process.returncode == 0:
-        pytest.skip("the sweep finished before the interrupt arrived (nothing to resume)")
-    assert process.returncode == 130 and "run the same command again to resume" in stderr, stderr
+    assert process.returncode == 130, f"status {process.returncode}, not stopped by the signal:\n{stderr}"
+    assert stderr.strip().splitlines()[-1].startswith("sweep: error: interrupted: "), stderr
+    assert "run the same command again to resume" in stderr and "Traceback" not in stderr, stderr
     saved = len(list((out / "parts").glob("*.parquet")))
-    assert 1 <= saved < 32 and not (out / "results.parquet").exists()
+    assert 1 <= saved < chunks and not (out / "results.parquet").exists()
     resumed = subprocess.run(command, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"resuming: {saved} of 32 chunks already done" in resumed.stderr
+    assert f"resuming: {saved} of {chunks} chunks already done" in resumed.stderr
+    # The rows do not depend on the chunking: the reference is one chunk (fast).
     reference = tmp_path / "reference"
-    run_sweep(normalize(yaml.safe_load(spec_path.read_text())), reference, workers=1, stream=open(os.devnull, "w"))
+    run_sweep(normalize({**yaml.safe_load(spec_path.read_text()), "chunk_size": chunks}), reference, workers=1,
+              stream=open(os.devnull, "w"))
     assert rows(out) == rows(reference)
 
 

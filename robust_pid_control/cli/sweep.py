@@ -9,6 +9,8 @@ Interrupted (Ctrl-C, kill), the same command resumes; a changed spec is refused 
 """
 
 import argparse
+import contextlib
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -62,7 +64,8 @@ def sweep(argv):
     except (SpecError, ImportError, ConnectionError) as error:
         raise CliError(str(error)) from None
     try:
-        store = run_sweep(spec, args.output, args.workers, args.engine, args.ray)
+        with _stop_signals():
+            store = run_sweep(spec, args.output, args.workers, args.engine, args.ray)
     except KeyboardInterrupt:
         done = len(store.done())
         raise CliError(f"interrupted: {done} of {store.chunks} chunks are saved in {args.output}; run the same "
@@ -75,6 +78,27 @@ def sweep(argv):
         for path in write_report(store.results, Path(args.output)):
             print(f"sweep: wrote {path}")
     return 0
+
+
+@contextlib.contextmanager
+def _stop_signals():
+    """SIGTERM (kill, a cluster scheduler) stops the sweep as Ctrl-C does: saved chunks stay and
+    the same command resumes. A second signal while stopping is ignored (no traceback). SIGINT
+    ignored at start-up (a background job of a non-interactive shell, nohup) stays ignored."""
+    def stop(_signum, _frame):
+        for sig in handled:
+            signal.signal(sig, signal.SIG_IGN)
+        raise KeyboardInterrupt
+
+    handled = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        handled.append(signal.SIGINT)
+    previous = {sig: signal.signal(sig, stop) for sig in handled}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _count_diverged(store):

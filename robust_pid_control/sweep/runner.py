@@ -65,9 +65,11 @@ class Progress:
             self.stream.flush()
 
 
-def _ignore_sigint():
-    """Workers leave SIGINT to the parent, which cancels and saves what has finished."""
+def _worker_signals():
+    """Workers leave SIGINT to the parent, which cancels and saves what has finished; SIGTERM
+    (the parent's ``pool.terminate``) ends them, whatever handler the parent had when it forked."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def _chunk_task(arguments):
@@ -84,7 +86,7 @@ def _local(store, pending, engine, workers, on_done):
         for index in pending:
             on_done(index, run_chunk(spec, store.chunk_ids(index), engine))
         return
-    pool = multiprocessing.Pool(workers, initializer=_ignore_sigint)
+    pool = multiprocessing.Pool(workers, initializer=_worker_signals)
     try:
         tasks = ((index, spec, store.chunk_ids(index), engine) for index in pending)
         for index, rows in pool.imap_unordered(_chunk_task, tasks):
