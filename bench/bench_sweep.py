@@ -8,6 +8,11 @@ interleaved with the others ``--repeat`` times; the ratios are of medians. Goal 
 batched sweep >= 20x the scenario-steps/s of single runs.
 
     .venv/bin/python bench/bench_sweep.py [--scenarios 512] [--duration 2] [--workers 2] [--ray]
+    .venv/bin/python bench/bench_sweep.py --crossover [--duration 0.5]
+
+``--crossover``: CPU time per scenario of one chunk of B scenarios by each engine (single: one
+``simulate`` loop after the other; batched), B = 1 ... 64, in one process: where batching starts
+to pay (``runner.MIN_BATCH``).
 """
 
 import argparse
@@ -18,7 +23,7 @@ import tempfile
 import time
 
 from robust_pid_control.core.offline import experiment_parameters, run_offline
-from robust_pid_control.sweep.runner import run_sweep
+from robust_pid_control.sweep.runner import run_chunk, run_sweep
 from robust_pid_control.sweep.spec import normalize
 
 LAW = "robust_adaptive_pid_known"
@@ -43,6 +48,22 @@ def sweep_rate(spec, workers, ray_address=None):
     return spec["samples"] * steps / elapsed
 
 
+def crossover(duration_s, rate_hz):
+    spec = normalize({"laws": [LAW], "duration": duration_s, "control_rate_hz": rate_hz, "samples": 64,
+                      "chunk_size": 64, "factors": {"payload": {"uniform": [0.0, 0.5]}}})
+    for engine in ("single", "batched"):    # warm-up: imports, caches
+        run_chunk(spec, range(2), engine)
+    print(f"CPU ms per scenario of {duration_s * rate_hz:.0f} steps ({LAW}), one chunk of B scenarios")
+    for size in (1, 2, 4, 8, 16, 32, 64):
+        cost = {}
+        for engine in ("single", "batched"):
+            start = time.process_time()
+            run_chunk(spec, range(size), engine)
+            cost[engine] = (time.process_time() - start) / size
+        print(f"B = {size:2d}: single {cost['single'] * 1e3:6.1f}, batched {cost['batched'] * 1e3:6.1f}, "
+              f"batched / single {cost['batched'] / cost['single']:.2f}")
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     p.add_argument("--scenarios", type=int, default=512)
@@ -52,7 +73,11 @@ def main():
     p.add_argument("--chunk-size", type=int, default=256)
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--ray", action="store_true", help="also measure Ray tasks on a local Ray instance")
+    p.add_argument("--crossover", action="store_true", help="only the per-scenario cost of each engine by chunk size")
     args = p.parse_args()
+    if args.crossover:
+        crossover(args.duration, args.rate)
+        return
     spec = normalize({"laws": [LAW], "duration": args.duration, "control_rate_hz": args.rate,
                       "samples": args.scenarios, "chunk_size": args.chunk_size,
                       "factors": {"payload": {"uniform": [0.0, 0.5]}}})

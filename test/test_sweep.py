@@ -254,3 +254,23 @@ def test_the_batched_engine_gives_the_rows_of_simulates_own_code(tmp_path):
     single, batched = rows(tmp_path / "single"), rows(tmp_path / "batched")
     assert single == batched
     assert any(r["diverged"] for r in single) and not all(r["diverged"] for r in single)
+
+
+def test_auto_batches_chunks_of_min_batch_scenarios_or_more(monkeypatch):
+    # Below MIN_BATCH the scalar loop is faster per scenario (bench_sweep.py --crossover); the
+    # rows are the same either way (the test above).
+    from robust_pid_control.sweep import runner
+
+    batched_sizes, real = [], runner.run_batched
+
+    def counted(spec, items):
+        batched_sizes.append(len(items))
+        return real(spec, items)
+
+    monkeypatch.setattr(runner, "run_batched", counted)
+    spec = normalize({**SMALL, "samples": 8, "chunk_size": 32})
+    small, large = runner.run_chunk(spec, range(runner.MIN_BATCH - 1)), runner.run_chunk(spec, range(runner.MIN_BATCH))
+    assert batched_sizes == [runner.MIN_BATCH]
+    same = lambda v: None if isinstance(v, float) and math.isnan(v) else v   # noqa: E731
+    assert {k: [same(v) for v in values[:runner.MIN_BATCH - 1]] for k, values in large.items()} == \
+        {k: [same(v) for v in values] for k, values in small.items()}
