@@ -199,10 +199,10 @@ def _as_in_a_terminal():
 
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_a_stop_signal_saves_finished_chunks_and_the_same_command_resumes(tmp_path, stop):
-    # 32 one-scenario chunks (~0.2 s each): the signal, within 0.02 s of the first saved chunk,
-    # lands mid-sweep on any machine.
-    chunks = 32
-    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "chunk_size": 1, "duration": 0.5, "samples": chunks // 4})
+    # 64 one-scenario chunks of 4000 steps (~0.08 s each on a fast machine, ~2.5 s in all): the
+    # signal, within 0.02 s of the first saved chunk, lands mid-sweep on any machine.
+    chunks = 64
+    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "chunk_size": 1, "duration": 2.0, "samples": chunks // 4})
     out = tmp_path / "run"
     command = [sys.executable, "-m", "robust_pid_control.cli.sweep", str(spec_path), "--output", str(out),
                "--workers", "2", "--no-report"]
