@@ -28,6 +28,14 @@ def _sum(terms):
     return total
 
 
+def _norms(a, ordered):
+    """‖a_b‖ per scenario of (B, n): left to right as the scalar path when ``ordered``, else one
+    einsum (n-joint models have no scalar path; 2n − 1 numpy calls per norm were a tenth of a UR5 step)."""
+    if ordered:
+        return np.sqrt(_sum(a[:, j] * a[:, j] for j in range(a.shape[1])))
+    return np.sqrt(np.einsum("bi,bi->b", a, a))
+
+
 class ModelBatch:
     """B ``ManipulatorModel``s with n joints, evaluated one by one (the generic form)."""
 
@@ -36,6 +44,8 @@ class ModelBatch:
         self.n_joints, self.n_parameters = self.models[0].n_joints, self.models[0].n_parameters
 
     def _each(self, method, *arrays):
+        if len(self.models) == 1:     # a single run: np.stack's checks cost more than a Pinocchio call
+            return np.asarray(getattr(self.models[0], method)(*(a[0] for a in arrays)), dtype=float)[None]
         return np.stack([getattr(model, method)(*(a[i] for a in arrays)) for i, model in enumerate(self.models)])
 
     def regressor(self, q, qd, qd_k, qdd_k):
@@ -208,7 +218,7 @@ class LawBatch:
             qd_k = qd_d - gamma * e - ie                   # (3)
             qdd_k = qdd_d - gamma * de - e                 # d/dt of (3)
             feedback = self.minus_kp * e - self.kd * de - self.ki * ie
-            ie_norm = np.sqrt(_sum(ie[:, j] * ie[:, j] for j in range(ie.shape[1])))
+            ie_norm = _norms(ie, self._ordered)
         else:
             x = de + gamma * e                             # [25], [26]
             qd_k = qd_d - gamma * e
@@ -216,13 +226,11 @@ class LawBatch:
             feedback = self.minus_kp * e - self.kd * de
             ie_norm = np.zeros(len(q))
         psi = self.model.regressor(q, qd, qd_k, qdd_k)     # Ψ of (5)
-        joints = range(q.shape[1])
-        e_norm = np.sqrt(_sum(e[:, j] * e[:, j] for j in joints))
-        de_norm = np.sqrt(_sum(de[:, j] * de[:, j] for j in joints))
+        e_norm, de_norm = _norms(e, self._ordered), _norms(de, self._ordered)
         x_norm = xi = None
         if self.bound_adaptive:                            # (32): −(b̂ξ)²/((b̂ξ)‖x‖ + ε²) x
             xi = np.maximum(np.maximum(np.maximum(1.0, e_norm), de_norm), ie_norm)
-            x_norm = np.sqrt(_sum(x[:, j] * x[:, j] for j in joints))
+            x_norm = _norms(x, self._ordered)
             bxi = self.bound_estimate * xi
             denominator = bxi * x_norm + np.float_power(self.epsilon, 2.0)
             factor = np.divide(bxi * bxi, denominator, out=np.zeros(len(q)), where=denominator != 0.0)
