@@ -45,8 +45,10 @@ def test_two_namespaced_loops_run_side_by_side_and_record_only_their_own_topics(
         for key, process in processes.items():
             if key[1] != "arm_sim":
                 assert process.stop() == 0, process.output()
-        for namespace in LOOPS:  # the start-up lines name the namespaced topics
+        for namespace in LOOPS:  # the log lines name the namespaced topics
             assert f"waiting for {namespace}/joint_trajectory" in processes[namespace, "controller"].stderr
+            assert f"publishing {namespace}/joint_states" in processes[namespace, "arm_sim"].stderr
+            assert f"trajectory on {namespace}/joint_trajectory:" in processes[namespace, "trajectory"].stderr
     finally:
         for process in processes.values():
             process.kill()

@@ -135,6 +135,10 @@ class ArmSimNode(Node):
         now = time.monotonic()
         self._start_wall = self._last_publish_wall = self._last_step_wall = now
         self._last_wait_log = self._last_rtf_log = now
+        # Topic names as resolved (under a namespace: /arm1/joint_states), for the log lines.
+        self._states_topic, self._command_topic, self._trajectory_topic = (
+            self.resolve_topic_name(name)
+            for name in (interface.JOINT_STATES, interface.JOINT_COMMAND, interface.TRAJECTORY))
 
         self._state_publisher = self.create_publisher(JointState, interface.JOINT_STATES, LOOP_PUBLISHER_QOS)
         self._clock_publisher = self.create_publisher(ClockMessage, interface.CLOCK, LOOP_PUBLISHER_QOS)
@@ -180,7 +184,7 @@ class ArmSimNode(Node):
     def _start(self):
         self.started = True
         self._start_wall = self._last_step_wall = self._last_rtf_log = time.monotonic()
-        self.get_logger().info(f"starting at sim time 0: publishing {interface.JOINT_STATES_TOPIC}")
+        self.get_logger().info(f"starting at sim time 0: publishing {self._states_topic}")
         self._publish_state()
 
     def _start_clock(self):
@@ -193,7 +197,7 @@ class ArmSimNode(Node):
         try:
             trajectory, anchor_ns = trajectory_from_message(msg, self.setup.joint_names)
         except InvalidMessage as error:
-            self.get_logger().error(f"rejected trajectory on {interface.TRAJECTORY_TOPIC}: {error}")
+            self.get_logger().error(f"rejected trajectory on {self._trajectory_topic}: {error}")
             return
         self._reference = trajectory if anchor_ns == 0 else ShiftedTrajectory(trajectory, anchor_ns)
         if self._needs_reference:
@@ -211,7 +215,7 @@ class ArmSimNode(Node):
             return  # answers an earlier (republished) state: never step twice
         if problem is not None:
             rule = "still waiting for a valid command" if self._lockstep else "holding the last valid command"
-            self.get_logger().warning(f"ignored command on {interface.JOINT_COMMAND_TOPIC}: {problem}; {rule}",
+            self.get_logger().warning(f"ignored command on {self._command_topic}: {problem}; {rule}",
                                       throttle_duration_sec=LOG_THROTTLE_S)
             return
         tau = np.array(values[0])
@@ -245,7 +249,7 @@ class ArmSimNode(Node):
             tau, age = self._zero, None
             self.timeout_steps += 1
             self.get_logger().warning(f"no command newer than {self.setup.command_timeout_s:g} s on "
-                                      f"{interface.JOINT_COMMAND_TOPIC}: applying zero torque "
+                                      f"{self._command_topic}: applying zero torque "
                                       f"(sim time {self.t_ns * 1e-9:.4f} s)", throttle_duration_sec=LOG_THROTTLE_S)
         else:
             tau, age = held[0], (self.t_ns - held[1]) // self._period_ns
@@ -316,7 +320,7 @@ class ArmSimNode(Node):
             self._last_publish_wall = now
             if now - self._last_step_wall >= WAIT_LOG_PERIOD_S and now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
                 self._last_wait_log = now
-                self.get_logger().info(f"waiting for controller on {interface.JOINT_COMMAND_TOPIC} "
+                self.get_logger().info(f"waiting for controller on {self._command_topic} "
                                        f"(sim time {self.t_ns * 1e-9:.4f} s)")
         if now - self._last_rtf_log >= RTF_LOG_PERIOD_S:
             self._last_rtf_log = now

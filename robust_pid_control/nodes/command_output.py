@@ -191,8 +191,9 @@ class CommandOutput:
     def _check(self):
         if self._watchdog.expired(time.monotonic()):
             self._zero()
+            states = self.node.resolve_topic_name(interface.JOINT_STATES)
             self.node.get_logger().warning(
-                f"no valid state on {interface.JOINT_STATES_TOPIC} for {self._watchdog.timeout_s:g} s (state_timeout): "
+                f"no valid state on {states} for {self._watchdog.timeout_s:g} s (state_timeout): "
                 f"published zero torques on {self.topic} (a JointGroupEffortController holds the last command); "
                 "invalid states are answered with zeros until a valid one comes")
 

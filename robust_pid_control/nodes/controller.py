@@ -109,6 +109,10 @@ class ControllerNode(Node):
         self._steps = 0
         self._subscribers_ready = False
         self._internals_codec = self._internals_layout(self.law)
+        # Topic names as resolved (under a namespace: /arm1/joint_states), for the log lines.
+        self._states_topic, self._command_topic, self._trajectory_topic = (
+            self.resolve_topic_name(name)
+            for name in (interface.JOINT_STATES, interface.JOINT_COMMAND, interface.TRAJECTORY))
 
         self._output = command_output.CommandOutput(self, built.command, self.joint_names, LOOP_PUBLISHER_QOS)
         self._internals_publisher = self.create_publisher(JointState, interface.INTERNALS,
@@ -175,7 +179,7 @@ class ControllerNode(Node):
             trajectory, anchor_ns = trajectory_from_message(msg, self.joint_names)
         except InvalidMessage as error:
             kept = "keeping the previous reference" if self._step is not None else "no reference yet"
-            self.get_logger().error(f"rejected trajectory on {interface.TRAJECTORY_TOPIC}: {error}; {kept}")
+            self.get_logger().error(f"rejected trajectory on {self._trajectory_topic}: {error}; {kept}")
             return
         if self._step is None:
             self._step = ControllerStep(self.law, trajectory, self._config.effort_limit, self._config.period_ns)
@@ -191,7 +195,7 @@ class ControllerNode(Node):
     def _on_state(self, cdr):
         state_ns, values, problem = self._states.read(cdr)
         if state_ns is None:
-            self.get_logger().warning(f"ignored message on {interface.JOINT_STATES_TOPIC}: {problem}",
+            self.get_logger().warning(f"ignored message on {self._states_topic}: {problem}",
                                       throttle_duration_sec=LOG_THROTTLE_S)
             return
         if state_ns == self._answered_ns:
@@ -234,11 +238,11 @@ class ControllerNode(Node):
             return
         silent = time.monotonic() - self._last_state_wall >= STATES_STOPPED_AFTER_S
         if silent and not self._states_stopped:
-            self.get_logger().warning(f"no new state on {interface.JOINT_STATES_TOPIC} for "
+            self.get_logger().warning(f"no new state on {self._states_topic} for "
                                       f"{STATES_STOPPED_AFTER_S:g} s after sim time {self._last_state_ns * 1e-9:.4f} s "
                                       "(arm_sim stopped?): not answering until states come again")
         elif not silent and self._states_stopped:
-            self.get_logger().info(f"states again on {interface.JOINT_STATES_TOPIC} "
+            self.get_logger().info(f"states again on {self._states_topic} "
                                    f"(sim time {self._last_state_ns * 1e-9:.4f} s)")
         self._states_stopped = silent
 

@@ -48,7 +48,7 @@ class TrajectoryNode(Node):
         self._publisher.publish(trajectory_message(trajectory, names))
         self._config.publish(self.values)
         self.get_logger().info(f"published {self.values['reference.type']} trajectory on "
-                               f"{interface.TRAJECTORY_TOPIC}: {trajectory.times_ns.size} points over "
+                               f"{self._publisher.topic_name}: {trajectory.times_ns.size} points over "
                                f"{trajectory.duration_ns * 1e-9:g} s")
 
 
