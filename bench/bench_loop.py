@@ -70,10 +70,14 @@ PING_PONG = textwrap.dedent('''
 ''')
 
 
-def node_command(module, *parameters):
+ROBOTS = Path(__file__).resolve().parents[1] / "config" / "robots"
+
+
+def node_command(module, *parameters, files=()):
     command = [sys.executable, "-m", f"robust_pid_control.nodes.{module}"]
-    if parameters:
-        command += ["--ros-args", *[arg for p in parameters for arg in ("-p", p)]]
+    if parameters or files:
+        command += ["--ros-args", *[arg for p in parameters for arg in ("-p", p)],
+                    *[arg for f in files for arg in ("--params-file", str(f))]]
     return command
 
 
@@ -119,21 +123,25 @@ def cpu_seconds(process):
     return usage.ru_utime + usage.ru_stime
 
 
-def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=(), controller=()):
+def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=(), controller=(), robot=None):
     """One run of the loop (recorded with ``recorder`` parameters when ``record_directory``;
-    ``controller``: more controller parameters): (steps/s, {process: CPU s})."""
+    ``controller``: more controller parameters; ``robot``: a shipped robot's config/robots files):
+    (steps/s, {process: CPU s})."""
     duration = f"duration:={float(sim_seconds)}"
     listeners = 2 if record_directory else 1
+    sim = [ROBOTS / robot / "sim.yaml"] if robot else []
+    laws = [*sim, ROBOTS / robot / f"{law}.yaml"] if robot else []
     helpers = {"recorder": start_recorder(record_directory, name, env, recorder)} if record_directory else {}
-    helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration), env=env,
+    helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration, files=sim), env=env,
                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     helpers["controller"] = subprocess.Popen(
-        node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}", *controller),
+        node_command("controller", f"min_command_subscribers:={listeners}", *controller, files=laws)
+        if robot else node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}", *controller),
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cpu = {}
     try:
-        arm = subprocess.Popen(node_command("arm_sim", duration, f"min_subscribers:={listeners}"), env=env,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        arm = subprocess.Popen(node_command("arm_sim", duration, f"min_subscribers:={listeners}", files=sim),
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         output = arm.stderr.read()
         cpu["arm_sim"] = cpu_seconds(arm)
     finally:
@@ -183,6 +191,8 @@ def main():
     parser.add_argument("--baseline-recorder", nargs="*", default=["use_sim_time:=true"], metavar="NAME:=VALUE",
                         help="the baseline recorder's parameters, as its experiment ran it (default: "
                         "use_sim_time:=true, before log_time existed)")
+    parser.add_argument("--robot", metavar="NAME", help="also run the loop with this shipped robot "
+                        "(config/robots/NAME: sim.yaml and the law's file), interleaved: issue 13's UR5 ratio")
     parser.add_argument("--variant", nargs="+", metavar="NAME:=VALUE", help="also run this code with these "
                         "controller parameters, interleaved (e.g. internals_decimation:=10)")
     parser.add_argument("--nice", type=int, default=0, help="run the bench and every process it starts at this "
@@ -195,15 +205,17 @@ def main():
         except PermissionError as error:
             print(f"--nice {options.nice} refused ({error.strerror}); measuring at the normal niceness")
     ours = recorder_arguments(recorder_parameters("lockstep"))
-    options.recorders = {"this code": ours, "baseline": options.baseline_recorder, "variant": ours}
+    options.recorders = {"this code": ours, "baseline": options.baseline_recorder, "variant": ours, "robot": ours}
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "47")
     apply_ros_defaults(env)
-    codes = {"this code": (env, ())}
+    codes = {"this code": (env, (), None)}
     if options.baseline:
-        codes["baseline"] = (dict(env, PYTHONPATH=str(Path(options.baseline).resolve())), ())
+        codes["baseline"] = (dict(env, PYTHONPATH=str(Path(options.baseline).resolve())), (), None)
     if options.variant:
-        codes["variant"] = (env, tuple(options.variant))
+        codes["variant"] = (env, tuple(options.variant), None)
+    if options.robot:
+        codes["robot"] = (env, (), options.robot)
     start = time.monotonic()
     pings = []
     results = {label: ([], [], [], []) for label in codes}   # plain, recorded and their CPU times
@@ -211,19 +223,26 @@ def main():
         # Interleaved, so that drifts of a shared machine hit every measurement alike.
         for run in range(options.repeats):
             pings.append(ping_pong(options.pingpong_seconds, env))
-            for index, (label, (code_env, controller)) in enumerate(codes.items()):
+            for index, (label, (code_env, controller, robot)) in enumerate(codes.items()):
                 plain, recorded, plain_cpu, recorded_cpu = results[label]
-                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, controller=controller)
+                steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, controller=controller,
+                                           robot=robot)
                 plain.append(steps)
                 plain_cpu.append(cpu)
                 steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}",
-                                           options.recorders[label], controller)
+                                           options.recorders[label], controller, robot)
                 recorded.append(steps)
                 recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
     for label, measured in results.items():
-        shown = f"variant ({' '.join(options.variant)})" if label == "variant" else label
+        shown = {"variant": f"variant ({' '.join(options.variant or ())})", "robot": f"robot {options.robot}"}.get(
+            label, label)
         _report(shown, *measured, statistics.median(pings), options, label)
+    if options.robot:
+        ours, robot = results["this code"], results["robot"]
+        plain, recorded = (statistics.median(robot[i]) / statistics.median(ours[i]) for i in (0, 1))
+        print(f"robot {options.robot} / paper arm, steps/s: loop {plain:.2f}, recorded {recorded:.2f} "
+              "(issue 13 goal >= 0.5)")
     print(f"(bench took {time.monotonic() - start:.0f} s)")
 
 
