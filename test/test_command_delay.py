@@ -159,3 +159,27 @@ def test_unknown_bound_laws_need_the_epsilon_floor_and_leakage_with_the_delay(la
     assert diverged is not None, "the paper's unknown-bound law survived 5 s of delayed loop"
     q, diverged = reference_loop(law, rate, 1, 5.0, {"epsilon_floor": 0.1, "bound_leakage": 0.5})
     assert diverged is None and tracking_error_after(q, rate, 1.0) < 0.1
+
+
+def test_the_offline_run_of_a_ros2_control_configuration_applies_each_command_one_period_late():
+    # command_type float64_multi_array: what simulate (and experiment's offline comparison) runs
+    # for a controller that feeds a JointGroupEffortController.
+    from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline
+
+    law = "robust_adaptive_pid_known"
+    direct = experiment_parameters(law, duration_s=0.05)
+    ros2_control = experiment_parameters(law, duration_s=0.05)
+    ros2_control["controller"]["command_type"] = "float64_multi_array"
+    warned = []
+    delayed = run_offline(ros2_control, warn=warned.append)
+    plant, step, arm = build_loop(direct, warn=False)
+    by_hand = simulate_loop(plant, DelayedCommand(step, 1, 2), np.array(arm.initial_position),
+                            np.array(arm.initial_velocity), arm.period_ns, arm.duration_ns, arm.joint_names)
+    np.testing.assert_array_equal(delayed.q, by_hand.q)
+    np.testing.assert_array_equal(delayed.tau[0], [0.0, 0.0])      # nothing has arrived at step 0
+    undelayed = run_offline(direct, warn=lambda message: None)
+    assert not np.array_equal(delayed.q, undelayed.q)
+    # The first applied command is the one computed at step 0 from the same state.
+    np.testing.assert_array_equal(delayed.tau[1], undelayed.tau[0])
+    assert any("1 period(s) of command delay" in message and "predicted to diverge" in message
+               for message in warned), warned

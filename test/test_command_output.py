@@ -22,10 +22,10 @@ from trajectory_msgs.msg import JointTrajectory
 from robust_pid_control import interface
 from robust_pid_control.bag import messages
 from robust_pid_control.core import config
-from robust_pid_control.core.laws import make_law
+from robust_pid_control.core.laws import delay_advice, make_law
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.simulation import ControllerStep
-from robust_pid_control.nodes.command_output import StateWatchdog, command_settings, delay_advice
+from robust_pid_control.nodes.command_output import StateWatchdog, command_settings
 from robust_pid_control.nodes.conversions import LATCHED_QOS, JointStateInput, set_stamp, trajectory_message
 
 CONTROLLER = "robust_pid_control.nodes.controller"

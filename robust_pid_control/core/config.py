@@ -139,11 +139,14 @@ _LAW_DESCRIPTIONS = {
 
 # The controller's output (nodes/command_output.py validates them): arm_sim's JointState, or the
 # std_msgs/Float64MultiArray of ros2_control's effort_controllers/JointGroupEffortController.
+# Value: whole periods between a state and the application of its command (laws.sampling_margin):
+# arm_sim applies a command at once; ros2_control writes it at its next update at the earliest.
+COMMAND_DELAY_PERIODS = {"joint_state": 0, "float64_multi_array": 1}
 COMMAND_OUTPUT = (
-    Param("command_type", "joint_state", "node only: joint_state (sensor_msgs/JointState, effort per name: arm_sim) or "
+    Param("command_type", "joint_state", "joint_state (sensor_msgs/JointState, effort per name: arm_sim) or "
           "float64_multi_array (std_msgs/Float64MultiArray in command_joints order: ros2_control's "
-          "JointGroupEffortController, which applies it at its next update: the sampling check counts one "
-          "period of delay)", ("joint_state", "float64_multi_array")),
+          "JointGroupEffortController, which applies it at its next update: the sampling check and the offline "
+          "run count one period of delay)", tuple(COMMAND_DELAY_PERIODS)),
     Param("command_topic", "", "node only: topic of the commands ('' = joint_command for joint_state, "
           "effort_controller/commands for float64_multi_array)"),
     Param("command_joints", [], "node only: joint order of the command, e.g. the JointGroupEffortController's "
@@ -516,6 +519,14 @@ def read_yaml(path, what, error=ValueError):
         raise error(f"cannot read {what} {path}: {failure.strerror}") from None
     except yaml.YAMLError as failure:
         raise error(f"{what} {path} is not valid YAML: {' '.join(str(failure).split())}") from None
+
+
+def command_delay_periods(values):
+    """Periods of command delay of the controller's ``command_type``; ValueError naming the valid ones."""
+    command_type = values["command_type"]
+    if command_type not in COMMAND_DELAY_PERIODS:
+        raise ValueError(f"command_type = {command_type!r}: must be one of {', '.join(COMMAND_DELAY_PERIODS)}")
+    return COMMAND_DELAY_PERIODS[command_type]
 
 
 def nested_parameters(flat):

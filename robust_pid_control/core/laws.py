@@ -566,3 +566,16 @@ def sampling_warning(law, model, period_s, delay_periods=0):
     delay = f" and {delay_periods} period(s) of command delay" if delay_periods else ""
     return (f"control rate {1 / period_s:.0f} Hz is too low for law {law.name} with these gains{delay}: "
             f"{verdict} (margin {margin:.2f}; use >= {fastest:.0f} Hz or lower kd)")
+
+
+def delay_advice(law, delay_periods):
+    """A warning for an unknown-bound law run with command delay without ε floor and σ-leakage,
+    else None. Their b̂ (33) only grows and ε (34) → 0: the gain of V (32) grows without bound,
+    and with one period of delay they diverged within 5 s even at the rate the sampling check
+    accepts (bench/delay_stability.py; test/test_command_delay.py)."""
+    settings = law.settings
+    if not delay_periods or not law.bound_adaptive or (settings["epsilon_floor"] > 0 and settings["bound_leakage"] > 0):
+        return None
+    return (f"law {law.name} with {delay_periods} period(s) of command delay: without epsilon_floor and "
+            "bound_leakage its robust term's gain grows without bound and the delayed loop diverges even at the "
+            "rate the sampling check accepts; set both (0.1 and 0.5 track, docs/architecture.md)")

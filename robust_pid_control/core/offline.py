@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from robust_pid_control.core import config
-from robust_pid_control.core.laws import sampling_warning
+from robust_pid_control.core.laws import delay_advice, sampling_warning
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
 from robust_pid_control.core.robots import is_shipped, looks_like_path, robot_config_files
-from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DelayedCommand, simulate_loop
 
 
 def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None, robot=None):
@@ -48,20 +48,28 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
 def build_loop(parameters, warn=None, trajectory=None):
     """(plant, controller step, arm setup) from {node: parameters}; ValueError on bad values.
     ``trajectory``: the reference already built from ``parameters["trajectory"]`` (a sweep shares
-    one); without ``warn`` the sampling-margin check is also skipped when ``warn`` is False."""
+    one); without ``warn`` the sampling-margin check is also skipped when ``warn`` is False.
+
+    The controller's ``command_type`` float64_multi_array (ros2_control) delays each command by
+    one period, as the loop through a JointGroupEffortController does: the step is then a
+    ``DelayedCommand``, and the sampling check counts the delay as the node's does."""
     check_sampling = warn is not False
     warn = warn or (lambda message: warnings.warn(message, stacklevel=2))
     arm = config.arm_setup(parameters["arm_sim"])
     trajectory = trajectory or config.trajectory_from(parameters["trajectory"])
     controller_parameters = parameters["controller"]
     period_ns, effort_limit, _ = config.controller_checks(controller_parameters)
+    delay = config.command_delay_periods(controller_parameters)
     law = config.law_from(controller_parameters, warn=warn)
-    message = sampling_warning(law, law.model, period_ns * 1e-9) if check_sampling else None
-    if message:
-        warn(message)
+    if check_sampling:
+        for message in (sampling_warning(law, law.model, period_ns * 1e-9, delay), delay_advice(law, delay)):
+            if message:
+                warn(message)
     plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit,
                      sensor_noise=arm.sensor_noise)
     controller = ControllerStep(law, trajectory, effort_limit, period_ns)
+    if delay:
+        controller = DelayedCommand(controller, delay, len(arm.joint_names))
     return plant, controller, arm
 
 

@@ -300,6 +300,10 @@ class DelayedCommand:
     def _reference(self):
         return self.controller._reference
 
+    @property
+    def trajectory(self):
+        return self.controller.trajectory
+
     def command(self, t_ns, q, qd):
         """The command computed ``delay_periods`` calls ago; computes the one for (t, q, q̇)."""
         tau = self.controller.command(t_ns, q, qd)

@@ -38,10 +38,8 @@ from robust_pid_control import interface
 from robust_pid_control.bag.messages import FixedJointState
 from robust_pid_control.core import config
 
-JOINT_STATE, FLOAT64_MULTI_ARRAY = "joint_state", "float64_multi_array"
+JOINT_STATE, FLOAT64_MULTI_ARRAY = config.COMMAND_DELAY_PERIODS
 DEFAULT_TOPICS = {JOINT_STATE: interface.JOINT_COMMAND, FLOAT64_MULTI_ARRAY: "effort_controller/commands"}
-# Periods between a state and the application of its command (laws.sampling_margin).
-DELAY_PERIODS = {JOINT_STATE: 0, FLOAT64_MULTI_ARRAY: 1}
 WATCH_CHECKS_PER_TIMEOUT = 4     # the watchdog looks this often per state_timeout
 MAX_WATCH_PERIOD_S = 0.5
 
@@ -59,14 +57,13 @@ class CommandSettings:
 
     @property
     def delay_periods(self):
-        return DELAY_PERIODS[self.command_type]
+        return config.COMMAND_DELAY_PERIODS[self.command_type]
 
 
 def command_settings(values, joint_names):
     """``CommandSettings`` from the controller's parameters; ValueError naming the parameter."""
+    config.command_delay_periods(values)     # validates command_type
     command_type = values["command_type"]
-    if command_type not in DEFAULT_TOPICS:
-        raise ValueError(f"command_type = {command_type!r}: must be one of {', '.join(DEFAULT_TOPICS)}")
     topic = values["command_topic"] or DEFAULT_TOPICS[command_type]
     try:
         validate_topic_name(topic)
@@ -82,19 +79,6 @@ def command_settings(values, joint_names):
     order = None if joints == tuple(joint_names) else tuple(joint_names.index(name) for name in joints)
     timeout = config.seconds_or_zero("state_timeout", values["state_timeout"], "off")
     return CommandSettings(command_type, topic, joints, order, timeout)
-
-
-def delay_advice(law, delay_periods):
-    """A warning for an unknown-bound law run with command delay without ε floor and σ-leakage,
-    else None. Their b̂ (33) only grows and ε (34) → 0: the gain of V (32) grows without bound,
-    and with one period of delay they diverged within 5 s even at the rate the sampling check
-    accepts (bench/delay_stability.py; test/test_command_delay.py)."""
-    settings = law.settings
-    if not delay_periods or not law.bound_adaptive or (settings["epsilon_floor"] > 0 and settings["bound_leakage"] > 0):
-        return None
-    return (f"law {law.name} with {delay_periods} period(s) of command delay: without epsilon_floor and "
-            "bound_leakage its robust term's gain grows without bound and the delayed loop diverges even at the "
-            "rate the sampling check accepts; set both (0.1 and 0.5 track, docs/architecture.md)")
 
 
 class StateWatchdog:

@@ -47,7 +47,7 @@ from trajectory_msgs.msg import JointTrajectory
 from robust_pid_control import interface
 from robust_pid_control.bag.messages import FixedJointState
 from robust_pid_control.core import config
-from robust_pid_control.core.laws import sampling_warning
+from robust_pid_control.core.laws import delay_advice, sampling_warning
 from robust_pid_control.core.simulation import ControllerStep, DivergenceError
 from robust_pid_control.nodes import command_output, subscribers
 from robust_pid_control.nodes import parameters as params
@@ -169,7 +169,7 @@ class ControllerNode(Node):
     def _log_sampling(self):
         delay = self._config.command.delay_periods
         for message in (sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9, delay),
-                        command_output.delay_advice(self.law, delay)):
+                        delay_advice(self.law, delay)):
             if message:
                 self.get_logger().warning(message)
 

@@ -13,7 +13,7 @@ import json
 from robust_pid_control.core.batch import batch_bytes, simulate_batch
 from robust_pid_control.core.config import trajectory_from
 from robust_pid_control.core.offline import build_loop, summary_of
-from robust_pid_control.core.simulation import DivergenceError
+from robust_pid_control.core.simulation import DelayedCommand, DivergenceError
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import envelope_breach, make_row
 from robust_pid_control.sweep.scenarios import scenario_parameters, settings
@@ -29,6 +29,9 @@ def _built(spec, item, trajectories):
     if reference not in trajectories:
         trajectories[reference] = trajectory_from(parameters["trajectory"])
     plant, controller, arm = build_loop(parameters, warn=False, trajectory=trajectories[reference])
+    if isinstance(controller, DelayedCommand):
+        raise ValueError("command_type float64_multi_array (one period of command delay) has no batched form; "
+                         "use --engine single")
     key = (item.law, arm.period_ns, arm.duration_ns or controller.trajectory.duration_ns, arm.substeps,
            reference, type(arm.disturbance).__name__)
     return key, (item, parameters, plant, controller, arm)

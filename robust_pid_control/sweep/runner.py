@@ -11,10 +11,11 @@ import signal
 import sys
 import time
 
+from robust_pid_control.core.config import command_delay_periods
 from robust_pid_control.sweep.batched import run_batched
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import columns, run_single
-from robust_pid_control.sweep.scenarios import scenario
+from robust_pid_control.sweep.scenarios import scenario, scenario_parameters
 from robust_pid_control.sweep.store import SweepStore
 
 ENGINES = ("auto", "single", "batched")
@@ -30,7 +31,8 @@ def run_chunk(spec, ids, engine="auto"):
     the robot has a batched model and the chunk has ``MIN_BATCH`` scenarios or more), or one by
     one by ``simulate``'s code (single)."""
     items = [scenario(spec, i) for i in ids]
-    auto_batched = len(items) >= MIN_BATCH and robot_from(spec["robot"]).batched
+    auto_batched = (len(items) >= MIN_BATCH and robot_from(spec["robot"]).batched
+                    and not command_delay_periods(scenario_parameters(spec, items[0])["controller"]))
     if engine == "batched" or (engine == "auto" and auto_batched):
         rows = run_batched(spec, items)
     else:
