@@ -219,3 +219,15 @@ def test_invalid_parameters_are_rejected_before_any_node_starts(tmp_path):
     assert result.stderr.strip().splitlines() == ["experiment: error: kp = [-1.0, 400.0]: every entry must be a "
                                                   "finite number > 0 (joint1: -1.0)"]
     assert not (tmp_path / "runs" / "logs").exists()
+
+
+def test_a_ros2_control_command_type_is_refused_before_any_node_starts(tmp_path):
+    # arm_sim takes JointState commands: with Float64MultiArray ones the loop would never close.
+    config = tmp_path / "ros2_control.yaml"
+    config.write_text(yaml.safe_dump({"/**/controller": {"ros__parameters": {"command_type": "float64_multi_array"}}}))
+    result = run([str(BIN / "experiment"), "--law", LAW, "--config", str(config), "--output", str(tmp_path / "runs")])
+    assert result.returncode == 2
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("experiment: error: controller.command_type = "
+                                                   "'float64_multi_array': experiment runs arm_sim's loop"), lines
+    assert not (tmp_path / "runs" / "logs").exists()

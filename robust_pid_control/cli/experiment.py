@@ -211,6 +211,10 @@ def experiment(argv):
     for law in laws:
         parameters = experiment_parameters(law, args.config, args.duration, args.control_rate, args.robot)
         parameters["arm_sim"]["mode"] = args.mode
+        if parameters["controller"]["command_type"] != "joint_state":
+            raise CliError(f"controller.command_type = {parameters['controller']['command_type']!r}: experiment runs "
+                           "arm_sim's loop, which takes joint_state commands (float64_multi_array feeds ros2_control; "
+                           "docs/architecture.md)")
         # The nodes validate the same way; checking here fails fast, before any process starts.
         build_loop(parameters, warn=lambda message, law=law: print(f"experiment: warning: {law}: {message}",
                                                                    file=sys.stderr, flush=True))
