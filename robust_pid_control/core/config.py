@@ -195,6 +195,10 @@ TRAJECTORY = (
     Param("point_to_point.start_time", 0.5, "point_to_point: start of the move, s"),
     Param("duration", 10.0, "length of the published reference, s (held at its end afterwards)"),
     Param("sample_period", 0.001, "spacing of the trajectory points, s"),
+    Param("start", "zero", "node only: the reference's header.stamp: zero (sim time 0: arm_sim, or a simulator "
+          "whose clock starts at 0) or now (this node's clock at publication + start_delay: hardware, whose "
+          "states carry wall time; republished on a parameter change, the reference starts again)", ("zero", "now")),
+    Param("start_delay", 1.0, "node only, start: now: seconds from publication to the reference's start (>= 0)"),
 )
 
 NODE_PARAMETERS = {"arm_sim": ARM_SIM, "controller": CONTROLLER, "trajectory": TRAJECTORY}

@@ -154,9 +154,10 @@ def joint_state_message(joint_names):
     return msg
 
 
-def trajectory_message(trajectory, joint_names):
-    """A ``SampledTrajectory`` as a JointTrajectory anchored at sim time 0 (header.stamp = 0)."""
+def trajectory_message(trajectory, joint_names, stamp_ns=0):
+    """A ``SampledTrajectory`` as a JointTrajectory anchored at ``stamp_ns`` (header.stamp; 0: sim time 0)."""
     msg = JointTrajectory()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), NS_PER_S)
     msg.joint_names = list(joint_names)
     points = []
     for t_ns, q, qd, qdd in zip(trajectory.times_ns.tolist(), trajectory.positions.tolist(),

@@ -2,7 +2,8 @@
 
 Builds ``config.trajectory_from(parameters)`` — the same sampled reference the offline run
 uses — and publishes it on ``/joint_trajectory`` (transient-local, reliable; a late controller
-or arm_sim still gets it) with ``header.stamp = 0``, meaning "anchored at sim time 0", and
+or arm_sim still gets it) with ``header.stamp = 0``, meaning "anchored at sim time 0" (or, with
+``start: now`` for hardware, this node's clock at publication + ``start_delay``), and
 ``time_from_start`` of point k = k · sample_period. One message covers the whole ``duration``
 (10 s at 1 ms is 10,001 points, about 0.5 MB: fine for DDS); after the last point the reference
 holds its final position. For longer runs raise ``duration`` or coarsen ``sample_period``.
@@ -29,27 +30,32 @@ READ_ONLY = ("joint_names",)
 
 
 def _build(values):
-    return config.joint_names(values), config.trajectory_from(values)
+    if values["start"] not in ("zero", "now"):
+        raise ValueError(f"start = {values['start']!r}: must be zero (sim time 0) or now (this node's clock)")
+    start_delay = config.seconds_or_zero("start_delay", values["start_delay"], "at publication")
+    # None: anchored at sim time 0; else the delay from publication
+    return config.joint_names(values), config.trajectory_from(values), start_delay if values["start"] == "now" else None
 
 
 class TrajectoryNode(Node):
     def __init__(self):
         super().__init__(NODE_NAME)
         self.values = params.declare(self, config.TRAJECTORY, READ_ONLY)
-        names, trajectory = params.build_or_fail(_build, self.values)
+        built = params.build_or_fail(_build, self.values)
         self._publisher = self.create_publisher(JointTrajectory, interface.TRAJECTORY, LATCHED_QOS)
         self._config = ConfigPublisher(self)
-        self._publish((names, trajectory))
+        self._publish(built)
         params.ParameterGuard(self, config.TRAJECTORY, self.values, _build,
                               lambda built, _values, _changed: self._publish(built))
 
     def _publish(self, built):
-        names, trajectory = built
-        self._publisher.publish(trajectory_message(trajectory, names))
+        names, trajectory, start_delay = built
+        stamp_ns = 0 if start_delay is None else self.get_clock().now().nanoseconds + round(start_delay * 1e9)
+        self._publisher.publish(trajectory_message(trajectory, names, stamp_ns))
         self._config.publish(self.values)
         self.get_logger().info(f"published {self.values['reference.type']} trajectory on "
                                f"{self._publisher.topic_name}: {trajectory.times_ns.size} points over "
-                               f"{trajectory.duration_ns * 1e-9:g} s")
+                               f"{trajectory.duration_ns * 1e-9:g} s, starting at {stamp_ns * 1e-9:.3f} s")
 
 
 HELP = params.help_text(NODE_NAME, "Publishes the desired trajectory (one latched JointTrajectory on "
