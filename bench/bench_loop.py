@@ -70,7 +70,15 @@ PING_PONG = textwrap.dedent('''
 ''')
 
 
-ROBOTS = Path(__file__).resolve().parents[1] / "config" / "robots"
+ROOT = Path(__file__).resolve().parents[1]
+ROBOTS = ROOT / "config" / "robots"
+
+
+def code_directory(env):
+    """Where a node of ``env``'s code runs: ``python -m`` puts the working directory first on
+    sys.path, ahead of PYTHONPATH, so a baseline (PYTHONPATH=DIR) must also run in DIR — run from
+    this checkout, it would import this checkout's code."""
+    return env.get("PYTHONPATH") or str(ROOT)
 
 
 def node_command(module, *parameters, files=()):
@@ -109,7 +117,8 @@ def start_recorder(directory, name, env, parameters):
     as ``experiment`` runs it), once it says it is recording."""
     recorder = subprocess.Popen(node_command("recorder", f"output_directory:={directory}", f"bag_name:={name}",
                                              *parameters),
-                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                                env=env, cwd=code_directory(env), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
     for line in recorder.stderr:
         if "recording" in line:
             return recorder
@@ -132,16 +141,17 @@ def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", re
     sim = [ROBOTS / robot / "sim.yaml"] if robot else []
     laws = [*sim, ROBOTS / robot / f"{law}.yaml"] if robot else []
     helpers = {"recorder": start_recorder(record_directory, name, env, recorder)} if record_directory else {}
-    helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration, files=sim), env=env,
+    cwd = code_directory(env)
+    helpers["trajectory"] = subprocess.Popen(node_command("trajectory", duration, files=sim), env=env, cwd=cwd,
                                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     helpers["controller"] = subprocess.Popen(
         node_command("controller", f"min_command_subscribers:={listeners}", *controller, files=laws)
         if robot else node_command("controller", f"law:={law}", f"min_command_subscribers:={listeners}", *controller),
-        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cpu = {}
     try:
         arm = subprocess.Popen(node_command("arm_sim", duration, f"min_subscribers:={listeners}", files=sim),
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                               env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         output = arm.stderr.read()
         cpu["arm_sim"] = cpu_seconds(arm)
     finally:
