@@ -256,24 +256,31 @@ def test_the_batched_engine_gives_the_rows_of_simulates_own_code(tmp_path):
     assert any(r["diverged"] for r in single) and not all(r["diverged"] for r in single)
 
 
-def test_auto_batches_chunks_of_min_batch_scenarios_or_more(monkeypatch):
+def test_auto_batches_groups_of_min_batch_scenarios_or_more(monkeypatch):
     # Below MIN_BATCH the scalar loop is faster per scenario (bench_sweep.py --crossover); the
-    # rows are the same either way (the test above).
-    from robust_pid_control.sweep import runner
+    # rows are the same either way (the test above). A chunk's groups: one per law here.
+    from collections import Counter
 
-    batched_sizes, real = [], runner.run_batched
+    from robust_pid_control.sweep import batched, runner
 
-    def counted(spec, items):
-        batched_sizes.append(len(items))
-        return real(spec, items)
+    batch_sizes, real = [], batched._run_group
 
-    monkeypatch.setattr(runner, "run_batched", counted)
-    spec = normalize({**SMALL, "samples": 8, "chunk_size": 32})
-    small, large = runner.run_chunk(spec, range(runner.MIN_BATCH - 1)), runner.run_chunk(spec, range(runner.MIN_BATCH))
-    assert batched_sizes == [runner.MIN_BATCH]
+    def counted(spec, members, period_ns, steps):
+        batch_sizes.append(len(members))
+        return real(spec, members, period_ns, steps)
+
+    monkeypatch.setattr(batched, "_run_group", counted)
+    spec = normalize({**SMALL, "samples": 12, "chunk_size": 64})
+    laws = Counter(scenario(spec, i).law for i in range(spec["samples"] * 2 * len(SMALL["laws"])))
+    assert min(laws.values()) > batched.MIN_BATCH    # ids 0 .. MIN_BATCH: one law, one group
     same = lambda v: None if isinstance(v, float) and math.isnan(v) else v   # noqa: E731
-    assert {k: [same(v) for v in values[:runner.MIN_BATCH - 1]] for k, values in large.items()} == \
-        {k: [same(v) for v in values] for k, values in small.items()}
+    for size, batches in ((batched.MIN_BATCH - 1, []), (batched.MIN_BATCH, [batched.MIN_BATCH])):
+        batch_sizes.clear()
+        auto = runner.run_chunk(spec, range(size))
+        assert batch_sizes == batches, size           # a group under MIN_BATCH runs one by one
+        single = runner.run_chunk(spec, range(size), engine="single")
+        assert {k: [same(v) for v in values] for k, values in auto.items()} == \
+            {k: [same(v) for v in values] for k, values in single.items()}
 
 
 def test_a_ros2_control_configuration_is_swept_with_its_command_delay_by_simulates_code(tmp_path):

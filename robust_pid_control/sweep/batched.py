@@ -15,9 +15,14 @@ from robust_pid_control.core.config import trajectory_from
 from robust_pid_control.core.offline import build_loop, summary_of
 from robust_pid_control.core.simulation import DelayedCommand, DivergenceError
 from robust_pid_control.sweep.robots import robot_from
-from robust_pid_control.sweep.rows import envelope_breach, make_row
+from robust_pid_control.sweep.rows import envelope_breach, make_row, run_single
 from robust_pid_control.sweep.scenarios import scenario_parameters, settings
 
+# A batch step costs about one numpy call per term whatever B: per scenario, batching beats
+# simulate's scalar path from ~10 scenarios on (CPU per scenario, batched / single, paper arm:
+# B = 1: 8.5, 4: 2.2, 8: 1.26, 16: 0.65, 64: 0.20; bench/bench_sweep.py --crossover --duration 0.5).
+# Both give the same rows to the bit (test_sweep.py): smaller groups run one by one.
+MIN_BATCH = 10
 # What one batch may record (its scenarios' q, q̇, τ at every step): a bound per worker process.
 MEMORY_BYTES = 256 * 2**20
 
@@ -37,8 +42,9 @@ def _built(spec, item, trajectories):
     return key, (item, parameters, plant, controller, arm)
 
 
-def run_batched(spec, items):
-    """{scenario id: row} of ``items`` (scenarios of a robot with a batched model), batch by batch."""
+def run_batched(spec, items, min_batch=1):
+    """{scenario id: row} of ``items`` (scenarios of a robot with a batched model), batch by batch;
+    a group of scenarios that can share a batch but has fewer than ``min_batch`` runs one by one."""
     if not robot_from(spec["robot"]).batched:
         raise ValueError(f"robot {spec['robot']} has no batched model; use --engine single")
     groups, trajectories = {}, {}
@@ -47,6 +53,9 @@ def run_batched(spec, items):
         groups.setdefault(key, []).append(built)
     rows = {}
     for (_, period_ns, duration_ns, *_), members in groups.items():
+        if len(members) < min_batch:
+            rows.update((member[0].scenario_id, run_single(spec, member[0])) for member in members)
+            continue
         steps = int(duration_ns // period_ns)
         size = max(1, MEMORY_BYTES // batch_bytes(steps, len(members[0][4].joint_names)))
         for start in range(0, len(members), size):

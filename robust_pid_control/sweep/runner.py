@@ -12,29 +12,26 @@ import sys
 import time
 
 from robust_pid_control.core.config import command_delay_periods
-from robust_pid_control.sweep.batched import run_batched
+from robust_pid_control.sweep.batched import MIN_BATCH, run_batched
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import columns, run_single
 from robust_pid_control.sweep.scenarios import scenario, scenario_parameters
 from robust_pid_control.sweep.store import SweepStore
 
 ENGINES = ("auto", "single", "batched")
-# A batch step costs about one numpy call per term whatever B: per scenario, batching beats
-# simulate's scalar path from ~10 scenarios on (CPU per scenario, batched / single, paper arm:
-# B = 1: 8.8, 4: 2.2, 8: 1.24, 16: 0.65, 64: 0.20; bench/bench_sweep.py --crossover --duration 0.5).
-# Both give the same rows to the bit (test_sweep.py), so "auto" picks by size.
-MIN_BATCH = 10
 
 
 def run_chunk(spec, ids, engine="auto"):
-    """{column: list} of the rows of scenarios ``ids`` (a range), in id order: batched (auto, when
-    the robot has a batched model and the chunk has ``MIN_BATCH`` scenarios or more), or one by
-    one by ``simulate``'s code (single)."""
+    """{column: list} of the rows of scenarios ``ids`` (a range), in id order: batched (every
+    group that can share a batch; auto: groups of ``MIN_BATCH`` or more, when the robot has a
+    batched model and no command delay), or one by one by ``simulate``'s code (single)."""
     items = [scenario(spec, i) for i in ids]
-    auto_batched = (len(items) >= MIN_BATCH and robot_from(spec["robot"]).batched
+    auto_batched = (robot_from(spec["robot"]).batched
                     and not command_delay_periods(scenario_parameters(spec, items[0])["controller"]))
-    if engine == "batched" or (engine == "auto" and auto_batched):
+    if engine == "batched":
         rows = run_batched(spec, items)
+    elif engine == "auto" and auto_batched:
+        rows = run_batched(spec, items, MIN_BATCH)
     else:
         rows = {item.scenario_id: run_single(spec, item) for item in items}
     names = [name for name, _ in columns(spec)]

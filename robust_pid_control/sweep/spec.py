@@ -10,7 +10,7 @@ A spec (YAML) names::
     control_rate_hz: 2000         # (also a factor)
     seed: 0                       # of the random draws
     samples: 1                    # random draws per grid cell
-    chunk_size: 128               # scenarios per chunk (the unit of work, of batching, of resuming)
+    chunk_size: 512               # scenarios per chunk (the unit of work, of batching, of resuming)
     factors:
       disturbance_scale: {values: [0.5, 1, 2, 4, 8]}       # a grid
       nominal_error.m2: {uniform: [-0.5, 0.5]}            # a seeded random draw per scenario
@@ -98,7 +98,7 @@ DISTRIBUTIONS = ("values", "uniform", "loguniform", "integers", "choice")
 TOP_LEVEL = {"laws", "robot", "config", "duration", "transient", "control_rate_hz", "seed", "samples",
              "chunk_size", "factors", "name"}
 DEFAULTS = {"robot": "paper_arm", "config": [], "duration": 10.0, "transient": 1.0, "control_rate_hz": 2000.0,
-            "seed": 0, "samples": 1, "chunk_size": 128, "name": ""}
+            "seed": 0, "samples": 1, "chunk_size": 512, "name": ""}
 MAX_SCENARIOS = 10_000_000
 
 
