@@ -299,3 +299,23 @@ def test_a_ros2_control_configuration_is_swept_with_its_command_delay_by_simulat
     assert got["rms_error/joint1"][0] != undelayed["rms_error/joint1"][0]
     with pytest.raises(ValueError, match="no batched form; use --engine single"):
         runner.run_chunk(spec, range(2), engine="batched")
+
+
+def test_the_report_of_a_text_factor_names_its_levels(tmp_path):
+    # disturbance_type's levels are words: the tables print them (a number format crashed).
+    from robust_pid_control.sweep.report import write_report
+
+    spec = normalize({**SMALL, "samples": 1, "factors": {"disturbance_type": {"values": ["none", "random"]}}})
+    run_sweep(spec, tmp_path, workers=1, stream=open(os.devnull, "w"))
+    written = write_report(tmp_path / "results.parquet", tmp_path)
+    report = (tmp_path / "report.md").read_text()
+    assert "| disturbance_type | none |" in report and "| disturbance_type | random |" in report
+    assert tmp_path / "figures" / "disturbance_type.png" in written
+
+
+@pytest.mark.parametrize("name, scenarios", [("quick", 200), ("paper_robustness", 240), ("random_disturbance", 180)])
+def test_the_shipped_specs_load_with_their_documented_size(name, scenarios):
+    from robust_pid_control.sweep.spec import load_spec
+
+    spec = load_spec(Path(__file__).resolve().parents[1] / "config" / "sweeps" / f"{name}.yaml")
+    assert scenario_count(spec) == scenarios

@@ -3,8 +3,7 @@
 # disturbance u = s([1, 1]ᵀ + 2e + 5ė), and a random relative error of every parameter of the
 # nominal model (±50 %; the adaptive laws use the nominal model for the regressor's structure
 # only, g/r1, the references for M̂, Ĉ, Ĝ). 240 scenarios, 11 M control steps.
-# Random disturbances: add disturbance_type: {values: [paper, random]} and
-# disturbance_seed: {integers: [0, 1000000]} (4x the cost: their draws are per scenario).
+# Random disturbances: config/sweeps/random_disturbance.yaml (docs/robustness.md).
 #   sweep config/sweeps/paper_robustness.yaml --output runs/paper_robustness
 name: paper_robustness
 laws: [robust_adaptive_pid_known, adaptive_pd_known, robust_adaptive_pid_unknown, adaptive_pd_unknown,

@@ -122,7 +122,10 @@ def sweep_report(results_path, spec, seed=0):
 
 
 def _number(value):
-    return "—" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.3g}"
+    """A metric or a factor level for the tables; a text level (disturbance_type: random) as is."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "—"
+    return value if isinstance(value, str) else f"{value:.3g}"
 
 
 def markdown(report, title):
