@@ -60,6 +60,14 @@ def test_experiment_runs_on_the_users_domain_where_the_user_sees_its_topics(ros_
         result = subprocess.run([str(BIN / "experiment"), "--law", LAW, "--duration", "1", "--output",
                                  str(tmp_path / "runs"), "--no-plots"], capture_output=True, text=True, timeout=240)
         assert result.returncode == 0, result.stdout + result.stderr
-        session.wait_until(lambda: 2_000 * 500_000 in stamps, 30, "the run's last state (t = 1 s) in this session")
+        try:
+            session.wait_until(lambda: 2_000 * 500_000 in stamps, 30, "the run's last state (t = 1 s) in this session")
+        except AssertionError as error:
+            # Seen once in ~12 suite runs (the bag was complete): say whether this reader got
+            # nothing (never matched arm_sim's writer) or all but the last (lost at arm_sim's exit).
+            with session.lock:
+                got = sorted(set(stamps))
+            seen = f"{len(got)} distinct states, {got[0]} .. {got[-1]} ns" if got else "no state at all"
+            raise AssertionError(f"{error}; this session got {seen}\n{result.stdout}") from None
     first = result.stdout.splitlines()[0]
     assert first.startswith(f"experiment: ROS_DOMAIN_ID={ros_domain} (yours, from the environment)"), first
