@@ -287,13 +287,14 @@ def test_a_ros2_control_configuration_is_swept_with_its_command_delay_by_simulat
     # command_type float64_multi_array: one period of delay (the batched form has none, so auto
     # runs such chunks one by one and an explicit batched engine refuses).
     from robust_pid_control.sweep import runner
+    from robust_pid_control.sweep.batched import MIN_BATCH
     from robust_pid_control.sweep.rows import run_single
 
     params = tmp_path / "ros2_control.yaml"
     params.write_text("/**/controller:\n  ros__parameters:\n    command_type: float64_multi_array\n")
     spec = normalize({**SMALL, "laws": ["adaptive_pd_known"], "samples": 8, "chunk_size": 16, "config": [str(params)]})
-    got = runner.run_chunk(spec, range(runner.MIN_BATCH))
-    expected = [run_single(spec, scenario(spec, i)) for i in range(runner.MIN_BATCH)]
+    got = runner.run_chunk(spec, range(MIN_BATCH))
+    expected = [run_single(spec, scenario(spec, i)) for i in range(MIN_BATCH)]
     assert got["rms_error/joint1"] == [row["rms_error/joint1"] for row in expected]
     undelayed = runner.run_chunk(normalize({**SMALL, "laws": ["adaptive_pd_known"], "samples": 4}), range(1))
     assert got["rms_error/joint1"][0] != undelayed["rms_error/joint1"][0]

@@ -39,4 +39,4 @@ def test_a_bad_start_is_refused_in_one_line(ros_domain):
     result = subprocess.run(node_command(TRAJECTORY, {"start": "later"}), capture_output=True, text=True, timeout=120)
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip().splitlines() == [
-        "trajectory: error: start = 'later': must be zero (sim time 0) or now (this node's clock)"]
+        "trajectory: error: start = 'later': must be one of zero, now"]

@@ -166,7 +166,7 @@ class ArmSimNode(Node):
     # -- start-up -------------------------------------------------------------------------
     def _startup_blocker(self):
         if self._needs_reference and self.plant.trajectory is None:
-            return (f"waiting for {self.resolve_topic_name(interface.TRAJECTORY)} (the "
+            return (f"waiting for {self._trajectory_topic} (the "
                     f"{self.values['disturbance.type']} disturbance depends on the tracking error)")
         return subscribers.waiting_for(self, self._state_publisher, self.min_subscribers, self.subscriber_nodes)
 

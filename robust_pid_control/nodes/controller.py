@@ -131,7 +131,7 @@ class ControllerNode(Node):
         apply_os_settings(priority, False, self.get_logger().warning, whole_process=True)
         self._config_publisher.publish(self.values)
         # The resolved name: /arm1/joint_trajectory under a namespace.
-        self.get_logger().info(f"law {self.law.name}; waiting for {self.resolve_topic_name(interface.TRAJECTORY)}")
+        self.get_logger().info(f"law {self.law.name}; waiting for {self._trajectory_topic}")
 
     # -- configuration --------------------------------------------------------------------
     def _build(self, values):
@@ -254,7 +254,7 @@ class ControllerNode(Node):
 
     def _check_subscribers(self):
         blocker = subscribers.waiting_for(self, self._output.publisher, self._config.min_command_subscribers,
-                                                 self._config.command_subscriber_nodes)
+                                          self._config.command_subscriber_nodes)
         if blocker:
             self.get_logger().info(blocker, throttle_duration_sec=LOG_THROTTLE_S)
             return False

@@ -8,6 +8,8 @@ subscribe, and every subscription the graph knows that the publisher can serve m
 matched (the graph may learn of a subscription before the publisher matches it).
 """
 
+from robust_pid_control.nodes.runtime import ParameterError
+
 
 def reader_node_name(name):
     """The hidden node through which node ``name`` subscribes (the recorder's, not spun): a
@@ -17,8 +19,6 @@ def reader_node_name(name):
 
 def node_names(values, key):
     """The node names of parameter ``key`` (string[]), each non-empty; ParameterError otherwise."""
-    from robust_pid_control.nodes.runtime import ParameterError
-
     names = list(values[key])
     bad = [name for name in names if not name.strip() or " " in name]
     if bad:

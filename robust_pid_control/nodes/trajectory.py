@@ -30,8 +30,6 @@ READ_ONLY = ("joint_names",)
 
 
 def _build(values):
-    if values["start"] not in ("zero", "now"):
-        raise ValueError(f"start = {values['start']!r}: must be zero (sim time 0) or now (this node's clock)")
     start_delay = config.seconds_or_zero("start_delay", values["start_delay"], "at publication")
     # None: anchored at sim time 0; else the delay from publication
     return config.joint_names(values), config.trajectory_from(values), start_delay if values["start"] == "now" else None

@@ -34,17 +34,16 @@ def _built(spec, item, trajectories):
     if reference not in trajectories:
         trajectories[reference] = trajectory_from(parameters["trajectory"])
     plant, controller, arm = build_loop(parameters, warn=False, trajectory=trajectories[reference])
-    if isinstance(controller, DelayedCommand):
-        raise ValueError("command_type float64_multi_array (one period of command delay) has no batched form; "
-                         "use --engine single")
     key = (item.law, arm.period_ns, arm.duration_ns or controller.trajectory.duration_ns, arm.substeps,
-           reference, type(arm.disturbance).__name__)
+           reference, type(arm.disturbance).__name__, isinstance(controller, DelayedCommand))
     return key, (item, parameters, plant, controller, arm)
 
 
-def run_batched(spec, items, min_batch=1):
-    """{scenario id: row} of ``items`` (scenarios of a robot with a batched model), batch by batch;
-    a group of scenarios that can share a batch but has fewer than ``min_batch`` runs one by one."""
+def run_batched(spec, items, auto=False):
+    """{scenario id: row} of ``items`` (scenarios of a robot with a batched model), batch by batch.
+
+    A group of scenarios with command delay (ros2_control's command_type) has no batched form:
+    refused, or with ``auto`` run one by one by simulate's code, as is a group under ``MIN_BATCH``."""
     if not robot_from(spec["robot"]).batched:
         raise ValueError(f"robot {spec['robot']} has no batched model; use --engine single")
     groups, trajectories = {}, {}
@@ -52,8 +51,11 @@ def run_batched(spec, items, min_batch=1):
         key, built = _built(spec, item, trajectories)
         groups.setdefault(key, []).append(built)
     rows = {}
-    for (_, period_ns, duration_ns, *_), members in groups.items():
-        if len(members) < min_batch:
+    for (_, period_ns, duration_ns, *_, delayed), members in groups.items():
+        if delayed and not auto:
+            raise ValueError("command_type float64_multi_array (one period of command delay) has no batched form; "
+                             "use --engine single")
+        if delayed or (auto and len(members) < MIN_BATCH):
             rows.update((member[0].scenario_id, run_single(spec, member[0])) for member in members)
             continue
         steps = int(duration_ns // period_ns)

@@ -11,11 +11,10 @@ import signal
 import sys
 import time
 
-from robust_pid_control.core.config import command_delay_periods
-from robust_pid_control.sweep.batched import MIN_BATCH, run_batched
+from robust_pid_control.sweep.batched import run_batched
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import columns, run_single
-from robust_pid_control.sweep.scenarios import scenario, scenario_parameters
+from robust_pid_control.sweep.scenarios import scenario
 from robust_pid_control.sweep.store import SweepStore
 
 ENGINES = ("auto", "single", "batched")
@@ -23,15 +22,11 @@ ENGINES = ("auto", "single", "batched")
 
 def run_chunk(spec, ids, engine="auto"):
     """{column: list} of the rows of scenarios ``ids`` (a range), in id order: batched (every
-    group that can share a batch; auto: groups of ``MIN_BATCH`` or more, when the robot has a
-    batched model and no command delay), or one by one by ``simulate``'s code (single)."""
+    group that can share a batch; auto, when the robot has a batched model: what
+    ``run_batched(auto=True)`` batches), or one by one by ``simulate``'s code (single)."""
     items = [scenario(spec, i) for i in ids]
-    auto_batched = (robot_from(spec["robot"]).batched
-                    and not command_delay_periods(scenario_parameters(spec, items[0])["controller"]))
-    if engine == "batched":
-        rows = run_batched(spec, items)
-    elif engine == "auto" and auto_batched:
-        rows = run_batched(spec, items, MIN_BATCH)
+    if engine == "batched" or (engine == "auto" and robot_from(spec["robot"]).batched):
+        rows = run_batched(spec, items, auto=engine == "auto")
     else:
         rows = {item.scenario_id: run_single(spec, item) for item in items}
     names = [name for name, _ in columns(spec)]
