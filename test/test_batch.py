@@ -17,7 +17,7 @@ from robust_pid_control.core.batch import (
     simulate_batch,
 )
 from robust_pid_control.core.disturbance import AffineDisturbance, RandomDisturbance, SinusoidalDisturbance
-from robust_pid_control.core.laws import LAWS, make_law
+from robust_pid_control.core.laws import LAWS, PAPER_LAWS, make_law
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
@@ -177,3 +177,33 @@ def test_any_n_joint_model_runs_through_the_same_code_alone_and_batched(name):
         assert np.array_equal(run.q[:, i], log.q) and np.array_equal(run.tau[:, i], log.tau)
     late = log.t >= 1.0
     assert np.abs(log.q - log.q_d)[late].max() < 0.05
+
+
+@pytest.mark.parametrize("name", PAPER_LAWS)
+@pytest.mark.parametrize("change", ["assign", "reset", "carry_over"])
+def test_an_n_joint_law_uses_state_set_between_updates(name, change):
+    """A single n-joint law keeps its array state between updates; an assignment of P̂, ∫e, b̂ or ε,
+    a reset or a carried-over P̂ between two updates must still be what the next update uses."""
+    model = ThreeMasses()
+    settings = {"kp": [100.0] * 3, "kd": [40.0] * 3, "phi": [2.0] * 3}
+    law, fresh = make_law(name, model, settings), make_law(name, model, settings)
+    rng = np.random.default_rng(3)
+    states = [(rng.uniform(-1, 1, 3), rng.uniform(-1, 1, 3), [rng.uniform(-1, 1, 3) for _ in range(3)])
+              for _ in range(6)]
+    for q, qd, reference in states[:5]:
+        law.update(q, qd, reference, DT)
+    if change == "reset":
+        law.reset()
+    else:
+        source = make_law(name, model, {**settings, "p_hat0": [0.3, -0.2, 0.7]})
+        for laws in (law, fresh):
+            if change == "assign":
+                laws.parameter_estimate, laws.integral_error = [0.3, -0.2, 0.7], [0.01, 0.02, -0.03]
+                if laws.bound_adaptive:
+                    laws.bound_estimate, laws.epsilon = 2.5, 0.4
+            else:               # as a run-time switch: the new law starts afresh with the old P̂
+                laws.reset()
+                laws.carry_over_from(source)
+    q, qd, reference = states[5]
+    assert np.array_equal(law.update(q, qd, reference, DT), fresh.update(q, qd, reference, DT))
+    assert np.array_equal(law.snapshot(), fresh.snapshot())

@@ -28,12 +28,25 @@ def _sum(terms):
     return total
 
 
+# Row-wise products for the n-joint form. numpy >= 2.2's gufuncs dispatch in half einsum's time
+# (a UR5 step makes five such calls); the numpy 1.26 of a ROS Jazzy install has einsum only. Each
+# treats every row alike, so a batch of one and a batch of many agree to the bit either way.
+_vecdot = getattr(np, "vecdot", None) or (lambda a, b: np.einsum("...i,...i->...", a, b))
+_matvec = getattr(np, "matvec", None) or (lambda m, v: np.einsum("...ij,...j->...i", m, v))
+_vecmat = getattr(np, "vecmat", None) or (lambda v, m: np.einsum("...i,...ij->...j", v, m))
+
+
 def _norms(a, ordered):
     """‖a_b‖ per scenario of (B, n): left to right as the scalar path when ``ordered``, else one
-    einsum (n-joint models have no scalar path; 2n − 1 numpy calls per norm were a tenth of a UR5 step)."""
+    row-wise dot (n-joint models have no scalar path; 2n − 1 numpy calls per norm were a tenth of a UR5 step)."""
     if ordered:
         return np.sqrt(_sum(a[:, j] * a[:, j] for j in range(a.shape[1])))
-    return np.sqrt(np.einsum("bi,bi->b", a, a))
+    return np.sqrt(_vecdot(a, a))
+
+
+def _one(value):
+    """A single model's result as a batch of one (models may return any float sequence)."""
+    return np.asarray(value, dtype=float)[None]
 
 
 class ModelBatch:
@@ -42,27 +55,37 @@ class ModelBatch:
     def __init__(self, models):
         self.models = list(models)
         self.n_joints, self.n_parameters = self.models[0].n_joints, self.models[0].n_parameters
+        # A single run calls the model's methods on row 0 directly: at B = 1 the generic
+        # per-scenario dispatch cost as much as a Pinocchio call (bench/bench_urdf.py).
+        self._single = self.models[0] if len(self.models) == 1 else None
 
     def _each(self, method, *arrays):
-        if len(self.models) == 1:     # a single run: np.stack's checks cost more than a Pinocchio call
-            return np.asarray(getattr(self.models[0], method)(*(a[0] for a in arrays)), dtype=float)[None]
         return np.stack([getattr(model, method)(*(a[i] for a in arrays)) for i, model in enumerate(self.models)])
 
     def regressor(self, q, qd, qd_k, qdd_k):
         """Ψ (B, n, m) of eq. (5)."""
+        single = self._single
+        if single is not None:
+            return _one(single.regressor(q[0], qd[0], qd_k[0], qdd_k[0]))
         return self._each("regressor", q, qd, qd_k, qdd_k)
 
     def gravity_vector(self, q):
-        return self._each("gravity_vector", q)
+        single = self._single
+        return self._each("gravity_vector", q) if single is None else _one(single.gravity_vector(q[0]))
 
     def mass_matrix(self, q):
-        return self._each("mass_matrix", q)
+        single = self._single
+        return self._each("mass_matrix", q) if single is None else _one(single.mass_matrix(q[0]))
 
     def coriolis_matrix(self, q, qd):
-        return self._each("coriolis_matrix", q, qd)
+        single = self._single
+        return self._each("coriolis_matrix", q, qd) if single is None else _one(single.coriolis_matrix(q[0], qd[0]))
 
     def forward_dynamics(self, q, qd, net_torque):
         """q̈ (B, n) of eq. (1) for net torques τ − u (B, n)."""
+        single = self._single
+        if single is not None:
+            return _one(single.forward_dynamics(q[0], qd[0], net_torque[0]))
         return self._each("forward_dynamics", q, qd, net_torque)
 
 
@@ -143,6 +166,18 @@ def _matrix_vector(matrix, vector):
     return _sum(matrix[:, :, j] * vector[:, j, None] for j in range(vector.shape[1]))
 
 
+def _state_of(law):
+    """The objects that hold an adaptive law's state: its ∫e and P̂ lists (replaced, never mutated,
+    on every update or assignment) and the floats b̂, ε. Kept (not their ids, which a new object
+    may reuse) and compared by identity."""
+    return (law, law._integral_error, law._parameter_estimate, getattr(law, "bound_estimate", None),
+            getattr(law, "epsilon", None))
+
+
+def _same_objects(first, second):
+    return all(a is b for a, b in zip(first, second, strict=True))
+
+
 class LawBatch:
     """B laws of one class (each with its own gains and nominal model), stepped together.
 
@@ -172,16 +207,23 @@ class LawBatch:
         diagonal = all(law._phi_diagonal is not None for law in laws)
         self.phi_diagonal = np.array([law._phi_diagonal for law in laws]) if diagonal else None
         self.bound = stack("bound")
+        self.bound_columns = tuple(self.bound.T.copy())       # b1..b4 per scenario, (B,) each
+        self.no_integral = np.zeros(self.size)                 # ‖∫e‖ of the PD laws
         if self.bound_adaptive:
             self.lambda1, self.lambda2 = stack("lambda1"), stack("lambda2")
             self.epsilon_floor, self.bound_leakage = stack("epsilon_floor"), stack("bound_leakage")
             self._decay = (None, None)
         else:
             self.boundary_layer = stack("boundary_layer")
+            self.any_boundary_layer = bool(self.boundary_layer.any())
+        self._stored = None
         self.load(laws)
 
     def load(self, laws):
         if not self.adaptive:
+            return
+        stored = self._stored       # a single law's state as the last ``store`` left it: still here
+        if stored is not None and len(laws) == 1 and _same_objects(stored, _state_of(laws[0])):
             return
         self.integral_error = np.array([law._integral_error for law in laws], dtype=float)
         self.parameter_estimate = np.array([law._parameter_estimate for law in laws], dtype=float)
@@ -197,6 +239,7 @@ class LawBatch:
             law._parameter_estimate = self.parameter_estimate[i].tolist()
             if self.bound_adaptive:
                 law.bound_estimate, law.epsilon = float(self.bound_estimate[i]), float(self.epsilon[i])
+        self._stored = _state_of(laws[0]) if len(laws) == 1 else None
 
     def torque(self, q, qd, q_d, qd_d, qdd_d):
         """(τ, e, ė, x, pending) at states q, q̇ (B, n) for the references q_d, q̇_d, q̈_d (B, n)."""
@@ -224,7 +267,7 @@ class LawBatch:
             qd_k = qd_d - gamma * e
             qdd_k = qdd_d - gamma * de
             feedback = self.minus_kp * e - self.kd * de
-            ie_norm = np.zeros(len(q))
+            ie_norm = self.no_integral
         psi = self.model.regressor(q, qd, qd_k, qdd_k)     # Ψ of (5)
         e_norm, de_norm = _norms(e, self._ordered), _norms(de, self._ordered)
         x_norm = xi = None
@@ -236,10 +279,10 @@ class LawBatch:
             factor = np.divide(bxi * bxi, denominator, out=np.zeros(len(q)), where=denominator != 0.0)
             robust = -factor[:, None] * x
         else:                                              # (9), sat(x/φ) with a boundary layer
-            b = self.bound
-            gain = (b[:, 0] + b[:, 1] * e_norm + b[:, 2] * de_norm + b[:, 3] * ie_norm)[:, None]
-            layer = self.boundary_layer[:, None]
-            if layer.any():
+            b1, b2, b3, b4 = self.bound_columns
+            gain = (b1 + b2 * e_norm + b3 * de_norm + b4 * ie_norm)[:, None]
+            if self.any_boundary_layer:
+                layer = self.boundary_layer[:, None]
                 ratio = np.divide(x, layer, out=np.zeros_like(x), where=layer > 0)
                 robust = np.where(layer > 0, -gain * np.clip(ratio, -1.0, 1.0), -gain * np.sign(x))
             else:
@@ -248,7 +291,7 @@ class LawBatch:
         if self._ordered:
             estimate = _sum([0.0, *(psi[:, :, j] * p_hat[:, j, None] for j in range(p_hat.shape[1]))])
         else:
-            estimate = np.einsum("bij,bj->bi", psi, p_hat)
+            estimate = _matvec(psi, p_hat)
         tau = feedback + estimate + robust                 # (7) / (31)
         return tau, e, de, x, (psi, xi, x_norm)
 
@@ -262,12 +305,12 @@ class LawBatch:
             psi_t_x = np.stack([_sum(x[:, i] * psi[:, i, j] for i in range(x.shape[1]))
                                 for j in range(p_hat.shape[1])], axis=1)                      # Ψᵀx
         else:
-            psi_t_x = np.einsum("bij,bi->bj", psi, x)
+            psi_t_x = _vecmat(x, psi)
         if self.phi_diagonal is not None:
             self.parameter_estimate = p_hat - dt * (self.phi_diagonal * psi_t_x)     # (10)
         else:
             rate = (_sum([0.0, *(self.phi[:, :, j] * psi_t_x[:, j, None] for j in range(psi_t_x.shape[1]))])
-                    if self._ordered else np.einsum("bjk,bk->bj", self.phi, psi_t_x))
+                    if self._ordered else _matvec(self.phi, psi_t_x))
             self.parameter_estimate = p_hat - dt * rate
         if self.integral:
             self.integral_error = self.integral_error + dt * e
@@ -297,15 +340,29 @@ class DisturbanceBatch:
             self.omega = np.array([d.omega for d in self.items])[:, None]
             self.shift = self.items[0]._shift
         self.zero = np.zeros((len(self.items), n_joints))
+        # u(t, e, ė) of the kind, chosen once (the plant evaluates it at every RK4 stage).
+        if self.kind is NoDisturbance:
+            self._evaluate = self._none
+        elif self.kind is not None and issubclass(self.kind, AffineDisturbance):
+            self._evaluate = self._affine
+        elif self.kind is SinusoidalDisturbance:
+            self._evaluate = self._sinusoidal
+        else:
+            self._evaluate = self._each
 
     def __call__(self, t, e, de):
-        kind = self.kind
-        if kind is NoDisturbance:
-            return self.zero
-        if kind is not None and issubclass(kind, AffineDisturbance):
-            return self.constant + self.error_gain * e + self.velocity_error_gain * de
-        if kind is SinusoidalDisturbance:
-            return self.amplitude * np.sin(self.omega * t + self.shift)
+        return self._evaluate(t, e, de)
+
+    def _none(self, t, e, de):
+        return self.zero
+
+    def _affine(self, t, e, de):
+        return self.constant + self.error_gain * e + self.velocity_error_gain * de
+
+    def _sinusoidal(self, t, e, de):
+        return self.amplitude * np.sin(self.omega * t + self.shift)
+
+    def _each(self, t, e, de):
         return np.stack([np.asarray(d(t, None if e is None else e[i], None if de is None else de[i]), dtype=float)
                          for i, d in enumerate(self.items)])
 
@@ -318,8 +375,8 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
 
     def acceleration(stage_ns, p, v):
         if reference:
-            r, w, _ = trajectory.sample_floats_ns(stage_ns)
-            u = disturbance(stage_ns * 1e-9, p - np.array(r), v - np.array(w))
+            r, w, _ = trajectory.sample_ns(stage_ns)       # cached arrays: stages share times
+            u = disturbance(stage_ns * 1e-9, p - r, v - w)
         else:
             u = disturbance(stage_ns * 1e-9, None, None)
         return model.forward_dynamics(p, v, tau - u)

@@ -181,7 +181,7 @@ class ControlLaw:
             batch.load([self])
         tau, e, de, x, pending = batch.torque(q, qd, q_d, qd_d, qdd_d)
         self._q = q[0]
-        self._record(e[0], de[0], x[0], tau[0])
+        self._record(e[0], de[0], x[0], tau[0], batch)
         batch.advance(e, x, pending, dt)
         batch.store([self])
         return tau[0]
@@ -193,14 +193,18 @@ class ControlLaw:
     def snapshot_dict(self):
         return dict(zip(self.labels, self.snapshot().tolist(), strict=True))
 
-    def _record(self, e, de, x, tau):
-        parts = [e, de, self.integral_error, x, tau]
-        if self.adaptive:
-            parts.append(self.parameter_estimate)
+    def _record(self, e, de, x, tau, batch):
+        """The snapshot from the values τ was computed from: the state still in ``batch`` (a
+        ``LawBatch`` of this law alone, loaded and not yet advanced)."""
+        if not self.adaptive:
+            self._snapshot = np.concatenate((e, de, np.zeros(self.n), x, tau))
+            return
+        ie, p_hat = batch.integral_error[0], batch.parameter_estimate[0]
+        parts = [e, de, ie, x, tau, p_hat]
         if self.bound_adaptive:
             parts.append((self.bound_estimate, self.epsilon))
-        if self.truth is not None and self.has_lyapunov:
-            parts.append((self.lyapunov(x, e),))
+        if self.truth is not None:
+            parts.append((self._lyapunov_value(x, e, ie, p_hat, self._q),))
         self._snapshot = np.concatenate(parts)
 
 
@@ -261,8 +265,11 @@ class _AdaptiveLaw(ControlLaw):
         # Float copies for the hot path; the weights of e and ∫e in (12).
         self._minus_kp, self._kd = (-self.kp).tolist(), self.kd.tolist()
         self._ki = self.ki.tolist() if self.integral else None
-        self._e_weight = (self.kp + self.gamma * self.kd).tolist()
-        self._ie_weight = (self.kp + self.gamma * self.ki).tolist() if self.integral else None
+        self._e_weights = self.kp + self.gamma * self.kd
+        self._ie_weights = self.kp + self.gamma * self.ki if self.integral else None
+        self._e_weight = self._e_weights.tolist()
+        self._ie_weight = self._ie_weights.tolist() if self.integral else None
+        self._phi_inverse_diagonal = 1.0 / np.diag(self.phi) if diagonal else None
         if self.bound_adaptive:
             self.lambda1 = _positive(s, "lambda1")
             self.lambda2 = _positive(s, "lambda2")
@@ -297,16 +304,19 @@ class _AdaptiveLaw(ControlLaw):
             self.parameter_estimate = other.parameter_estimate
 
     def lyapunov(self, x, e):
-        """(12) / (35) with the true model and bound; the PD analogue drops the ∫e terms."""
-        true_model = self.truth[0]
-        x, e = np.asarray(x, dtype=float), np.asarray(e, dtype=float)
-        p_tilde = self.parameter_estimate - self._true_parameters()
-        ie = self.integral_error
-        value = x @ true_model.mass_matrix(np.asarray(self._q, dtype=float)) @ x
-        value += e @ ((self.kp + self.gamma * self.kd) * e)
-        value += p_tilde @ self._phi_inverse @ p_tilde
+        """(12) / (35) with the true model and bound at the last update's state; the PD analogue
+        drops the ∫e terms."""
+        return self._lyapunov_value(np.asarray(x, dtype=float), np.asarray(e, dtype=float), self.integral_error,
+                                    self.parameter_estimate, np.asarray(self._q, dtype=float))
+
+    def _lyapunov_value(self, x, e, ie, p_hat, q):
+        """``lyapunov`` from arrays: x, e, ∫e (n,), P̂ (m,) and the state q τ was computed at."""
+        p_tilde = p_hat - self._true_parameters()
+        value = x @ (self.truth[0].mass_matrix(q) @ x) + e @ (self._e_weights * e)
+        inverse = self._phi_inverse_diagonal
+        value += p_tilde @ (p_tilde * inverse if inverse is not None else self._phi_inverse @ p_tilde)
         if self.integral:
-            value += ie @ ((self.kp + self.gamma * self.ki) * ie)
+            value += ie @ (self._ie_weights * ie)
         return 0.5 * (value + self._bound_lyapunov_terms())
 
     def _bound_lyapunov_terms(self):

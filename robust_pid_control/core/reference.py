@@ -166,7 +166,8 @@ class SampledTrajectory:
             return cached
         if len(self._cache) > 16:
             self._cache.clear()
-        result = self._cache[t_ns] = tuple(np.array(v) for v in self.sample_floats_ns(t_ns))
+        position, velocity, acceleration = self.sample_floats_ns(t_ns)
+        result = self._cache[t_ns] = (np.array(position), np.array(velocity), np.array(acceleration))
         return result
 
     def sample_floats_ns(self, t_ns):
@@ -209,12 +210,10 @@ class SampledTrajectory:
                                     [2.0 * a2 + s_6 * a3 + s2_12 * a4 + s3_20 * a5,
                                      2.0 * b2 + s_6 * b3 + s2_12 * b4 + s3_20 * b5])
             return result
-        position, velocity, acceleration = [], [], []
-        for c0, c1, c2, c3, c4, c5 in rows:
-            position.append(c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5)
-            velocity.append(c1 + s_2 * c2 + s2_3 * c3 + s3_4 * c4 + s4_5 * c5)
-            acceleration.append(2.0 * c2 + s_6 * c3 + s2_12 * c4 + s3_20 * c5)
-        result = cache[t_ns] = (position, velocity, acceleration)
+        result = cache[t_ns] = (
+            [c0 + c1 * s + c2 * s2 + c3 * s3 + c4 * s4 + c5 * s5 for c0, c1, c2, c3, c4, c5 in rows],
+            [c1 + s_2 * c2 + s2_3 * c3 + s3_4 * c4 + s4_5 * c5 for _, c1, c2, c3, c4, c5 in rows],
+            [2.0 * c2 + s_6 * c3 + s2_12 * c4 + s3_20 * c5 for _, _, c2, c3, c4, c5 in rows])
         return result
 
     def _endpoint(self, t_ns):

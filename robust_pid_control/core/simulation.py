@@ -219,7 +219,8 @@ class ArmPlant:
     def step_generic(self, t_ns, period_ns, q, qd, tau):
         """``step`` in n-DOF array form: the plant as a batch of one (``core.batch.rk4_step``, the
         code a sweep's batches run), for any ``ManipulatorModel``."""
-        q, qd, tau = (np.asarray(a, dtype=float).reshape(1, -1) for a in (q, qd, tau))
+        q, qd, tau = (a[None] if type(a) is np.ndarray and a.dtype == float and a.ndim == 1 else
+                      np.asarray(a, dtype=float).reshape(1, -1) for a in (q, qd, tau))
         batch = self._batch
         if batch is None or batch[0] is not self.model or batch[1] is not self.disturbance:
             batch = self._batch = (self.model, self.disturbance, model_batch([self.model]),
@@ -267,8 +268,9 @@ class ControllerStep:
         last_t_ns, law = self.last_t_ns, self.law
         dt_ns = self.default_period_ns if last_t_ns is None else t_ns - last_t_ns
         self.last_t_ns = t_ns
-        # The float form when the trajectory has one (the law works on floats for n = 2).
-        sample = getattr(self.trajectory, "sample_floats_ns", None)
+        # The float form when the trajectory has one and the law works on floats (n = 2); arrays
+        # for the n-joint array form (cached per time, shared with the plant's RK4 stages).
+        sample = getattr(self.trajectory, "sample_floats_ns", None) if law.n == 2 else None
         reference = self._reference = self.trajectory.sample_ns(t_ns) if sample is None else sample(t_ns)
         try:
             tau = law.update(q, qd, reference, dt_ns * 1e-9)

@@ -269,8 +269,9 @@ class UrdfArm(ManipulatorModel):
         configuration = self.configuration(q)
         qd, qd_k, qdd_k = (np.asarray(a, dtype=float) for a in (qd, qd_k, qdd_k))
         model, data = self.model, self.data
-        first = 2.0 * pin.computeJointTorqueRegressor(model, data, configuration, (qd + qd_k) * _POLAR, 0.5 * qdd_k)
-        return first - pin.computeJointTorqueRegressor(model, data, configuration, 0.5 * (qd - qd_k), self._zero)
+        psi = 2.0 * pin.computeJointTorqueRegressor(model, data, configuration, (qd + qd_k) * _POLAR, 0.5 * qdd_k)
+        psi -= pin.computeJointTorqueRegressor(model, data, configuration, 0.5 * (qd - qd_k), self._zero)
+        return psi
 
     def inverse_dynamics(self, q, qd, qdd):
         """M q̈ + C q̇ + G by RNEA, (n,), N·m."""
