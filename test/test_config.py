@@ -33,6 +33,26 @@ def test_all_nodes_section_applies_to_every_node_and_later_files_win(tmp_path):
     assert config.node_parameters("controller", [first, second])["control_period"] == 0.0001
 
 
+def test_an_all_nodes_entry_no_node_has_is_rejected_and_other_nodes_entries_pass(tmp_path):
+    """``/**`` may set another node's parameter (the recorder's ``bag_name``, the trajectory's
+    ``reference.type``) but a name no node has — a typo — fails, with the closest real name."""
+    shared = write(tmp_path, "/**:\n  ros__parameters:\n    bag_name: run1\n    reference.type: cosine\n"
+                             "    use_sim_time: true\n")
+    assert config.node_parameters("controller", [shared])["law"] == "robust_adaptive_pid_known"
+    typo = write(tmp_path, "/**:\n  ros__parameters:\n    contrl_period: 0.001\n")
+    for node in config.NODE_PARAMETERS:
+        with pytest.raises(ValueError, match=r"section /\*\* sets 'contrl_period', which no node of "
+                                             r"robust_pid_control has; did you mean 'control_period'\?"):
+            config.node_parameters(node, [typo])
+
+
+def test_the_recorders_parameter_names_in_core_are_the_recorders():
+    pytest.importorskip("rclpy")
+    from robust_pid_control.nodes.recorder import PARAMETERS
+
+    assert set(config.RECORDER_PARAMETER_NAMES) == set(PARAMETERS)
+
+
 def test_unknown_parameter_in_a_file_is_rejected_naming_it(tmp_path):
     path = write(tmp_path, "controller:\n  ros__parameters:\n    kpp: [1.0, 2.0]\n")
     with pytest.raises(ValueError, match=r"controller has no parameter 'kpp'; valid: .*kp"):

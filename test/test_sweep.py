@@ -44,6 +44,20 @@ def rows(directory):
     return [{k: None if isinstance(v, float) and math.isnan(v) else v for k, v in row.items()} for row in table]
 
 
+@pytest.mark.parametrize(("text", "message"), [
+    ("/**:\n  ros__parameters:\n    contrl_period: 0.001\n", "sets 'contrl_period', which no node of "
+     "robust_pid_control has; did you mean 'control_period'?"),
+    ("controller:\n  ros__parameters:\n    kpp: [1.0, 2.0]\n", "controller has no parameter 'kpp'"),
+])
+def test_a_config_file_with_a_name_no_node_has_fails_the_spec(tmp_path, text, message):
+    (tmp_path / "typo.yaml").write_text(text)
+    spec = write_spec(tmp_path / "spec.yaml", {**SMALL, "config": ["typo.yaml"]})
+    result = sweep_cli(spec, "--output", tmp_path / "out")
+    assert result.returncode == 2 and result.stderr.startswith("sweep: error: config: parameter file "), result.stderr
+    assert message in result.stderr and result.stderr.count("\n") == 1
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize(("change", "message"), [
     ({"factors": {"disturbance_scal": {"values": [1]}}}, "unknown factor 'disturbance_scal'; valid: disturbance_scale"),
     ({"factors": {"disturbance_scale": {"values": [-1]}}},

@@ -6,6 +6,7 @@ their core objects with these functions; the offline simulator reads the same ``
 YAML files into the same dicts. The defaults are the paper's experiment (NOTES.md).
 """
 
+import difflib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -573,6 +574,25 @@ def is_standard_parameter(name):
     return name in STANDARD_PARAMETERS or name.startswith(STANDARD_PARAMETER_PREFIX)
 
 
+# The recorder's parameters (declared in nodes/recorder.py, which needs rclpy): named here so
+# that a ``/**`` entry no node of the package has is caught by the CLIs too (test_config.py
+# checks the two lists agree).
+RECORDER_PARAMETER_NAMES = ("topics", "output_directory", "bag_name", "chunk_size", "compression", "overwrite",
+                            "queue_depth", "log_time")
+
+
+def package_parameter_names():
+    """Every parameter name some node of this package declares."""
+    return {spec.name for specs in NODE_PARAMETERS.values() for spec in specs} | set(RECORDER_PARAMETER_NAMES)
+
+
+def foreign_parameter_message(file, name):
+    """The line for a ``/**`` (all nodes) entry that no node of this package declares."""
+    close = difflib.get_close_matches(name, sorted(package_parameter_names()), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else "; the nodes' parameters are in docs/parameters.md"
+    return f"parameter file {file}: section /** sets {name!r}, which no node of robust_pid_control has{hint}"
+
+
 def unknown_parameter_message(node, name, valid):
     """The one line every entry point (CLIs and nodes) uses for a parameter ``node`` lacks."""
     return f"{node} has no parameter {name!r}; valid: {', '.join(sorted(valid))}"
@@ -587,8 +607,12 @@ def node_parameters(node, files=(), overrides=None):
         for section in ("**", node):
             for name, value in sections.get(section, {}).items():
                 if name not in parameters:
-                    if section == "**" or is_standard_parameter(name):
+                    if is_standard_parameter(name):
                         continue
+                    if section == "**":         # another node's parameter, or a typo
+                        if name in package_parameter_names():
+                            continue
+                        raise ValueError(foreign_parameter_message(file, name))
                     raise ValueError(f"parameter file {file}: {unknown_parameter_message(node, name, parameters)}")
                 parameters[name] = value
     parameters.update(overrides or {})

@@ -101,13 +101,6 @@ def declare(node, specs, read_only=()):
     return values
 
 
-def package_parameter_names():
-    """Every parameter name some node of this package declares."""
-    from robust_pid_control.nodes.recorder import PARAMETERS as RECORDER
-
-    return {spec.name for specs in config.NODE_PARAMETERS.values() for spec in specs} | set(RECORDER)
-
-
 def refuse_unknown_overrides(node, own_names):
     """ParameterError when the node was given (by ``--params-file`` or ``-p``) a parameter that
     neither it (``own_names``), rclpy, nor another node of this package declares."""
@@ -118,7 +111,7 @@ def refuse_unknown_overrides(node, own_names):
     unknown = sorted(name for name in given if name not in own and not node.has_parameter(name)
                      and not config.is_standard_parameter(name))
     if unknown:
-        foreign = package_parameter_names()
+        foreign = config.package_parameter_names()
         unknown = [name for name in unknown if name not in foreign]
     if unknown:
         raise ParameterError(config.unknown_parameter_message(node.get_name(), unknown[0], own))

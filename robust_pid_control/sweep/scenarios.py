@@ -76,8 +76,9 @@ def scenario_parameters(spec, item):
     parameters = experiment_parameters(None, (), run["duration_s"], run["control_rate_hz"])
     for node, values in spec["overrides"].items():
         for target in parameters if node == "**" else (node,):
-            if target in parameters:
-                parameters[target].update(values)
+            if target in parameters:        # /** entries go to the nodes that have them
+                parameters[target].update(values if node != "**" else
+                                          {name: v for name, v in values.items() if name in parameters[target]})
     parameters["controller"]["law"] = item.law
     robot = robot_from(spec["robot"])
     arm, controller, factors = parameters["arm_sim"], parameters["controller"], item.factors

@@ -26,7 +26,7 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from robust_pid_control.core.config import load_parameter_file, read_yaml
+from robust_pid_control.core.config import NODE_PARAMETERS, load_parameter_file, node_parameters, read_yaml
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.sweep.robots import robot_from
@@ -144,6 +144,8 @@ def _config_overrides(files, base):
         path = (base / file) if not Path(file).is_absolute() else Path(file)
         try:
             sections = load_parameter_file(path)
+            for node in NODE_PARAMETERS:        # the names each node would reject, a typo in /**
+                node_parameters(node, [path])
         except ValueError as error:
             raise SpecError(f"config: {error}") from None
         for node, values in sections.items():
