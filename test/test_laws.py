@@ -301,8 +301,15 @@ def test_phi_must_be_positive_definite():
 
 
 def test_phi_of_wrong_size_names_the_sizes():
-    with pytest.raises(GainError, match=r"phi has 4 entries: give 3 \(diagonal\) or 9"):
+    with pytest.raises(GainError, match=r"phi has 4 entries: give 3 \(diagonal\), 9 .* or 1 \(the same for every"):
         make_law("adaptive_pd_known", ARM, {"phi": [1, 1, 1, 1]})
+
+
+def test_one_phi_value_is_that_value_for_every_parameter_and_an_empty_p_hat0_is_zero():
+    law = make_law("adaptive_pd_known", ARM, {"phi": [2.5], "p_hat0": []})
+    assert np.array_equal(law.phi, 2.5 * np.eye(3)) and np.array_equal(law.parameter_estimate, np.zeros(3))
+    with pytest.raises(GainError, match=r"p_hat0 = \[1.0\]: must have 3 entries \(one per parameter\)"):
+        make_law("adaptive_pd_known", ARM, {"p_hat0": [1.0]})
 
 
 @pytest.mark.parametrize("key", ["lambda1", "lambda2"])

@@ -41,11 +41,12 @@ def test_paper_urdf_adapts_20_barycentric_parameters_and_tracks():
     assert np.all(rms < [0.016, 0.04])
 
 
-def _robot_loop(robot, law, duration_s, rate_hz=None, effort_limit=True, truth=True):
-    """The robot's shipped experiment (at ``rate_hz``, default its config's 2 kHz); the law's
-    Lyapunov truth is the true plant (payload included) and Σb. Without ``effort_limit`` no
-    saturation (the proofs assume none)."""
+def _robot_loop(robot, law, duration_s, rate_hz=None, effort_limit=True, truth=True, controller=None):
+    """The robot's shipped experiment (at ``rate_hz``, default its config's 2 kHz; ``controller``:
+    parameters to change); the law's Lyapunov truth is the true plant (payload included) and Σb.
+    Without ``effort_limit`` no saturation (the proofs assume none)."""
     parameters = experiment_parameters(law, duration_s=duration_s, control_rate_hz=rate_hz, robot=robot)
+    parameters["controller"].update(controller or {})
     parameters["arm_sim"]["realtime.spin_wait"] = 0.0       # (real-time mode only; must be < T)
     plant, controller, arm = build_loop(parameters, warn=pytest.fail)
     law_object = controller.law

@@ -20,6 +20,7 @@ import numpy as np
 from robust_pid_control import interface
 from robust_pid_control.bag.reader import BagReadError, decode_joint_trajectory, read_bag
 from robust_pid_control.core import config
+from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
 from robust_pid_control.core.reference import SampledTrajectory
 
@@ -114,12 +115,17 @@ def _add_document(documents, text, only_new=False):
 
 
 def true_parameters(parameters):
-    """P of the simulated arm (arm_sim's plant.*), or None when the bag lacks arm_sim's config."""
+    """P of the simulated arm (arm_sim's plant.*) in the coordinates of the controller's P̂ (its
+    base parameters when its ``parameterization`` is base), or None when the bag lacks arm_sim's config."""
     if "arm_sim" not in parameters:
         return None
     merged = {**config.defaults(config.ARM_SIM), **parameters["arm_sim"]}
     try:
-        return config.model_from(merged, "plant").parameters()
+        plant = config.model_from(merged, "plant")
+        controller = parameters.get("controller", {})
+        if controller.get("parameterization", "barycentric") == "barycentric":
+            return plant.parameters()
+        return estimate_coordinates(config.nominal_model({**config.defaults(config.CONTROLLER), **controller}), plant)
     except (ValueError, KeyError, TypeError):
         return None
 

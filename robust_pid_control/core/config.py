@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from robust_pid_control.core.base_parameters import base_parameter_model
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
@@ -123,14 +124,17 @@ ARM_SIM = (
           "are not met after this many s of wall time (0 = wait forever)"),
 )
 
+PARAMETERIZATIONS = ("barycentric", "base")
+
 _LAW_DESCRIPTIONS = {
     "kp": "K_P diagonal, one per joint (> 0)", "kd": "K_D diagonal (> 0)",
     "ki": "K_I diagonal (> 0); [] = equal to kd, the PID laws' condition (28) (an explicit K_I ≠ K_D "
           "needs allow_kd_ne_ki)",
-    "gamma": "γ in x = ė + γe + ∫e (> 0)", "phi": "Φ adaptation gain: m diagonal entries or m×m row-major",
+    "gamma": "γ in x = ė + γe + ∫e (> 0)",
+    "phi": "Φ adaptation gain: m diagonal entries, m×m row-major, or one value for every parameter",
     "bound": "b1..b4 of the known bound (C2), used by the *_known laws",
     "lambda1": "λ1, adaptation rate of b̂ (eq. 33)", "lambda2": "λ2, decay rate of ε (eq. 34)",
-    "p_hat0": "P̂(0) (not printed in the paper: 0)", "b_hat0": "b̂(0) (eq. 33: 0)",
+    "p_hat0": "P̂(0), m entries (not printed in the paper: 0); [] = 0", "b_hat0": "b̂(0) (eq. 33: 0)",
     "epsilon0": "ε(0) ≠ 0 (not printed in the paper: 1)",
     "allow_kd_ne_ki": "run a PID law with K_D ≠ K_I anyway (violates (28); logs a warning)",
     "boundary_layer": "known bound: replace sgn(x) by sat(x/φ) with this φ (0 = paper's sgn)",
@@ -163,6 +167,9 @@ CONTROLLER = (
     *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),
     *_urdf_params("controller's nominal model"),
+    Param("parameterization", "barycentric", "URDF model only: the adaptive laws' P — barycentric: 10 per moving "
+          "body (Pinocchio's order); base: the identifiable combinations of them (UR5 36 of 60, Panda 43 of 70; "
+          "core/base_parameters.py). phi and p_hat0 then have one entry per base parameter", PARAMETERIZATIONS),
     CONTROL_PERIOD,
     EFFORT_LIMIT,
     Param("internals_decimation", 1, "publish the internals every N-th step (>= 1)"),
@@ -458,10 +465,25 @@ def law_settings(parameters):
     return {key: parameters[key] for key in DEFAULT_SETTINGS}
 
 
+def nominal_model(parameters):
+    """The controller's nominal model with its ``parameterization`` (the base parameters of a URDF
+    model built once per model: 40–70 ms, and the nodes validate parameters often)."""
+    nominal = model_from(parameters, "nominal")
+    kind = parameters.get("parameterization", "barycentric")
+    if kind not in PARAMETERIZATIONS:
+        raise ValueError(f"parameterization = {kind!r}: must be one of {', '.join(PARAMETERIZATIONS)}")
+    if kind == "barycentric":
+        return nominal
+    if isinstance(nominal, TwoLinkPlanarArm):
+        raise ValueError("parameterization = 'base' needs a URDF model (robot or robot_description); the paper's "
+                         "arm has its 3 parameters of eq. (44) already")
+    return base_parameter_model(nominal)
+
+
 def law_from(parameters, warn=None):
     """The controller's law from its parameters (``GainError``, a ValueError, on bad values)."""
     names = joint_names(parameters)
-    nominal = model_from(parameters, "nominal")
+    nominal = nominal_model(parameters)
     truth = (nominal, float(sum(parameters["bound"]))) if parameters.get("report_lyapunov", True) else None
     cls = law_class(parameters["law"])
     return cls(nominal, law_settings(parameters), truth=truth, warn=warn, joint_names=names)

@@ -12,6 +12,7 @@ from operator import mul, sub, truediv
 
 import numpy as np
 
+from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import LawBatch
 
 # Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
@@ -29,7 +30,7 @@ def _vector(settings, key, length, positive=True, names=None):
     if value.shape != (length,):
         listing = f" ({', '.join(names)})" if names else ""
         raise GainError(f"{key} = {value.tolist()}: must have {length} entries (one per "
-                        f"{'joint' if key != 'phi' else 'parameter'}{listing}), got {value.size}")
+                        f"{'parameter' if key in ('phi', 'p_hat0') else 'joint'}{listing}), got {value.size}")
     good = np.isfinite(value) & (value > 0) if positive else np.isfinite(value)
     if not np.all(good):
         first = int(np.argmin(good))
@@ -56,13 +57,15 @@ def _non_negative(settings, key):
 def _gain_matrix(settings, key, size):
     """Φ: a diagonal (``size`` entries) or a full ``size``×``size`` matrix, symmetric p.d."""
     raw = np.asarray(settings[key], dtype=float)
-    if raw.size == size:
+    if raw.size == 1:                       # one value for every parameter: φ I
+        matrix = np.diag(np.full(size, float(raw.reshape(-1)[0])))
+    elif raw.size == size:
         matrix = np.diag(raw.reshape(-1))
     elif raw.size == size * size:
         matrix = raw.reshape(size, size)
     else:
-        raise GainError(f"{key} has {raw.size} entries: give {size} (diagonal) or {size * size} "
-                        f"(row-major {size}x{size} matrix)")
+        raise GainError(f"{key} has {raw.size} entries: give {size} (diagonal), {size * size} "
+                        f"(row-major {size}x{size} matrix) or 1 (the same for every parameter)")
     if not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12):
         raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite (not symmetric)")
     if np.linalg.eigvalsh(matrix).min() <= 0:
@@ -247,7 +250,8 @@ class _AdaptiveLaw(ControlLaw):
         # The 2-joint form unrolls the sums over P̂ for m = 3 (test_laws.py checks it against the
         # loops it replaces, to the bit).
         self._three_parameters = self.m == 3
-        self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False)
+        # An empty p_hat0 is P̂(0) = 0 whatever the number of parameters.
+        self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False) if len(s["p_hat0"]) else np.zeros(self.m)
         if self.integral:
             # An empty ki follows kd: K_I = K_D, condition (28).
             self.ki = _vector(s, "ki", self.n, names=self.joint_names) if len(s["ki"]) else self.kd.copy()
@@ -329,7 +333,7 @@ class _AdaptiveLaw(ControlLaw):
         cached = self._truth_cache
         if cached[0] is not self.truth:
             true_model = self.truth[0]
-            p_true = true_model.parameters()
+            p_true = estimate_coordinates(self.model, true_model)      # base parameters if P̂ is
             cached = self._truth_cache = (self.truth, (p_true, p_true.tolist(), true_model.mass_function()))
         return cached[1][0]
 

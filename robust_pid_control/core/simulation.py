@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import DisturbanceBatch, model_batch, rk4_step
 from robust_pid_control.core.reference import NS_PER_S
 
@@ -373,7 +374,8 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     arrays = {name: np.array(values, dtype=float).reshape(steps, -1) if values else
               np.empty((0, len(law.labels) if name == "internals" else n)) for name, values in rows.items()}
     return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, labels=list(law.labels),
-                         parameter_true=plant.model.parameters(), final_q=q, final_qd=qd, **arrays)
+                         parameter_true=estimate_coordinates(law.model, plant.model), final_q=q, final_qd=qd,
+                         **arrays)
 
 
 def period_ns_from_seconds(period_s):

@@ -10,6 +10,7 @@ batched arithmetic follows the scalar path's operation order, so its row is the 
 
 import json
 
+from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import batch_bytes, simulate_batch
 from robust_pid_control.core.config import trajectory_from
 from robust_pid_control.core.offline import build_loop, summary_of
@@ -86,7 +87,7 @@ def _run_group(spec, members, period_ns, steps):
         q, qd, tau = (getattr(run, name)[:, i] for name in ("q", "qd", "tau"))
         q_d, qd_d = run.q_d, run.qd_d
         summary = summary_of(law.name, arm.joint_names, t, q - q_d, qd - qd_d, tau, p_hat, estimates,
-                             arm.model.parameters(), settings(spec, item.factors)["transient_s"])
+                             estimate_coordinates(law.model, arm.model), settings(spec, item.factors)["transient_s"])
         breach = envelope_breach(arm.envelope, period_ns, q, qd, q_d, tau)
         rows[item.scenario_id] = make_row(spec, item, summary, breach)
     return rows
