@@ -231,3 +231,20 @@ def test_a_ros2_control_command_type_is_refused_before_any_node_starts(tmp_path)
     assert len(lines) == 1 and lines[0].startswith("experiment: error: controller.command_type = "
                                                    "'float64_multi_array': experiment runs arm_sim's loop"), lines
     assert not (tmp_path / "runs" / "logs").exists()
+
+
+def test_the_run_waits_for_the_nodes_the_users_config_names_as_well_as_its_own(tmp_path):
+    """write_params_file wires arm_sim to wait for the controller and the recorder, the controller
+    for arm_sim and the recorder; nodes the user's config names (a viewer) are kept, in addition."""
+    from robust_pid_control.cli.experiment import write_params_file
+    from robust_pid_control.core.offline import experiment_parameters
+
+    parameters = experiment_parameters(LAW)
+    parameters["arm_sim"].update(subscriber_nodes=["viewer", "recorder"], min_subscribers=3)
+    path = write_params_file(tmp_path / "params.yaml", parameters, LAW, tmp_path / "out")
+    written = yaml.safe_load(path.read_text())
+    arm = written["arm_sim"]["ros__parameters"]
+    controller = written["controller"]["ros__parameters"]
+    assert arm["subscriber_nodes"] == ["controller", "recorder", "viewer"] and arm["min_subscribers"] == 3
+    assert controller["command_subscriber_nodes"] == ["arm_sim", "recorder"]
+    assert controller["min_command_subscribers"] == 2

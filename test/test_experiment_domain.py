@@ -53,21 +53,20 @@ def test_experiment_refuses_an_invalid_domain_id_before_any_node_starts(tmp_path
 
 def test_experiment_runs_on_the_users_domain_where_the_user_sees_its_topics(ros_domain, tmp_path):
     # ros_domain set ROS_DOMAIN_ID (a test-reserved id) in os.environ, as a user's shell would.
+    # The run waits for this session's reader by name, as a user's viewer that must see the whole
+    # run would: under load, discovery can take longer than the 1 s run (seen: no state at all).
+    config = tmp_path / "viewer.yaml"
+    config.write_text("/**/arm_sim:\n  ros__parameters:\n    subscriber_nodes: [test_session]\n")
     with RosSession() as session:
         stamps = session.collect(JointState, interface.JOINT_STATES_TOPIC,
                                  QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE),
                                  lambda msg: stamp_ns(msg.header.stamp))
         result = subprocess.run([str(BIN / "experiment"), "--law", LAW, "--duration", "1", "--output",
-                                 str(tmp_path / "runs"), "--no-plots"], capture_output=True, text=True, timeout=240)
+                                 str(tmp_path / "runs"), "--no-plots", "--config", str(config)],
+                                capture_output=True, text=True, timeout=240)
         assert result.returncode == 0, result.stdout + result.stderr
-        try:
-            session.wait_until(lambda: 2_000 * 500_000 in stamps, 30, "the run's last state (t = 1 s) in this session")
-        except AssertionError as error:
-            # Seen once in ~12 suite runs (the bag was complete): say whether this reader got
-            # nothing (never matched arm_sim's writer) or all but the last (lost at arm_sim's exit).
-            with session.lock:
-                got = sorted(set(stamps))
-            seen = f"{len(got)} distinct states, {got[0]} .. {got[-1]} ns" if got else "no state at all"
-            raise AssertionError(f"{error}; this session got {seen}\n{result.stdout}") from None
+        session.wait_until(lambda: 2_000 * 500_000 in stamps, 30, "the run's last state (t = 1 s) in this session")
+        with session.lock:
+            assert 0 in stamps          # it was waited for: the run's first state reached it too
     first = result.stdout.splitlines()[0]
     assert first.startswith(f"experiment: ROS_DOMAIN_ID={ros_domain} (yours, from the environment)"), first

@@ -95,9 +95,14 @@ def write_params_file(path, parameters, law, output):
     """The run's --params-file: every node's full parameter set, plus the experiment's wiring."""
     sections = {node: dict(values) for node, values in parameters.items()}
     # Nothing of t = 0 is lost: the loop starts once the controller and the recorder are matched
-    # (by name: a user's viewer on the run's domain must not make up the count).
-    sections["arm_sim"].update(min_subscribers=2, subscriber_nodes=["controller", "recorder"])
-    sections["controller"].update(min_command_subscribers=2, command_subscriber_nodes=["arm_sim", "recorder"])
+    # (by name: a user's viewer on the run's domain must not make up the count). Nodes the user's
+    # config names as well (a viewer that must see the whole run) are waited for too.
+    for node, count, names, wired in (("arm_sim", "min_subscribers", "subscriber_nodes", ("controller", "recorder")),
+                                      ("controller", "min_command_subscribers", "command_subscriber_nodes",
+                                       ("arm_sim", "recorder"))):
+        section = sections[node]
+        section[count] = max(int(section.get(count, 1)), 2)
+        section[names] = [*wired, *(name for name in section.get(names, []) if name not in wired)]
     # No use_sim_time for the controller and the trajectory: the controller times its law by the
     # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
     # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %
