@@ -70,6 +70,16 @@ PING_PONG = textwrap.dedent('''
 ''')
 
 
+# The same ping-pong on the transport the loop uses: serialized bytes out, raw subscriptions in,
+# rclpy's EventsExecutor — the ceiling of a lockstep loop, which needs one such round trip a step.
+RAW_PING_PONG = (PING_PONG
+                 .replace("from rclpy.executors import SingleThreadedExecutor",
+                          "from rclpy.experimental import EventsExecutor as SingleThreadedExecutor\n"
+                          "from rclpy.serialization import serialize_message")
+                 .replace("reply.header.stamp = msg.header.stamp\n    ", "")
+                 .replace("publisher.publish(reply)", "publisher.publish(serialize_message(reply))")
+                 .replace("on_message, qos)", "on_message, qos, raw=True)"))
+
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "config" / "robots"
 
@@ -89,11 +99,11 @@ def node_command(module, *parameters, files=()):
     return command
 
 
-def ping_pong(seconds, env):
-    pong = subprocess.Popen([sys.executable, "-c", PING_PONG, "pong", str(seconds)], env=env,
+def ping_pong(seconds, env, code=PING_PONG):
+    pong = subprocess.Popen([sys.executable, "-c", code, "pong", str(seconds)], env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        result = subprocess.run([sys.executable, "-c", PING_PONG, "ping", str(seconds)], env=env,
+        result = subprocess.run([sys.executable, "-c", code, "ping", str(seconds)], env=env,
                                 capture_output=True, text=True, timeout=seconds + 60)
     finally:
         pong.kill()
@@ -227,12 +237,13 @@ def main():
     if options.robot:
         codes["robot"] = (env, (), options.robot)
     start = time.monotonic()
-    pings = []
+    pings, raw_pings = [], []
     results = {label: ([], [], [], []) for label in codes}   # plain, recorded and their CPU times
     with tempfile.TemporaryDirectory() as directory:
         # Interleaved, so that drifts of a shared machine hit every measurement alike.
         for run in range(options.repeats):
             pings.append(ping_pong(options.pingpong_seconds, env))
+            raw_pings.append(ping_pong(options.pingpong_seconds, env, RAW_PING_PONG))
             for index, (label, (code_env, controller, robot)) in enumerate(codes.items()):
                 plain, recorded, plain_cpu, recorded_cpu = results[label]
                 steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, controller=controller,
@@ -244,6 +255,9 @@ def main():
                 recorded.append(steps)
                 recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
+    print(f"raw-CDR ping-pong (bytes, raw subscriptions, EventsExecutor: the loop's transport): "
+          f"{_summary(raw_pings)} round trips/s = {statistics.median(raw_pings) / statistics.median(pings):.2f}x "
+          "naive, the ceiling of a lockstep loop's ratio")
     for label, measured in results.items():
         shown = {"variant": f"variant ({' '.join(options.variant or ())})", "robot": f"robot {options.robot}"}.get(
             label, label)
