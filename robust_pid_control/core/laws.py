@@ -251,7 +251,7 @@ class _AdaptiveLaw(ControlLaw):
         # loops it replaces, to the bit).
         self._three_parameters = self.m == 3
         # An empty p_hat0 is P̂(0) = 0 whatever the number of parameters.
-        self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False) if len(s["p_hat0"]) else np.zeros(self.m)
+        self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False) if np.size(s["p_hat0"]) else np.zeros(self.m)
         if self.integral:
             # An empty ki follows kd: K_I = K_D, condition (28).
             self.ki = _vector(s, "ki", self.n, names=self.joint_names) if len(s["ki"]) else self.kd.copy()
