@@ -39,8 +39,8 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from robust_pid_control.cli.experiment import recorder_parameters
-from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments
+from robust_pid_control.cli.experiment import recorder_parameters, startup_wiring
+from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments, node_parameters
 
 PACKAGE = "robust_pid_control"
 NODE_FILES = ("sim.yaml", "trajectory.yaml")
@@ -70,6 +70,14 @@ def _on_node_exit(event, context):
                      "stopped every node, the experiment failed")
 
 
+def _values(node, files):
+    """The node's parameters from ``files``; {} when they are invalid (the node says why, in one line)."""
+    try:
+        return node_parameters(node, files)
+    except ValueError:
+        return {}
+
+
 def _nodes(context):
     args = launch_arguments({spec.name: LaunchConfiguration(spec.name).perform(context)
                              for spec in LAUNCH_ARGUMENTS})
@@ -84,21 +92,21 @@ def _nodes(context):
         controller_files = [sim_file, law_file]
     duration = args["duration"]
     # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost),
-    # by name: a viewer started early must not make up the count.
-    listeners = 2 if args["record"] else 1
-    recorder = ["recorder"] if args["record"] else []
+    # by name: a viewer started early must not make up the count; viewers params_file names are
+    # waited for as well (as experiment does).
+    wiring = startup_wiring(_values("arm_sim", [sim_file, *extra_files]),
+                            _values("controller", [*controller_files, *extra_files]), args["record"])
     nodes = [
         Node(package=PACKAGE, executable="arm_sim", name="arm_sim", output="screen",
              parameters=[sim_file, *extra_files,
-                         {"mode": args["mode"], "duration": duration, "min_subscribers": listeners,
-                          "subscriber_nodes": ["controller", *recorder],
+                         {"mode": args["mode"], "duration": duration, **wiring["arm_sim"],
                           "start_timeout": args["start_timeout"]}]),
         Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
              parameters=[trajectory_file, *extra_files, {"duration": duration} if duration > 0 else {}]),
         # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
              parameters=[*controller_files, *extra_files,
-                         {"min_command_subscribers": listeners, "command_subscriber_nodes": ["arm_sim", *recorder]}]),
+                         wiring["controller"]]),
     ]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",

@@ -129,3 +129,29 @@ def test_analyze_compares_a_base_run_with_the_plants_base_parameters():
     base = {**controller, "parameterization": "base"}
     projected = true_parameters({"arm_sim": arm, "controller": base})
     assert np.array_equal(projected, config.nominal_model(base).project(plant.parameters()))
+
+
+def test_a_run_time_switch_of_parameterization_keeps_the_estimates_torque():
+    """The controller node's switch (new.carry_over_from(old)) between barycentric and base on the
+    same URDF converts P̂ so that Ψ P̂ is unchanged both ways (T P̂ in, the least-norm T⁺ P̂_b out)."""
+    parameters = experiment_parameters("adaptive_pd_known", robot="ur5")["controller"]
+    barycentric = config.law_from(parameters)
+    base = config.law_from({**parameters, "parameterization": "base"})
+    rng = np.random.default_rng(11)
+    barycentric.parameter_estimate = rng.uniform(-1, 1, 60)
+    base.carry_over_from(barycentric)
+    back = config.law_from(parameters)
+    back.carry_over_from(base)
+    for q, qd, qd_k, qdd_k in sample_states(barycentric.model, 5, rng):
+        torque = barycentric.model.regressor(q, qd, qd_k, qdd_k) @ barycentric.parameter_estimate
+        assert base.model.regressor(q, qd, qd_k, qdd_k) @ base.parameter_estimate == pytest.approx(torque, abs=1e-9)
+        assert back.model.regressor(q, qd, qd_k, qdd_k) @ back.parameter_estimate == pytest.approx(torque, abs=1e-9)
+    other = config.law_from(experiment_parameters("adaptive_pd_known", robot="panda")["controller"])
+    other.carry_over_from(base)         # another arm: nothing to convert, P̂ stays
+    assert not other.parameter_estimate.any()
+
+
+def test_a_true_model_of_another_arm_is_refused_in_one_line():
+    base = BaseParameterModel(load_arm("ur5"))
+    with pytest.raises(ValueError, match=r"the true model .* has 7 joints and 70 parameters, the nominal .* 6 and 60"):
+        estimate_coordinates(base, load_arm("panda"))

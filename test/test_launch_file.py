@@ -56,8 +56,20 @@ def test_launch_file_starts_the_four_nodes_with_experiments_start_up_rule():
     source = LAUNCH.read_text()
     for executable in ("arm_sim", "trajectory", "controller", "recorder"):
         assert f'executable="{executable}"' in source
-    # the recorder must be listening before t = 0, as experiment arranges it
-    assert '"min_subscribers": listeners' in source and '"min_command_subscribers": listeners' in source
+    # the recorder must be listening before t = 0: experiment's own wiring (startup_wiring)
+    assert "wiring = startup_wiring(" in source and '**wiring["arm_sim"]' in source and 'wiring["controller"]' in source
+
+
+def test_the_start_up_wiring_names_the_loops_nodes_and_keeps_the_users():
+    from robust_pid_control.cli.experiment import startup_wiring
+
+    arm = {"subscriber_nodes": ["viewer"], "min_subscribers": 1}
+    wiring = startup_wiring(arm, {}, recorded=False)
+    assert wiring["arm_sim"] == {"min_subscribers": 1, "subscriber_nodes": ["controller", "viewer"]}
+    assert wiring["controller"] == {"min_command_subscribers": 1, "command_subscriber_nodes": ["arm_sim"]}
+    recorded = startup_wiring(arm, {"command_subscriber_nodes": ["recorder"]}, recorded=True)
+    assert recorded["arm_sim"] == {"min_subscribers": 2, "subscriber_nodes": ["controller", "recorder", "viewer"]}
+    assert recorded["controller"] == {"min_command_subscribers": 2, "command_subscriber_nodes": ["arm_sim", "recorder"]}
 
 
 def test_launch_argument_defaults_are_valid_and_give_a_fresh_bag_name():

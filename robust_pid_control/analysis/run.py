@@ -437,8 +437,8 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
 
 
 KEY_SETTINGS = {
-    "controller": ("law", "control_period", "kp", "kd", "ki", "gamma", "phi", "bound", "lambda1", "lambda2",
-                   "boundary_layer", "epsilon_floor", "bound_leakage"),
+    "controller": ("law", "control_period", "kp", "kd", "ki", "gamma", "phi", "parameterization", "bound", "lambda1",
+                   "lambda2", "boundary_layer", "epsilon_floor", "bound_leakage"),
     "arm_sim": ("mode", "disturbance.type", "rk4_substeps", "duration"),
     "trajectory": ("reference.type", "duration"),
 }

@@ -84,6 +84,22 @@ def parser():
 
 
 
+def startup_wiring(arm_sim, controller, recorded):
+    """{node: parameters} of the start-up rule for arm_sim and the controller, given their values.
+
+    Nothing of t = 0 is lost: the loop starts once the controller (and the recorder, when
+    ``recorded``) listen, by name — a user's viewer on the run's domain must not make up the count.
+    Nodes the user's values name as well (a viewer that must see the whole run) are waited for too."""
+    recorder = ("recorder",) if recorded else ()
+    wiring = {}
+    for node, values, count, names, wired in (
+            ("arm_sim", arm_sim, "min_subscribers", "subscriber_nodes", ("controller", *recorder)),
+            ("controller", controller, "min_command_subscribers", "command_subscriber_nodes", ("arm_sim", *recorder))):
+        wiring[node] = {count: max(int(values.get(count, 1)), len(wired)),
+                        names: [*wired, *(name for name in values.get(names, []) if name not in wired)]}
+    return wiring
+
+
 class _NoAliasDumper(yaml.SafeDumper):
     """rcl's parameter-file parser rejects YAML anchors/aliases: write every value out."""
 
@@ -94,15 +110,8 @@ class _NoAliasDumper(yaml.SafeDumper):
 def write_params_file(path, parameters, law, output):
     """The run's --params-file: every node's full parameter set, plus the experiment's wiring."""
     sections = {node: dict(values) for node, values in parameters.items()}
-    # Nothing of t = 0 is lost: the loop starts once the controller and the recorder are matched
-    # (by name: a user's viewer on the run's domain must not make up the count). Nodes the user's
-    # config names as well (a viewer that must see the whole run) are waited for too.
-    for node, count, names, wired in (("arm_sim", "min_subscribers", "subscriber_nodes", ("controller", "recorder")),
-                                      ("controller", "min_command_subscribers", "command_subscriber_nodes",
-                                       ("arm_sim", "recorder"))):
-        section = sections[node]
-        section[count] = max(int(section.get(count, 1)), 2)
-        section[names] = [*wired, *(name for name in section.get(names, []) if name not in wired)]
+    for node, values in startup_wiring(sections["arm_sim"], sections["controller"], recorded=True).items():
+        sections[node].update(values)
     # No use_sim_time for the controller and the trajectory: the controller times its law by the
     # state stamps and the trajectory is anchored at t = 0 by its stamp, so the sim clock would
     # only cost each of them rclpy's /clock subscription (2,000 Python callbacks a second, ~15 %

@@ -123,7 +123,22 @@ def estimate_coordinates(nominal, true_model):
     if not isinstance(nominal, BaseParameterModel):
         return true_model.parameters()
     full = true_model.full_model if isinstance(true_model, BaseParameterModel) else true_model
+    if full.n_parameters != nominal.full_model.n_parameters or full.n_joints != nominal.n_joints:
+        raise ValueError(f"the true model {full!r} has {full.n_joints} joints and {full.n_parameters} parameters, "
+                         f"the nominal {nominal.full_model!r} {nominal.n_joints} and "
+                         f"{nominal.full_model.n_parameters}: P cannot be put in its base parameters")
     return nominal.project(full.parameters())
+
+
+def convert_estimate(source, target, estimate):
+    """P̂ of a law on ``source`` as the P̂ of a law on ``target`` with the same Ψ P̂, when one is
+    the other's ``BaseParameterModel``: T P̂ into the base parameters, the least-norm T⁺ P̂_b out
+    of them (T has full row rank, so T T⁺ = I); None for unrelated models."""
+    if isinstance(target, BaseParameterModel) and target.full_model is source:
+        return target.project(estimate)
+    if isinstance(source, BaseParameterModel) and source.full_model is target:
+        return np.linalg.pinv(source.projection()) @ np.asarray(estimate, dtype=float)
+    return None
 
 
 @lru_cache(maxsize=16)

@@ -12,7 +12,7 @@ from operator import mul, sub, truediv
 
 import numpy as np
 
-from robust_pid_control.core.base_parameters import estimate_coordinates
+from robust_pid_control.core.base_parameters import convert_estimate, estimate_coordinates
 from robust_pid_control.core.batch import LawBatch
 
 # Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
@@ -304,8 +304,17 @@ class _AdaptiveLaw(ControlLaw):
             self.epsilon = self.epsilon0
 
     def carry_over_from(self, other):
-        if getattr(other, "adaptive", False) and other.m == self.m:
+        """P̂ from ``other`` when it adapts one: as is when the sizes agree, converted between the
+        barycentric and base parameters of the same model (``core.base_parameters.convert_estimate``:
+        Ψ P̂ unchanged), else not at all."""
+        if not getattr(other, "adaptive", False):
+            return
+        if other.m == self.m:
             self.parameter_estimate = other.parameter_estimate
+            return
+        estimate = convert_estimate(other.model, self.model, other.parameter_estimate)
+        if estimate is not None:
+            self.parameter_estimate = estimate
 
     def lyapunov(self, x, e):
         """(12) / (35) with the true model and bound at the last update's state; the PD analogue
