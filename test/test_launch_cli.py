@@ -149,8 +149,13 @@ def test_stopping_the_launch_while_its_nodes_import_ends_it_quietly_with_status_
         # launch alone, under load launch twice did not act on it (no "user interrupted" line).
         os.killpg(run.process.pid, signal.SIGINT)
         assert run.wait(timeout=120) == 0, run.output()
-    assert_no_traceback(run.output())
-    assert "process has died" not in run.output()
+    output = run.output()
+    assert_no_traceback(output)
+    # No node died, except where asyncio lost a node's status and said so (launch then prints
+    # "exit code 255" for it; the launch file's STATUS_LOST_BY_ASYNCIO, seen under load).
+    for name, pid, status in re.findall(r"\[(\w+)-\d+\]: process has died \[pid (\d+), exit code (-?\d+)", output):
+        lost = f"Unknown child process pid {pid}, will report returncode 255" in output
+        assert status == "255" and lost, f"{name} died with status {status}:\n{output}"
 
 
 @pytest.mark.parametrize("status, shutting_down, fails", [
