@@ -11,6 +11,7 @@ from robust_pid_control.core.batch import (
     DisturbanceBatch,
     LawBatch,
     ModelBatch,
+    SingleModelBatch,
     TwoLinkBatch,
     model_batch,
     rk4_step,
@@ -102,7 +103,14 @@ def test_closed_form_batch_equals_the_models_own_array_methods():
     assert np.array_equal(batch.forward_dynamics(q, qd, a), generic.forward_dynamics(q, qd, a))
     for method, args in (("mass_matrix", (q,)), ("coriolis_matrix", (q, qd)), ("gravity_vector", (q,))):
         assert np.allclose(getattr(batch, method)(*args), getattr(generic, method)(*args), rtol=1e-15, atol=1e-15)
-    assert type(model_batch(ARMS)) is TwoLinkBatch and type(model_batch([ArrayOnlyArm()])) is ModelBatch
+    assert type(model_batch(ARMS)) is TwoLinkBatch and type(model_batch([ArrayOnlyArm()] * 2)) is ModelBatch
+    # One generic model: its methods on row 0 directly, the same numbers as the generic form.
+    single, arm = model_batch([ArrayOnlyArm()]), ArrayOnlyArm()
+    assert type(single) is SingleModelBatch
+    one = [v[:1] for v in (q, qd, a, b)]
+    for method, args in (("regressor", one), ("forward_dynamics", one[:3]), ("mass_matrix", one[:1]),
+                         ("coriolis_matrix", one[:2]), ("gravity_vector", one[:1])):
+        assert np.array_equal(getattr(single, method)(*args), getattr(ModelBatch([arm]), method)(*args)), method
 
 
 @pytest.mark.parametrize("name", list(LAWS))

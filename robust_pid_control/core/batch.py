@@ -55,38 +55,50 @@ class ModelBatch:
     def __init__(self, models):
         self.models = list(models)
         self.n_joints, self.n_parameters = self.models[0].n_joints, self.models[0].n_parameters
-        # A single run calls the model's methods on row 0 directly: at B = 1 the generic
-        # per-scenario dispatch cost as much as a Pinocchio call (bench/bench_urdf.py).
-        self._single = self.models[0] if len(self.models) == 1 else None
 
     def _each(self, method, *arrays):
         return np.stack([getattr(model, method)(*(a[i] for a in arrays)) for i, model in enumerate(self.models)])
 
     def regressor(self, q, qd, qd_k, qdd_k):
         """Ψ (B, n, m) of eq. (5)."""
-        single = self._single
-        if single is not None:
-            return _one(single.regressor(q[0], qd[0], qd_k[0], qdd_k[0]))
         return self._each("regressor", q, qd, qd_k, qdd_k)
 
     def gravity_vector(self, q):
-        single = self._single
-        return self._each("gravity_vector", q) if single is None else _one(single.gravity_vector(q[0]))
+        return self._each("gravity_vector", q)
 
     def mass_matrix(self, q):
-        single = self._single
-        return self._each("mass_matrix", q) if single is None else _one(single.mass_matrix(q[0]))
+        return self._each("mass_matrix", q)
 
     def coriolis_matrix(self, q, qd):
-        single = self._single
-        return self._each("coriolis_matrix", q, qd) if single is None else _one(single.coriolis_matrix(q[0], qd[0]))
+        return self._each("coriolis_matrix", q, qd)
 
     def forward_dynamics(self, q, qd, net_torque):
         """q̈ (B, n) of eq. (1) for net torques τ − u (B, n)."""
-        single = self._single
-        if single is not None:
-            return _one(single.forward_dynamics(q[0], qd[0], net_torque[0]))
         return self._each("forward_dynamics", q, qd, net_torque)
+
+
+class SingleModelBatch(ModelBatch):
+    """One ``ManipulatorModel`` as a batch of one (a single n-joint run): its methods on row 0,
+    called directly — the generic per-scenario dispatch cost as much as a Pinocchio call."""
+
+    def __init__(self, models):
+        super().__init__(models)
+        self.model = self.models[0]
+
+    def regressor(self, q, qd, qd_k, qdd_k):
+        return _one(self.model.regressor(q[0], qd[0], qd_k[0], qdd_k[0]))
+
+    def gravity_vector(self, q):
+        return _one(self.model.gravity_vector(q[0]))
+
+    def mass_matrix(self, q):
+        return _one(self.model.mass_matrix(q[0]))
+
+    def coriolis_matrix(self, q, qd):
+        return _one(self.model.coriolis_matrix(q[0], qd[0]))
+
+    def forward_dynamics(self, q, qd, net_torque):
+        return _one(self.model.forward_dynamics(q[0], qd[0], net_torque[0]))
 
 
 class TwoLinkBatch(ModelBatch):
@@ -158,7 +170,7 @@ def model_batch(models):
     models = list(models)
     if all(type(model) is TwoLinkPlanarArm for model in models):
         return TwoLinkBatch(models)
-    return ModelBatch(models)
+    return SingleModelBatch(models) if len(models) == 1 else ModelBatch(models)
 
 
 def _matrix_vector(matrix, vector):

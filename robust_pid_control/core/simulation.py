@@ -220,8 +220,7 @@ class ArmPlant:
     def step_generic(self, t_ns, period_ns, q, qd, tau):
         """``step`` in n-DOF array form: the plant as a batch of one (``core.batch.rk4_step``, the
         code a sweep's batches run), for any ``ManipulatorModel``."""
-        q, qd, tau = (a[None] if type(a) is np.ndarray and a.dtype == float and a.ndim == 1 else
-                      np.asarray(a, dtype=float).reshape(1, -1) for a in (q, qd, tau))
+        q, qd, tau = (np.asarray(a, dtype=float)[None] for a in (q, qd, tau))
         batch = self._batch
         if batch is None or batch[0] is not self.model or batch[1] is not self.disturbance:
             batch = self._batch = (self.model, self.disturbance, model_batch([self.model]),
