@@ -42,7 +42,9 @@ def test_two_namespaced_loops_run_side_by_side_and_record_only_their_own_topics(
         for namespace in LOOPS:
             arm = processes[namespace, "arm_sim"]
             assert arm.wait(timeout=180) == 0, arm.output()
-        for key, process in processes.items():
+        # The recorders last, as experiment stops them: a controller still flushing its last
+        # commands to a stopped recorder loses them from the bag (seen: 84 of 2001 commands missing).
+        for key, process in sorted(processes.items(), key=lambda item: item[0][1] == "recorder"):
             if key[1] != "arm_sim":
                 assert process.stop() == 0, process.output()
         for namespace in LOOPS:  # the log lines name the namespaced topics
