@@ -183,6 +183,26 @@ def start_relayed_controller(parameters=None):
     return NodeProcess(command, name="controller")
 
 
+def call_service(client, request, timeout=30.0, resend_after=None):
+    """The response of ``client`` to ``request`` (the caller's RosSession spins the node), or an
+    AssertionError naming the service. ``resend_after`` (s), for idempotent requests only: send
+    again when unanswered, as a request sent the moment the service is discovered can go
+    unanswered (seen once: describe_parameters, no response in 30 s)."""
+    name = client.srv_name
+    assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"
+    deadline = time.monotonic() + timeout
+    while True:
+        future = client.call_async(request)
+        resend_at = time.monotonic() + (resend_after or timeout)
+        while not future.done():
+            assert time.monotonic() < deadline, f"{name} timed out"
+            if time.monotonic() >= resend_at:
+                break
+            time.sleep(0.01)
+        if future.done():
+            return future.result()
+
+
 class RosSession:
     """An rclpy node spun in a background thread, on ROS_DOMAIN_ID of ``os.environ``."""
 

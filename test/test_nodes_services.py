@@ -1,11 +1,10 @@
 """arm_sim's ~/reset service and the trajectory node's republish on a parameter change."""
 
-import time
 from itertools import pairwise
 
 import numpy as np
 import pytest
-from node_helpers import RosSession, start_node, start_relayed_controller
+from node_helpers import RosSession, call_service, start_node, start_relayed_controller
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -19,13 +18,7 @@ INITIAL = [0.6, 0.3]
 
 
 def call(session, client, timeout=10.0):
-    assert client.wait_for_service(timeout_sec=timeout), "service not available"
-    future = client.call_async(Trigger.Request())
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, "service call timed out"
-        time.sleep(0.01)
-    return future.result()
+    return call_service(client, Trigger.Request(), timeout)      # a reset is not sent twice
 
 
 def test_reset_puts_the_arm_back_to_its_initial_state_with_sim_time_running(ros_domain):

@@ -5,7 +5,7 @@ the laws, the config JSON names the node fully, and "waiting for" the reference 
 import json
 import time
 
-from node_helpers import RosSession, start_node
+from node_helpers import RosSession, call_service, start_node
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import DescribeParameters, GetParameters
 from std_msgs.msg import String
@@ -18,14 +18,8 @@ CONTROLLER = "robust_pid_control.nodes.controller"
 
 
 def call(session, service_type, name, request, timeout=30.0):
-    client = session.node.create_client(service_type, name)
-    assert client.wait_for_service(timeout_sec=timeout), f"{name} not available"
-    future = client.call_async(request)
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        assert time.monotonic() < deadline, f"{name} timed out"
-        time.sleep(0.01)
-    return future.result()
+    """Parameter services are idempotent: an unanswered request is sent again after 5 s."""
+    return call_service(session.node.create_client(service_type, name), request, timeout, resend_after=5.0)
 
 
 def latest_config(documents, node):
