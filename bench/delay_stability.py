@@ -5,7 +5,7 @@ k + 1 at the earliest) — against the loop without delay (arm_sim's lockstep).
     .venv/bin/python bench/delay_stability.py [--duration 5]
 
 Offline, the same loop the nodes run (``core.offline.build_loop``), the command delayed by
-``core.simulation.DelayedCommand``. Prints Markdown tables (docs/architecture.md quotes them):
+the plant's ``command_delay_periods``, uncompensated. Prints Markdown tables (docs/architecture.md quotes them):
 1. per law and control rate: the sampling margin without and with one period of delay
    (``laws.sampling_margin``), and max |e| after 1 s without delay, with one period of delay at
    the default effort limit (2000 N·m) and with no limit (diverged: the time it did);
@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from robust_pid_control.core.laws import SAMPLING_MARGIN_WARNING, sampling_margin
 from robust_pid_control.core.offline import build_loop, experiment_parameters
-from robust_pid_control.core.simulation import DelayedCommand, DivergenceError, simulate_loop
+from robust_pid_control.core.simulation import DivergenceError, simulate_loop
 
 LAWS = ("robust_adaptive_pid_known", "robust_adaptive_pid_unknown", "adaptive_pd_known", "adaptive_pd_unknown",
         "pd_gravity", "computed_torque")
@@ -48,8 +48,9 @@ def outcome(parameters, delay_periods):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         plant, step, arm = build_loop(parameters)
+    plant.command_delay_periods = delay_periods
     try:
-        log = simulate_loop(plant, DelayedCommand(step, delay_periods, 2), np.array(arm.initial_position),
+        log = simulate_loop(plant, step, np.array(arm.initial_position),
                             np.array(arm.initial_velocity), arm.period_ns, arm.duration_ns, arm.joint_names)
     except DivergenceError as error:
         return f"diverged at {str(error).split('t = ')[1].split(' s')[0]} s"

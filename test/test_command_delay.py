@@ -4,7 +4,7 @@ it recommends instead is stable for the known-bound laws (the unknown-bound ones
 ε floor and the leakage on b̂).
 
 Two loops give the verdicts: the project's simulator (``ArmPlant`` + ``ControllerStep``, the
-command delayed by ``DelayedCommand``) and a reference loop written here from NOTES.md alone —
+command delayed by the plant's ``command_delay_periods``) and a reference loop written here from NOTES.md alone —
 the arm of (40)–(41) (cos q1 in G1) as its own closed form, its own RK4 with τ held over each
 period, the analytic reference q_d = cos(πt), the disturbance u = [1, 1]ᵀ + 2e + 5ė. Only the
 law (the object under test) is shared. No effort limit in either: with the default 2000 N·m the
@@ -19,7 +19,7 @@ from robust_pid_control.core.disturbance import AffineDisturbance
 from robust_pid_control.core.laws import make_law, sampling_margin, sampling_warning
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
-from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DelayedCommand, DivergenceError, simulate_loop
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
 
 pytestmark = pytest.mark.core
 
@@ -82,15 +82,16 @@ def reference_loop(law_name, rate_hz, delay_periods, duration_s, settings=None):
 
 
 def simulator_loop(law_name, rate_hz, delay_periods, duration_s):
-    """The project's offline loop (no effort limit) with ``DelayedCommand``: (log, None) or
+    """The project's offline loop (no effort limit), its plant applying each command
+    ``delay_periods`` late, the controller not compensating: (log, None) or
     (None, time of the DivergenceError in s)."""
     model = TwoLinkPlanarArm()
     trajectory = SampledTrajectory.from_reference(CosineReference([1.0, 1.0], [math.pi, math.pi]), duration_s, 0.001)
     period_ns = round(1e9 / rate_hz)
-    plant = ArmPlant(model, AffineDisturbance(), trajectory, state_limit=DIVERGED)
+    plant = ArmPlant(model, AffineDisturbance(), trajectory, state_limit=DIVERGED, command_delay_periods=delay_periods)
     step = ControllerStep(make_law(law_name, model), trajectory, None, period_ns)
     try:
-        log = simulate_loop(plant, DelayedCommand(step, delay_periods, 2), np.array(Q0), np.zeros(2), period_ns,
+        log = simulate_loop(plant, step, np.array(Q0), np.zeros(2), period_ns,
                             round(duration_s * 1e9), ["joint1", "joint2"])
     except DivergenceError as error:
         return None, float(str(error).split("t = ")[1].split(" s")[0])
@@ -163,17 +164,18 @@ def test_unknown_bound_laws_need_the_epsilon_floor_and_leakage_with_the_delay(la
 
 def test_the_offline_run_of_a_ros2_control_configuration_applies_each_command_one_period_late():
     # command_type float64_multi_array: what simulate (and experiment's offline comparison) runs
-    # for a controller that feeds a JointGroupEffortController.
+    # for a controller that feeds a JointGroupEffortController; here without compensation.
     from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline
 
     law = "robust_adaptive_pid_known"
     direct = experiment_parameters(law, duration_s=0.05)
-    ros2_control = experiment_parameters(law, duration_s=0.05)
+    ros2_control = experiment_parameters(law, duration_s=0.05, delay_compensation="none")
     ros2_control["controller"]["command_type"] = "float64_multi_array"
     warned = []
     delayed = run_offline(ros2_control, warn=warned.append)
     plant, step, arm = build_loop(direct, warn=False)
-    by_hand = simulate_loop(plant, DelayedCommand(step, 1, 2), np.array(arm.initial_position),
+    plant.command_delay_periods = 1
+    by_hand = simulate_loop(plant, step, np.array(arm.initial_position),
                             np.array(arm.initial_velocity), arm.period_ns, arm.duration_ns, arm.joint_names)
     np.testing.assert_array_equal(delayed.q, by_hand.q)
     np.testing.assert_array_equal(delayed.tau[0], [0.0, 0.0])      # nothing has arrived at step 0

@@ -57,11 +57,21 @@ def test_unknown_law_is_a_usage_error():
     assert result.returncode == 2 and "invalid choice: 'pid'" in result.stderr and "Traceback" not in result.stderr
 
 
-def test_1kHz_prints_the_sampling_warning_and_the_loop_rides_the_effort_limit():
-    """With the default 2000 N·m limit the 1 kHz loop does not blow up: it saturates into a
-    limit cycle (measured over 2 s: RMS torque ≈ 1850 N·m, late errors 0.3–0.7 rad)."""
-    result = simulate("--duration", "2", "--control-rate", "1000", "--json")
+def test_1kHz_prints_the_sampling_warning_and_the_saturated_loop_fails_as_arm_sim_would():
+    """With the default 2000 N·m limit the 1 kHz loop does not blow up: it saturates into a limit
+    cycle, which arm_sim's safety envelope (max_saturated_time) stops — offline too, exit 1."""
+    result = simulate("--duration", "2", "--control-rate", "1000")
     assert "simulate: warning: control rate 1000 Hz is too low" in result.stderr
+    assert result.returncode == 1, result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("simulate: error: safety envelope broken at sim time ") and "max_saturated_time" in last
+
+
+def test_1kHz_with_the_envelope_off_rides_the_effort_limit(tmp_path):
+    """Measured over 2 s: RMS torque ≈ 1850 N·m, late errors 0.3–0.7 rad."""
+    config = tmp_path / "envelope_off.yaml"
+    config.write_text("arm_sim:\n  ros__parameters:\n    max_saturated_time: 0.0\n    max_tracking_error: 0.0\n")
+    result = simulate("--duration", "2", "--control-rate", "1000", "--json", "--config", str(config))
     assert "predicted to diverge" in result.stderr
     assert result.returncode == 0, result.stderr
     metrics = json.loads(result.stdout)["metrics"]
@@ -71,7 +81,8 @@ def test_1kHz_prints_the_sampling_warning_and_the_loop_rides_the_effort_limit():
 
 def test_1kHz_with_a_huge_effort_limit_diverges_and_fails_cleanly(tmp_path):
     config = tmp_path / "huge_limit.yaml"
-    config.write_text("/**:\n  ros__parameters:\n    effort_limit: [1.0e12, 1.0e12]\n")
+    config.write_text("/**:\n  ros__parameters:\n    effort_limit: [1.0e12, 1.0e12]\n"
+                      "    max_velocity: 0.0\n    max_tracking_error: 0.0\n")
     result = simulate("--duration", "1", "--control-rate", "1000", "--config", str(config))
     assert result.returncode == 1 and "Traceback" not in result.stderr
     assert result.stderr.strip().splitlines()[-1].startswith("simulate: error: the arm's state diverged at t = 0.")

@@ -17,6 +17,7 @@ import warnings
 
 from robust_pid_control.analysis.tables import format_summary
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
+from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
@@ -34,6 +35,11 @@ def parser():
     p.add_argument("--robot", metavar="NAME|FILE.urdf",
                    help=f"a shipped robot ({', '.join(ROBOTS)}; its config/robots/<name>/ gains, reference "
                    "and payload) or a URDF file (gains from --config); default: the paper's closed-form arm")
+    p.add_argument("--command-delay", type=int, metavar="D", help="apply each command D control periods after "
+                   "the state it answers (arm_sim's and the controller's command_delay_periods; default: the "
+                   "config's, 0)")
+    p.add_argument("--delay-compensation", choices=COMPENSATIONS, help="the controller's delay_compensation "
+                   "(default: the config's, predict)")
     p.add_argument("--config", action="append", default=[], metavar="YAML",
                    help="parameter file(s) in --params-file layout, applied in order")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
@@ -50,7 +56,8 @@ def simulate(argv):
         raise CliError(f"--duration {args.duration}: must be > 0 s")
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
-    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate, args.robot)
+    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate, args.robot,
+                                       args.command_delay, args.delay_compensation)
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
                                                                   file=sys.stderr, flush=True))

@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 
 from robust_pid_control.core.base_parameters import base_parameter_model
+from robust_pid_control.core.delay import COMPENSATIONS, MAX_DELAY_PERIODS, delay_periods_from
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
@@ -98,6 +99,9 @@ ARM_SIM = (
     EFFORT_LIMIT,
     Param("mode", "lockstep", "lockstep: step on each command (deterministic, sim time); "
           "realtime: step on a wall-clock timer", ("lockstep", "realtime")),
+    Param("command_delay_periods", 0, f"apply the answer to state k at tick k + D, D = this (0..{MAX_DELAY_PERIODS} "
+          "control periods; zero torque until the first answers are due): the commands in flight of a real "
+          "interface. Commands are stamped with the tick they are for. Give the controller the same value"),
     Param("command_timeout", 0.01, "realtime: a command received this long ago (s), or answering a state "
           "this much older than the step, means zero torque"),
     Param("realtime.max_late_fraction", 0.001, "realtime: stop the run (exit 1) when more than this fraction "
@@ -183,6 +187,12 @@ CONTROLLER = (
     Param("realtime.priority", 0, "node only: SCHED_FIFO priority 1..99 of the node's threads, for arm_sim's "
           "real-time mode (0 = normal scheduling; a refusal by the OS is a warning)"),
     *COMMAND_OUTPUT,
+    Param("command_delay_periods", 0, f"control periods (0..{MAX_DELAY_PERIODS}) between a state and the "
+          "application of its command, beyond the one period command_type float64_multi_array adds; the command "
+          "is stamped with the tick it is for (state stamp + D·T)"),
+    Param("delay_compensation", "predict", "with command delay D > 0 — predict: the law at the state the nominal "
+          "model predicts for t + D·T over the commands in flight, corrected by the last prediction error "
+          "(core/delay.py); none: at the measured state (the paper's gains diverge at D = 1)", COMPENSATIONS),
 )
 
 TRAJECTORY = (
@@ -417,6 +427,7 @@ class ArmSetup:
     envelope: SafetyEnvelope
     realtime: RealtimeSetup
     sensor_noise: SensorNoise
+    command_delay_periods: int = 0
 
 
 def arm_setup(parameters):
@@ -439,7 +450,8 @@ def arm_setup(parameters):
                     _joint_vector(parameters, "initial_position", len(names)),
                     _joint_vector(parameters, "initial_velocity", len(names)),
                     period_ns, substeps, limits, parameters["mode"], timeout, round(duration * 1e9),
-                    start_timeout, envelope, realtime_setup(parameters, period_ns), sensor_noise_from(parameters))
+                    start_timeout, envelope, realtime_setup(parameters, period_ns), sensor_noise_from(parameters),
+                    delay_periods_from("command_delay_periods", parameters["command_delay_periods"]))
 
 
 def sensor_noise_from(parameters):
@@ -554,6 +566,16 @@ def command_delay_periods(values):
     if command_type not in COMMAND_DELAY_PERIODS:
         raise ValueError(f"command_type = {command_type!r}: must be one of {', '.join(COMMAND_DELAY_PERIODS)}")
     return COMMAND_DELAY_PERIODS[command_type]
+
+
+def controller_delay(values):
+    """(D, compensation) the controller predicts over: its ``command_delay_periods`` plus the period
+    its ``command_type`` adds; ValueError naming the parameter."""
+    extra = delay_periods_from("command_delay_periods", values["command_delay_periods"])
+    compensation = values["delay_compensation"]
+    if compensation not in COMPENSATIONS:
+        raise ValueError(f"delay_compensation = {compensation!r}: must be one of {', '.join(COMPENSATIONS)}")
+    return command_delay_periods(values) + extra, compensation
 
 
 def nested_parameters(flat):

@@ -7,19 +7,22 @@ from pathlib import Path
 import numpy as np
 
 from robust_pid_control.core import config
+from robust_pid_control.core.delay import DelayCompensator
 from robust_pid_control.core.laws import delay_advice, sampling_warning
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S, run_summary
 from robust_pid_control.core.robots import is_shipped, looks_like_path, robot_config_files
-from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DelayedCommand, simulate_loop
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
 
 
-def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None, robot=None):
+def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None, robot=None,
+                          command_delay=None, delay_compensation=None):
     """{node: parameters} for arm_sim, controller and trajectory: defaults, then ``files``,
     then the explicit options (law, duration — applied to the sim and the reference —, rate).
 
     ``robot``: a shipped robot's name puts its config/robots/<name>/ files (sim.yaml and the
     law's) before ``files``; a URDF file path sets arm_sim's and the controller's ``robot``
-    (the gains then come from ``files``)."""
+    (the gains then come from ``files``). ``command_delay``: arm_sim's and the controller's
+    ``command_delay_periods`` (one D for both); ``delay_compensation`` the controller's."""
     overrides = {}
     if robot and is_shipped(robot):
         files = [*robot_config_files(robot, law or config.defaults(config.CONTROLLER)["law"]), *files]
@@ -29,6 +32,11 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
                   for node in config.NODE_PARAMETERS}
     if law is not None:
         parameters["controller"]["law"] = law
+    if command_delay is not None:
+        for node in ("arm_sim", "controller"):
+            parameters[node]["command_delay_periods"] = command_delay
+    if delay_compensation is not None:
+        parameters["controller"]["delay_compensation"] = delay_compensation
     if duration_s is not None:
         parameters["arm_sim"]["duration"] = float(duration_s)
         parameters["trajectory"]["duration"] = float(duration_s)
@@ -50,37 +58,68 @@ def build_loop(parameters, warn=None, trajectory=None):
     ``trajectory``: the reference already built from ``parameters["trajectory"]`` (a sweep shares
     one); without ``warn`` the sampling-margin check is also skipped when ``warn`` is False.
 
-    The controller's ``command_type`` float64_multi_array (ros2_control) delays each command by
-    one period, as the loop through a JointGroupEffortController does: the step is then a
-    ``DelayedCommand``, and the sampling check counts the delay as the node's does."""
+    Command delay (issue 20): the plant applies each answer arm_sim's ``command_delay_periods``
+    periods late, plus one with the controller's ``command_type`` float64_multi_array (ros2_control's
+    JointGroupEffortController applies a command at its next update); the controller compensates its
+    own ``command_delay_periods`` (+ the same one) with a ``DelayCompensator``. The sampling check
+    judges the loop the law sees: undelayed when it predicts, delayed when it does not."""
     check_sampling = warn is not False
     warn = warn or (lambda message: warnings.warn(message, stacklevel=2))
     arm = config.arm_setup(parameters["arm_sim"])
     trajectory = trajectory or config.trajectory_from(parameters["trajectory"])
     controller_parameters = parameters["controller"]
     period_ns, effort_limit, _ = config.controller_checks(controller_parameters)
-    delay = config.command_delay_periods(controller_parameters)
+    delay, compensation = config.controller_delay(controller_parameters)
     law = config.law_from(controller_parameters, warn=warn)
     if check_sampling:
-        for message in (sampling_warning(law, law.model, period_ns * 1e-9, delay), delay_advice(law, delay)):
-            if message:
-                warn(message)
+        for message in delay_warnings(law, period_ns, delay, compensation):
+            warn(message)
     plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit,
-                     sensor_noise=arm.sensor_noise)
+                     sensor_noise=arm.sensor_noise, command_delay_periods=arm.command_delay_periods
+                     + config.command_delay_periods(controller_parameters))
     controller = ControllerStep(law, trajectory, effort_limit, period_ns)
     if delay:
-        controller = DelayedCommand(controller, delay, len(arm.joint_names))
+        controller = DelayCompensator(controller, delay, compensation, period_ns)
     return plant, controller, arm
 
 
-def run_offline(parameters, warn=None):
+def delay_warnings(law, period_ns, delay, compensation):
+    """The sampling check and the delay advice for the loop the law sees: a predicting controller's
+    law acts as if undelayed; without prediction it meets the whole delay."""
+    seen = 0 if compensation == "predict" else delay
+    messages = (sampling_warning(law, law.model, period_ns * 1e-9, seen), delay_advice(law, seen))
+    return [message for message in messages if message]
+
+
+def run_offline(parameters, warn=None, check_envelope=True):
     """Simulate the configured experiment; returns a ``SimulationLog``.
 
-    Runs for arm_sim's ``duration`` (or the reference's when that is 0)."""
+    Runs for arm_sim's ``duration`` (or the reference's when that is 0). arm_sim's safety envelope
+    is checked on every state as the node checks it: a broken one is a ``DivergenceError`` (a run
+    that lost control — a saturated, chattering arm — never reads as a result). A sweep keeps such
+    runs as rows (``check_envelope=False``; sweep/rows.py finds the breach in the log)."""
     plant, controller, arm = build_loop(parameters, warn)
     duration_ns = arm.duration_ns or controller.trajectory.duration_ns
     return simulate_loop(plant, controller, np.array(arm.initial_position), np.array(arm.initial_velocity),
-                         arm.period_ns, duration_ns, arm.joint_names)
+                         arm.period_ns, duration_ns, arm.joint_names,
+                         on_step=_envelope_check(arm.envelope, controller.trajectory, arm.period_ns)
+                         if check_envelope else None)
+
+
+def _envelope_check(envelope, trajectory, period_ns):
+    """``on_step`` checking state k (k >= 1) with the torque applied over [t_{k−1}, t_k], as arm_sim."""
+    if not (envelope.max_tracking_error or envelope.max_velocity or envelope.max_saturated_ns):
+        return None
+    previous = []
+
+    def check(k, t_ns, q, qd, tau, _snapshot):
+        if previous:
+            q_d = trajectory.sample_floats_ns(t_ns)[0] if envelope.max_tracking_error else None
+            broken = envelope.check(t_ns, period_ns, q.tolist(), qd.tolist(), previous[0], q_d)
+            if broken:
+                raise DivergenceError(broken, t_ns * 1e-9)
+        previous[:] = [tau.tolist()]
+    return check
 
 
 def final_estimates(labels, internals_last):

@@ -8,13 +8,13 @@ run calls exactly these with exactly these numbers, so it reproduces the offline
 """
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import DisturbanceBatch, model_batch, rk4_step
+from robust_pid_control.core.delay import CommandPipeline
 from robust_pid_control.core.reference import NS_PER_S
 
 
@@ -75,17 +75,20 @@ class _EffortLimit:
 class ArmPlant:
     """Eq. (1) with disturbance u, integrated by RK4 with ``substeps`` sub-steps per period.
 
+    ``command_delay_periods`` D: the plant applies the answer to state k at tick k + D (the
+    commands in flight of its interface, ``delay.CommandPipeline``; the loop's business).
     ``trajectory`` (a ``SampledTrajectory``) is needed only for error-dependent disturbances:
     u(t, e, ė) is evaluated at every RK4 stage with the reference sampled at the stage time."""
 
     def __init__(self, model, disturbance, trajectory=None, substeps=1, effort_limit=None,
-                 state_limit=1e6, sensor_noise=None):
+                 state_limit=1e6, sensor_noise=None, command_delay_periods=0):
         if int(substeps) < 1:
             raise ValueError(f"rk4_substeps = {substeps!r}: must be an integer >= 1")
         self.model, self.disturbance, self.trajectory = model, disturbance, trajectory
         self.substeps = int(substeps)
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float)
         self.state_limit = state_limit
+        self.command_delay_periods = int(command_delay_periods)
         # ``SensorNoise`` on what is measured (None or inactive: the true state).
         self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
         # The 2-DOF closed form (TwoLinkPlanarArm.acceleration) runs RK4 on Python floats.
@@ -284,37 +287,6 @@ class ControllerStep:
         return tau if effort_limit is None else self._limit.clamp(tau, effort_limit, values)
 
 
-class DelayedCommand:
-    """A ``ControllerStep`` whose commands reach the plant ``delay_periods`` steps late (zero
-    torque before the first arrives): the loop through ros2_control's topics, where a command
-    computed from the state read at update k is written to the hardware at update k + 1.
-
-    ``simulate_loop(plant, DelayedCommand(step, 1, n), ...)`` then logs the applied (late)
-    torques against the states they act on."""
-
-    def __init__(self, controller, delay_periods, n_joints):
-        if int(delay_periods) < 0:
-            raise ValueError(f"delay_periods = {delay_periods!r}: must be an integer >= 0")
-        self.controller, self.law = controller, controller.law
-        self._pending = deque(np.zeros(n_joints) for _ in range(int(delay_periods)))
-
-    @property
-    def _reference(self):
-        return self.controller._reference
-
-    @property
-    def trajectory(self):
-        return self.controller.trajectory
-
-    def command(self, t_ns, q, qd):
-        """The command computed ``delay_periods`` calls ago; computes the one for (t, q, q̇)."""
-        tau = self.controller.command(t_ns, q, qd)
-        if not self._pending:
-            return tau
-        self._pending.append(tau)
-        return self._pending.popleft()
-
-
 @dataclass
 class SimulationLog:
     """Per-step record of a closed-loop run (k = 0..N−1 for the N control periods).
@@ -346,7 +318,12 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     """Run the closed loop for ``duration_ns`` (whole periods) from (q0, q̇0); a ``SimulationLog``.
 
     Per step k: τ_k = controller(t_k, measured q_k, q̇_k); applied = plant.applied_torque(τ_k);
-    (q, q̇)_{k+1} = plant.step(...). ``on_step(k, t_ns, q, qd, applied, snapshot)`` observes."""
+    (q, q̇)_{k+1} = plant.step(...). ``on_step(k, t_ns, q, qd, applied, snapshot)`` observes.
+
+    With the plant's ``command_delay_periods`` D > 0 the torque applied at step k is the answer to
+    state k − D (zero for k < D), fixed before state k is measured — as arm_sim publishes it in
+    state k's effort —, and a controller that predicts (``delay.DelayCompensator``) is told it
+    (``observe_applied``) before it answers state k. The log's τ is the applied torque."""
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
     law = controller.law
@@ -358,9 +335,17 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
     q, qd = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)
     measure = None if plant.sensor_noise is None else plant.measure
+    pipeline = CommandPipeline(plant.command_delay_periods, n) if plant.command_delay_periods else None
+    observe = getattr(controller, "observe_applied", None)
     for k in range(steps):
         t = k * period_ns
-        tau = applied_torque(command(t, q, qd) if measure is None else command(t, *measure(k, q, qd)))
+        if pipeline is None:
+            tau = applied_torque(command(t, q, qd) if measure is None else command(t, *measure(k, q, qd)))
+        else:
+            tau = applied_torque(pipeline.due())
+            if observe is not None:
+                observe(tau)
+            pipeline.push(command(t, q, qd) if measure is None else command(t, *measure(k, q, qd)))
         snapshot = law._snapshot
         record((q, qd, tau, snapshot, controller._reference))
         if on_step is not None:

@@ -14,7 +14,7 @@ from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import batch_bytes, simulate_batch
 from robust_pid_control.core.config import trajectory_from
 from robust_pid_control.core.offline import build_loop, summary_of
-from robust_pid_control.core.simulation import DelayedCommand, DivergenceError
+from robust_pid_control.core.simulation import DivergenceError
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import envelope_breach, make_row, run_single
 from robust_pid_control.sweep.scenarios import scenario_parameters, settings
@@ -36,7 +36,8 @@ def _built(spec, item, trajectories):
         trajectories[reference] = trajectory_from(parameters["trajectory"])
     plant, controller, arm = build_loop(parameters, warn=False, trajectory=trajectories[reference])
     key = (item.law, arm.period_ns, arm.duration_ns or controller.trajectory.duration_ns, arm.substeps,
-           reference, type(arm.disturbance).__name__, isinstance(controller, DelayedCommand))
+           reference, type(arm.disturbance).__name__,
+           bool(plant.command_delay_periods or getattr(controller, "delay_periods", 0)))
     return key, (item, parameters, plant, controller, arm)
 
 

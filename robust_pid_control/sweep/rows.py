@@ -101,7 +101,7 @@ def run_single(spec, item):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")       # sampling-margin warnings: a diverged row says it all
         try:
-            log = run_offline(parameters, warn=lambda message: None)
+            log = run_offline(parameters, warn=lambda message: None, check_envelope=False)
         except DivergenceError as error:
             return make_row(spec, item, failure=error)
     arm = config.arm_setup(parameters["arm_sim"])
