@@ -91,6 +91,8 @@ def _nodes(context):
         law_file = os.path.join(share, "config", "robots", args["robot"], f"{args['law']}.yaml")
         controller_files = [sim_file, law_file]
     duration = args["duration"]
+    # One D for both nodes (arm_sim applies it, the controller predicts over it); '' keeps the files'.
+    delay = {} if args["command_delay"] == "" else {"command_delay_periods": args["command_delay"]}
     # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost),
     # by name: a viewer started early must not make up the count; viewers params_file names are
     # waited for as well (as experiment does).
@@ -100,13 +102,13 @@ def _nodes(context):
         Node(package=PACKAGE, executable="arm_sim", name="arm_sim", output="screen",
              parameters=[sim_file, *extra_files,
                          {"mode": args["mode"], "duration": duration, **wiring["arm_sim"],
-                          "start_timeout": args["start_timeout"]}]),
+                          "start_timeout": args["start_timeout"], **delay}]),
         Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
              parameters=[trajectory_file, *extra_files, {"duration": duration} if duration > 0 else {}]),
         # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
         Node(package=PACKAGE, executable="controller", name="controller", output="screen",
              parameters=[*controller_files, *extra_files,
-                         wiring["controller"]]),
+                         {**wiring["controller"], **delay}]),
     ]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",

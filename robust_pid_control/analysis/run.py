@@ -238,6 +238,14 @@ def _applied_torque(contents, path, names, states, rows, parameters, warnings):
         position = np.clip(np.searchsorted(command_stamps, stamps), 0, command_stamps.size - 1)
         matched = command_stamps[position] == stamps
         tau = effort[position[matched]]
+        # With command delay D a command is stamped with the tick it acts at; none acts before D·T:
+        # those ticks apply zero torque (arm_sim's rule).
+        delay_ns = _delay_ns(parameters)
+        if delay_ns:
+            every = np.zeros((stamps.size, effort.shape[1]))
+            every[matched] = tau
+            matched = matched | (stamps < delay_ns)
+            tau = every[matched]
         if not np.isfinite(tau).all():
             raise RunError(f"{path}: {interface.JOINT_COMMAND_TOPIC} effort does not name every joint of {names}")
         unmatched = int((~matched).sum())
@@ -260,6 +268,25 @@ def _applied_torque(contents, path, names, states, rows, parameters, warnings):
     warnings.append(f"no {interface.JOINT_COMMAND_TOPIC}: torque taken from the effort of the following "
                     f"{interface.JOINT_STATES_TOPIC} (the torque applied over the period before it)")
     return np.ones(stamps.size, dtype=bool), tau
+
+
+def _predicts(parameters):
+    """Whether the bag's controller ran its law at predicted states (core/delay.py)."""
+    controller = parameters.get("controller", {})
+    try:
+        delay, compensation = config.controller_delay({**config.defaults(config.CONTROLLER), **controller})
+    except (TypeError, ValueError, KeyError):
+        return False
+    return bool(delay) and compensation == "predict"
+
+
+def _delay_ns(parameters):
+    """arm_sim's command delay in ns (0 without one, or without its configuration in the bag)."""
+    arm = parameters.get("arm_sim", {})
+    try:
+        return int(arm.get("command_delay_periods", 0)) * config.control_period_ns(arm)
+    except (TypeError, ValueError, KeyError):
+        return 0
 
 
 def load_run(path):
@@ -308,7 +335,7 @@ def load_run(path):
                      true_parameters(parameters), parameters, warnings, message_count=contents.message_count)
     if run.parameter_true is None:
         warnings.append("true parameters unknown: the bag has no arm_sim configuration")
-    _check_internals(run)
+    _check_internals(run, parameters)
     run.timing = _timing(contents, path, names, states, parameters, warnings)
     run.lost = lost
     return run
@@ -370,9 +397,10 @@ def _internals(contents, path, warnings):
     return series.stamp_ns[order], columns, list(last_group.names), law
 
 
-def _check_internals(run):
-    """Compare e/<joint> of the internals with the recomputed error at matching stamps."""
-    if run.internals_t_ns.size == 0:
+def _check_internals(run, parameters=None):
+    """Compare e/<joint> of the internals with the recomputed error at matching stamps — unless
+    the controller predicted over a command delay: its law saw the state predicted for t + D·T."""
+    if run.internals_t_ns.size == 0 or _predicts(parameters or {}):
         return
     position = np.searchsorted(run.t_ns, run.internals_t_ns)
     position = np.clip(position, 0, run.t_ns.size - 1)

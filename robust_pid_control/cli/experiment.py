@@ -31,6 +31,7 @@ from robust_pid_control import interface
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
 from robust_pid_control.core.config import nested_parameters
+from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
 from robust_pid_control.core.robots import ROBOTS
@@ -75,6 +76,9 @@ def parser():
     p.add_argument("--duration", type=float, default=10.0, help="sim time per law, s (default 10)")
     p.add_argument("--control-rate", type=float, help="control rate, Hz (default 2000)")
     p.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--command-delay", type=int, metavar="D", help="arm_sim applies each command D periods after "
+                   "the state it answers and the controller predicts over them (both nodes' command_delay_periods)")
+    p.add_argument("--delay-compensation", choices=COMPENSATIONS, help="the controller's delay_compensation")
     p.add_argument("--output", default="runs", metavar="DIR", help="output directory (default runs)")
     p.add_argument("--overwrite", action="store_true", help="replace bags of the same law in DIR")
     p.add_argument("--transient", type=float, default=1.0, help="transient excluded by late metrics, s")
@@ -223,7 +227,8 @@ def experiment(argv):
         raise CliError(f"--output {output}: directory is not writable")
     runs = {}
     for law in laws:
-        parameters = experiment_parameters(law, args.config, args.duration, args.control_rate, args.robot)
+        parameters = experiment_parameters(law, args.config, args.duration, args.control_rate, args.robot,
+                                           args.command_delay, args.delay_compensation)
         parameters["arm_sim"]["mode"] = args.mode
         if parameters["controller"]["command_type"] != "joint_state":
             raise CliError(f"controller.command_type = {parameters['controller']['command_type']!r}: experiment runs "

@@ -234,6 +234,8 @@ LAUNCH_ARGUMENTS = (
           "arm); for a URDF file give robot (or robot_description) in params_file", ("", *ROBOTS)),
     Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
     Param("duration", 10.0, "sim time to run, s (0 = run until stopped)"),
+    Param("command_delay", "", f"arm_sim's and the controller's command_delay_periods, 0..{MAX_DELAY_PERIODS} ('' = "
+          "the parameter files' value)"),
     Param("start_timeout", _spec(ARM_SIM, "start_timeout").default,
           "arm_sim gives up, and the launch fails, when the loop has not started after this many s (0 = wait forever)"),
     Param("record", True, "record an MCAP bag"),
@@ -270,6 +272,12 @@ def launch_arguments(texts):
             values[spec.name] = _launch_value(spec, text)
         except ValueError as error:
             raise ValueError(f"{spec.name}:={text}: {error}") from None
+    if values["command_delay"]:
+        try:
+            values["command_delay"] = delay_periods_from("command_delay", int(values["command_delay"]))
+        except ValueError:
+            raise ValueError(f"command_delay:={values['command_delay']}: must be an integer from 0 to "
+                             f"{MAX_DELAY_PERIODS} ('' = the parameter files' value)") from None
     if values["params_file"]:
         try:
             load_parameter_file(values["params_file"])

@@ -100,6 +100,7 @@ class DelayCompensator:
 
     @property
     def last_t_ns(self):
+        """None before the first command (the law's own time runs D·T ahead of the states')."""
         return self.controller.last_t_ns
 
     def reset(self):

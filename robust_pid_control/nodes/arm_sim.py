@@ -111,6 +111,13 @@ class ArmSimNode(Node):
         self._reference = None      # the reference the envelope's tracking error is measured against
         self._lockstep = setup.mode == "lockstep"
         self._period_ns = setup.period_ns
+        # Command delay D (issue 20): the answer to state s is stamped s + D·T, the tick it is for,
+        # and waits in _due until then; ticks before D·T apply zero torque.
+        self._delay_ns = setup.command_delay_periods * setup.period_ns
+        self._due = {}
+        self._answered = False          # D > 0: the controller has answered state 0
+        self.dropped_commands = 0       # stamped for a tick already past (never applied late)
+        self._last_command = None       # realtime, D > 0: (τ, wall ns of its receipt), held when one is late
         n = len(setup.joint_names)
         # Raw CDR on the loop topics: states out, commands in (effort only, as the controller sends).
         self._state_codec = FixedJointState(setup.joint_names, (n, n, n))
@@ -211,7 +218,12 @@ class ArmSimNode(Node):
         if not self.started:
             return
         stamp_ns, values, problem = self._commands.read(cdr)
-        if (self._lockstep or self._awaiting_first) and stamp_ns != self.t_ns and stamp_ns is not None:
+        if stamp_ns is None or (self._delay_ns and not self._lockstep and not self._awaiting_first):
+            pass    # unreadable (said below); realtime with delay: checked by _queue
+        elif self._delay_ns and self._lockstep:
+            if stamp_ns < max(self.t_ns, self._delay_ns) or stamp_ns in self._due:
+                return  # answers an earlier (republished) state, or a tick already stepped: never twice
+        elif (self._lockstep or self._awaiting_first) and stamp_ns != self.t_ns + self._delay_ns:
             return  # answers an earlier (republished) state: never step twice
         if problem is not None:
             rule = "still waiting for a valid command" if self._lockstep else "holding the last valid command"
@@ -219,8 +231,16 @@ class ArmSimNode(Node):
                                       throttle_duration_sec=LOG_THROTTLE_S)
             return
         tau = np.array(values[0])
+        if self._lockstep and self._delay_ns:
+            self._due[stamp_ns] = tau
+            self._answered = True
+            self._pump()
+            return
         if self._lockstep:
             self._advance(tau)
+            return
+        if self._delay_ns and not self._awaiting_first:
+            self._queue(stamp_ns, tau)
             return
         held, now = self._held, time.monotonic_ns()
         if held is not None and stamp_ns < held[1]:
@@ -234,15 +254,59 @@ class ArmSimNode(Node):
             self._last_publish_wall = time.monotonic()
             return
         self._held = (tau, stamp_ns, now)
-        self._timing.answered(stamp_ns, now, self.t_ns)
+        self._timing.answered(stamp_ns - self._delay_ns, now, self.t_ns)
         if self._awaiting_first:
+            if self._delay_ns:
+                self._queue(stamp_ns, tau)
             self._start_clock()
+
+    def _pump(self):
+        """Lockstep with delay: step while the command due at the current tick is there (zero
+        torque before D·T, once the controller has answered state 0)."""
+        while not self.finished and self._answered:
+            if self.t_ns < self._delay_ns:
+                tau = self._zero
+            else:
+                tau = self._due.pop(self.t_ns, None)
+                if tau is None:
+                    return
+            self._advance(tau)
+
+    def _queue(self, stamp_ns, tau):
+        """Realtime with delay: a command for the tick ``stamp_ns``; one for a tick already past is
+        dropped and counted, never applied late."""
+        now = time.monotonic_ns()
+        self._timing.answered(stamp_ns - self._delay_ns, now, self.t_ns - self._delay_ns)
+        if stamp_ns < self.t_ns or (stamp_ns - self.t_ns) % self._period_ns:
+            self.dropped_commands += 1
+            return
+        self._due[stamp_ns] = (tau, now)
+
+    def _due_command(self):
+        """Realtime with delay: (τ, age) for the current tick — the command stamped for it, else the
+        last one held (age 1: late); (None, None) once the last is older than command_timeout."""
+        entry = self._due.pop(self.t_ns, None)
+        for stamp in [stamp for stamp in list(self._due) if stamp < self.t_ns]:   # raced past the check
+            self._due.pop(stamp, None)
+            self.dropped_commands += 1
+        if entry is not None:
+            self._last_command = entry
+            return entry[0], 0
+        if self.t_ns < self._delay_ns:
+            return self._zero, 0
+        last = self._last_command
+        if last is None or time.monotonic_ns() - last[1] > self._command_timeout_ns:
+            return None, None
+        return last[0], 1
 
     def _realtime_step(self, lateness_ns):
         """One deadline of the real-time clock (stepping thread); False ends the clock."""
         if self.finished:
             return False
         held, timeout_ns = self._held, self._command_timeout_ns
+        if self._delay_ns:          # held: (τ, the tick it was for, now) or None
+            tau, age = self._due_command()
+            held = None if tau is None else (tau, self.t_ns - age * self._period_ns, time.monotonic_ns())
         # Too old by receipt (the controller went quiet) or by stamp (it answers a state of long ago:
         # a command delivered late, e.g. repaired after a DDS heartbeat, is no answer to this state).
         if held is None or time.monotonic_ns() - held[2] > timeout_ns or self.t_ns - held[1] > timeout_ns:
@@ -332,6 +396,9 @@ class ArmSimNode(Node):
         sim = self.t_ns * 1e-9
         text = (f"sim time {sim:.3f} s in {wall:.3f} s wall: real-time factor {sim / wall if wall else 0.0:.3f} "
                 f"({self.steps / wall if wall else 0.0:.0f} steps/s, {self.steps} steps)")
+        if self._delay_ns:
+            text += (f", command delay {self._delay_ns // self._period_ns} periods"
+                     f" ({self.dropped_commands} commands dropped: stamped for a tick already past)")
         if not self._lockstep:
             self._timing.skipped_deadlines = self._stepper.skipped if self._stepper else 0
             text += f", {self.timeout_steps} zero-torque steps; {self._timing.summary()}"

@@ -20,6 +20,11 @@ Rules:
 * A state with NaN/Inf values or wrong/missing joint names is answered with the last valid
   command (zero before the first) without advancing the law — never a NaN command; throttled log.
 * A stamp earlier than the last answered one (a restarted simulator) resets the law.
+* Command delay (``command_delay_periods`` D, + 1 with float64_multi_array): the answer to state
+  t is stamped t + D·T, the tick it is for, and computed by ``core.delay.DelayCompensator``
+  (``delay_compensation: predict``) — the law at the state the nominal model predicts for
+  t + D·T over the commands in flight. Its first state's effort (the torque the plant holds)
+  stands for the commands in flight of a controller started into a running loop.
 * No new state for 2 s after the first (arm_sim stopped or killed): one warning saying so, and
   an info line when states come again; the controller keeps running and answers them.
 * Trajectories are validated like joint_trajectory_controller (see ``conversions``); a rejected
@@ -47,7 +52,8 @@ from trajectory_msgs.msg import JointTrajectory
 from robust_pid_control import interface
 from robust_pid_control.bag.messages import FixedJointState
 from robust_pid_control.core import config
-from robust_pid_control.core.laws import delay_advice, sampling_warning
+from robust_pid_control.core.delay import DelayCompensator
+from robust_pid_control.core.offline import delay_warnings
 from robust_pid_control.core.simulation import ControllerStep, DivergenceError
 from robust_pid_control.nodes import command_output, subscribers
 from robust_pid_control.nodes import parameters as params
@@ -70,7 +76,7 @@ READ_ONLY = ("joint_names", "control_period", "realtime.priority", "robot", "rob
              "robot_description_topic", "locked_joints", "command_type", "command_topic", "command_joints")
 # Changing only these keeps the running law object.
 NOT_LAW = frozenset({"effort_limit", "internals_decimation", "min_command_subscribers", "command_subscriber_nodes",
-                     "realtime.priority", "state_timeout"})
+                     "realtime.priority", "state_timeout", "command_delay_periods", "delay_compensation"})
 LOG_THROTTLE_S = 2.0
 STATE_WATCH_PERIOD_S = 0.5
 STATES_STOPPED_AFTER_S = 2.0
@@ -85,6 +91,8 @@ class ControllerConfig:
     min_command_subscribers: int
     command_subscriber_nodes: list
     command: command_output.CommandSettings
+    delay_periods: int = 0          # D the compensator predicts over (command_type's period included)
+    compensation: str = "predict"
 
 
 class ControllerNode(Node):
@@ -98,9 +106,11 @@ class ControllerNode(Node):
         # Raw CDR on the loop topics: states in (q, q̇, applied τ, as arm_sim sends), commands out.
         self._states = JointStateInput(self.joint_names, (n, n, n), ("position", "velocity"),
                                        extra_joints_ignored=True)
+        self._efforts = JointStateInput(self.joint_names, (n, n, n), ("effort",), extra_joints_ignored=True)
         self._config = built
         self.law = built.law
-        self._step = None           # a ControllerStep once a valid reference exists
+        self._step = None           # a ControllerStep (or its DelayCompensator) once a reference exists
+        self._last_t_ns = None      # trajectory time of the last state answered
         self._anchor_ns = 0         # the trajectory's header.stamp
         self._answered_ns = None    # stamp of the last state answered
         self._last_state_ns = 0
@@ -141,8 +151,10 @@ class ControllerNode(Node):
         if minimum < 0:
             raise ValueError(f"min_command_subscribers = {minimum}: must be an integer >= 0")
         command = command_output.command_settings(values, config.joint_names(values))
+        delay, compensation = config.controller_delay(values)
         return ControllerConfig(law, period_ns, effort_limit, decimation, minimum,
-                                subscribers.node_names(values, "command_subscriber_nodes"), command)
+                                subscribers.node_names(values, "command_subscriber_nodes"), command, delay,
+                                compensation)
 
     def _apply(self, built, values, changed):
         if any(name not in NOT_LAW for name in changed):
@@ -156,9 +168,14 @@ class ControllerNode(Node):
         else:
             built.law = self.law
         if self._step is not None:
-            self._step.effort_limit = np.asarray(built.effort_limit, dtype=float)
+            self._step_of(self._step).effort_limit = np.asarray(built.effort_limit, dtype=float)
         self._output.state_timeout_s = built.command.state_timeout_s
+        delay_changed = (built.delay_periods, built.compensation) != (self._config.delay_periods,
+                                                                     self._config.compensation)
         self._config = built
+        if delay_changed and self._step is not None:
+            self._step = self._compensated(self._step_of(self._step))
+            self.get_logger().info(f"command delay {built.delay_periods} periods, compensation {built.compensation}")
         self._config_publisher.publish(values, self._last_state_ns)
 
     @staticmethod
@@ -167,11 +184,21 @@ class ControllerNode(Node):
         return FixedJointState(law.labels, (len(law.labels), 0, 0), frame_id=law.name)
 
     def _log_sampling(self):
-        delay = self._config.command.delay_periods
-        for message in (sampling_warning(self.law, self.law.model, self._config.period_ns * 1e-9, delay),
-                        delay_advice(self.law, delay)):
-            if message:
-                self.get_logger().warning(message)
+        for message in delay_warnings(self.law, self._config.period_ns, self._config.delay_periods,
+                                      self._config.compensation):
+            self.get_logger().warning(message)
+
+    @staticmethod
+    def _step_of(step):
+        """The ControllerStep inside a DelayCompensator (or the step itself)."""
+        return getattr(step, "controller", step)
+
+    def _compensated(self, step):
+        """``step`` wrapped for the configured command delay (itself without delay)."""
+        built = self._config
+        if not built.delay_periods:
+            return step
+        return DelayCompensator(step, built.delay_periods, built.compensation, built.period_ns)
 
     # -- reference ------------------------------------------------------------------------
     def _on_trajectory(self, msg):
@@ -182,11 +209,15 @@ class ControllerNode(Node):
             self.get_logger().error(f"rejected trajectory on {self._trajectory_topic}: {error}; {kept}")
             return
         if self._step is None:
-            self._step = ControllerStep(self.law, trajectory, self._config.effort_limit, self._config.period_ns)
+            self._step = self._compensated(ControllerStep(self.law, trajectory, self._config.effort_limit,
+                                                          self._config.period_ns))
         else:
-            self._step.trajectory = trajectory
-            if self._step.last_t_ns is not None:  # keep dt the true time between states
-                self._step.last_t_ns += self._anchor_ns - anchor_ns
+            step = self._step_of(self._step)
+            step.trajectory = trajectory
+            if step.last_t_ns is not None:  # keep dt the true time between states
+                step.last_t_ns += self._anchor_ns - anchor_ns
+            if self._last_t_ns is not None:
+                self._last_t_ns += self._anchor_ns - anchor_ns
         self._anchor_ns = anchor_ns
         self.get_logger().info(f"reference: {trajectory.times_ns.size} points over "
                                f"{trajectory.duration_ns * 1e-9:g} s, anchored at {anchor_ns * 1e-9:g} s")
@@ -210,22 +241,26 @@ class ControllerNode(Node):
         if values is None:
             self.get_logger().warning(f"invalid state at {state_ns * 1e-9:.4f} s: {problem}; answering with "
                                       "the last valid command", throttle_duration_sec=LOG_THROTTLE_S)
-            self._output.publish(state_ns)
+            self._output.publish(state_ns + self._config.delay_periods * self._config.period_ns)
             return
         q, qd = values
         t_ns = state_ns - self._anchor_ns
         step = self._step
-        if step.last_t_ns is not None and t_ns <= step.last_t_ns:
+        if self._last_t_ns is not None and t_ns <= self._last_t_ns:
             self.get_logger().warning(f"state time went back to {state_ns * 1e-9:.4f} s: "
                                       f"restarting law {self.law.name}")
             step.reset()
+        self._last_t_ns = t_ns
+        if step is not self._step_of(step) and step.last_t_ns is None:
+            _, efforts, _ = self._efforts.read(cdr)     # joining a loop: what the plant holds
+            step.observe_applied(efforts[0] if efforts else np.zeros(len(q)))
         try:
             tau = step.command(t_ns, q, qd)
         except DivergenceError as error:
             # Never a non-finite command: stop, and run_node prints the reason.
             self.failure, self.finished = str(error), True
             return
-        self._output.publish(state_ns, tau.tolist())
+        self._output.publish(state_ns + self._config.delay_periods * self._config.period_ns, tau.tolist())
         # Skipped while nobody subscribes (as /clock in arm_sim): the snapshot and the publish cost
         # ~25 µs of a ~250 µs loop step.
         if self._steps % self._config.decimation == 0 and self._internals_publisher.get_subscription_count():
