@@ -15,6 +15,8 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from node_helpers import HANG_GUARD_S
+from rosbags.highlevel import AnyReader
+from test_bag_compression import chunk_compressions
 
 from robust_pid_control.bag.recovery import recover_messages
 
@@ -189,6 +191,11 @@ def test_records_every_message_and_the_latched_config(tmp_path, ros_domain, coun
     info = yaml.safe_load((bag_dir / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
     assert counts == {"/joint_states": count, "/robust_pid_control/config": 1}
+    # zstd chunks by default (rosbag2's fields stay empty for chunk compression); rosbags reads them.
+    assert set(chunk_compressions(bag_dir / "bag_0.mcap")) == {"zstd"}
+    assert (info["compression_format"], info["compression_mode"]) == ("", "")
+    with AnyReader([bag_dir]) as reader:
+        assert sum(1 for _message in reader.messages()) == count + 1
     offered = {t["topic_metadata"]["name"]: t["topic_metadata"]["offered_qos_profiles"]
                for t in info["topics_with_message_count"]}
     assert offered["/robust_pid_control/config"][0]["durability"] == "transient_local"
@@ -311,7 +318,7 @@ def test_bad_parameter_names_parameter_value_and_rule(tmp_path, ros_domain):
     recorder = start_recorder(tmp_path, "compression:=brotli")
     assert recorder.wait(timeout=HANG_GUARD_S) == 2
     error = recorder.err.text()
-    assert "compression='brotli'" in error and "none, zstd, lz4" in error
+    assert "compression='brotli': must be one of zstd, lz4, none" in error
     assert not (tmp_path / "bag").exists()
 
 

@@ -18,7 +18,7 @@ import json
 
 from robust_pid_control import interface
 from robust_pid_control.bag import messages
-from robust_pid_control.bag.writer import BagError, BagWriter, offered_qos
+from robust_pid_control.bag.writer import DEFAULT_COMPRESSION, BagError, BagWriter, offered_qos
 from robust_pid_control.core import config
 
 CONFIG_METADATA_NAME = "robust_pid_control"
@@ -42,9 +42,10 @@ def _add_topics(bag):
                                                      depth=1 if latched else LOOP_DEPTH)])
 
 
-def write_simulation_bag(log, parameters, directory, name=None, overwrite=False, compression="none"):
+def write_simulation_bag(log, parameters, directory, name=None, overwrite=False, compression=DEFAULT_COMPRESSION):
     """Write ``log`` (run with ``parameters``, {node: {name: value}}) as ``<directory>/<name>``;
-    returns the bag directory. ``name`` defaults to the law's name."""
+    returns the bag directory. ``name`` defaults to the law's name; ``compression``: the MCAP
+    chunk compression (zstd, lz4 or none)."""
     trajectory = config.trajectory_from(parameters["trajectory"])
     names = list(log.joint_names)
     try:

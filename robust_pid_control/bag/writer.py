@@ -5,6 +5,13 @@ Layout, as ``ros2 bag record -s mcap`` writes it::
     <directory>/<name>/<name>_0.mcap      profile "ros2", schemas "ros2msg", messages "cdr"
     <directory>/<name>/metadata.yaml      rosbag2_bagfile_information, version 9
 
+Chunks are zstd-compressed by default (``compression``: zstd, lz4 or none), as ``ros2 bag record
+-s mcap --storage-preset-profile zstd_fast`` writes them: the compression is inside the MCAP
+file, so every MCAP reader (mcap, rosbags, rosbag2, Foxglove, PlotJuggler) reads the bag as it
+is, and metadata.yaml keeps ``compression_format`` and ``compression_mode`` empty as rosbag2
+does for storage-plugin compression (those two name rosbag2's own file/message compression,
+which would make readers expect a ``.mcap.zstd`` file or compressed messages).
+
 Each channel carries rosbag2's channel metadata (``offered_qos_profiles`` as a YAML string,
 ``topic_type_hash``), and at close the bag information is also stored in an MCAP metadata record
 named ``rosbag2`` (key ``serialized_metadata``), as rosbag2's MCAP plugin does.
@@ -15,6 +22,7 @@ is readable (see ``robust_pid_control.bag.recovery``). A failed write (disk full
 raises ``BagError`` naming the file and the bag is marked failed; it is never silently truncated.
 """
 
+import importlib
 import shutil
 from pathlib import Path
 
@@ -32,9 +40,13 @@ METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
 # libmcap's default chunk size, which rosbag2's MCAP plugin keeps (768 KiB).
 DEFAULT_CHUNK_SIZE = 786432
-# rosbag2's MCAP plugin writes uncompressed chunks unless a storage preset asks otherwise.
-DEFAULT_COMPRESSION = "none"
-COMPRESSIONS = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4}
+# rosbag2's MCAP plugin writes uncompressed chunks unless a storage preset asks otherwise; a
+# 2 kHz loop's bag is ~6x smaller with zstd for a few µs of CPU per step (docs/benchmarks.md).
+DEFAULT_COMPRESSION = "zstd"
+COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
+# The Python package each compression needs, and how to install it (the mcap writer imports it).
+COMPRESSION_PACKAGES = {"zstd": ("zstandard", "zstandard", "python3-zstandard"),
+                        "lz4": ("lz4.frame", "lz4", "python3-lz4")}
 # RMW_DURATION_INFINITE as rosbag2 writes it.
 INFINITE_DURATION = {"sec": 9223372036, "nsec": 854775807}
 UNSPECIFIED_DURATION = {"sec": 0, "nsec": 0}
@@ -46,6 +58,20 @@ class BagError(RuntimeError):
 
 class BagExistsError(BagError):
     """The bag directory already exists and overwriting was not allowed."""
+
+
+def compression_problem(compression):
+    """Why ``compression`` cannot be used here (one line without the parameter's name), or ""."""
+    if compression not in COMPRESSIONS:
+        return f"must be one of {', '.join(COMPRESSIONS)}"
+    if compression in COMPRESSION_PACKAGES:
+        module, package, apt = COMPRESSION_PACKAGES[compression]
+        try:
+            importlib.import_module(module)  # what the mcap writer imports for it
+        except ImportError as error:
+            return (f"needs the Python package {package}, which cannot be imported ({error}): pip install "
+                    f"{package}, or apt install {apt}; or choose none")
+    return ""
 
 
 def offered_qos(reliability="reliable", durability="volatile", history="keep_last", depth=10,
@@ -145,8 +171,9 @@ class BagWriter:
 
     def __init__(self, directory, name, *, chunk_size=DEFAULT_CHUNK_SIZE, compression=DEFAULT_COMPRESSION,
                  overwrite=False, custom_data=None):
-        if compression not in COMPRESSIONS:
-            raise ValueError(f"compression {compression!r} is not one of {sorted(COMPRESSIONS)}")
+        problem = compression_problem(compression)
+        if problem:
+            raise ValueError(f"compression {compression!r}: {problem}")
         if int(chunk_size) <= 0:
             raise ValueError(f"chunk_size {chunk_size!r} must be a positive number of bytes")
         if not name or "/" in name or name in (".", ".."):
@@ -261,7 +288,8 @@ class BagWriter:
                 }
                 for info in self._topics.values()
             ],
-            # Chunk compression lives inside the MCAP file; these name rosbag2's file/message modes.
+            # Chunk compression lives inside the MCAP file (rosbag2 leaves these empty for it too);
+            # they name rosbag2's own file/message compression, which these bags do not use.
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.file_name],

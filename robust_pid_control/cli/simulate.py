@@ -16,6 +16,7 @@ import sys
 import warnings
 
 from robust_pid_control.analysis.tables import format_summary
+from robust_pid_control.bag.writer import COMPRESSIONS, DEFAULT_COMPRESSION, compression_problem
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
@@ -41,6 +42,8 @@ def parser():
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.add_argument("--output", metavar="DIR", help="also write the run as a rosbag2 MCAP bag under DIR")
     p.add_argument("--overwrite", action="store_true", help="replace an existing bag in --output")
+    p.add_argument("--compression", choices=list(COMPRESSIONS), default=DEFAULT_COMPRESSION,
+                   help=f"the bag's MCAP chunk compression (default {DEFAULT_COMPRESSION}; none: uncompressed)")
     return p
 
 
@@ -50,6 +53,9 @@ def simulate(argv):
         raise CliError(f"--duration {args.duration}: must be > 0 s")
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
+    problem = compression_problem(args.compression) if args.output else ""
+    if problem:   # before the run, not after it
+        raise CliError(f"--compression {args.compression}: {problem}")
     parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate, args.robot)
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
@@ -60,7 +66,8 @@ def simulate(argv):
     if args.output:
         from robust_pid_control.bag.export import write_simulation_bag
 
-        path = write_simulation_bag(log, parameters, args.output, overwrite=args.overwrite)
+        path = write_simulation_bag(log, parameters, args.output, overwrite=args.overwrite,
+                                    compression=args.compression)
         summary["bag"] = str(path)
     if args.json:
         print(json.dumps(summary, indent=2))

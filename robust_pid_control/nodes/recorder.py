@@ -37,9 +37,11 @@ from robust_pid_control.bag.messages import header_stamp_ns, string_from_cdr
 from robust_pid_control.bag.writer import (
     COMPRESSIONS,
     DEFAULT_CHUNK_SIZE,
+    DEFAULT_COMPRESSION,
     BagError,
     BagExistsError,
     BagWriter,
+    compression_problem,
     offered_qos,
 )
 from robust_pid_control.nodes.runtime import ParameterError, run_node
@@ -68,7 +70,8 @@ parameters:
   bag_name          string    bag directory name (default rosbag2_YYYY_MM_DD-HH_MM_SS, like ros2 bag)
   chunk_size        int       MCAP chunk size in bytes, >= {MIN_CHUNK_SIZE} (default {DEFAULT_CHUNK_SIZE},
                               rosbag2's); a chunk reaches the disk as soon as it is full
-  compression       string    chunk compression: none (rosbag2's default), zstd or lz4
+  compression       string    chunk compression: zstd, lz4, none (default zstd; none: uncompressed,
+                              rosbag2's default); every MCAP reader reads all three
   overwrite         bool      replace an existing bag of the same name (default false)
   queue_depth       int       subscription history depth (default {DEFAULT_QUEUE_DEPTH})
   log_time          string    receive (the receive time; sim time from /clock under use_sim_time) or
@@ -83,7 +86,7 @@ PARAMETERS = {
     "output_directory": (".", "directory in which the bag directory is created"),
     "bag_name": ("", "bag directory name; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
     "chunk_size": (DEFAULT_CHUNK_SIZE, "MCAP chunk size in bytes"),
-    "compression": ("none", "MCAP chunk compression: none, zstd or lz4"),
+    "compression": (DEFAULT_COMPRESSION, f"MCAP chunk compression: {', '.join(COMPRESSIONS)} (none: uncompressed)"),
     "overwrite": (False, "replace an existing bag of the same name"),
     "queue_depth": (DEFAULT_QUEUE_DEPTH, "subscription history depth"),
     "log_time": ("receive", "log times: receive (receive time, /clock under use_sim_time) or stamp (header.stamp)"),
@@ -125,8 +128,9 @@ def validate_config(values):
     if chunk_size < MIN_CHUNK_SIZE:
         raise ParameterError(f"chunk_size={chunk_size}: must be at least {MIN_CHUNK_SIZE} bytes")
     compression = values["compression"]
-    if compression not in COMPRESSIONS:
-        raise ParameterError(f"compression={compression!r}: must be one of {', '.join(COMPRESSIONS)}")
+    problem = compression_problem(compression)
+    if problem:
+        raise ParameterError(f"compression={compression!r}: {problem}")
     depth = values["queue_depth"]
     if depth < 1:
         raise ParameterError(f"queue_depth={depth}: must be at least 1")
