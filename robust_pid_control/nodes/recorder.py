@@ -21,6 +21,13 @@ Messages are never deserialized. Log time (``log_time``):
 
 Publish time is ``header.stamp`` read from the CDR bytes for types that start with a
 std_msgs/Header (or Clock), else the log time.
+
+Each tick is recorded once: arm_sim republishes a state while it waits for its answer (13-24
+copies of t = 0 while the loop starts), and the controller answers a repeat with its cached
+command, so on the per-tick loop topics (``TICK_NAMES``, in any namespace) a message with the
+same stamp and the same bytes as the one recorded before it on that topic is not written. The
+copies left out per topic are logged at close and stated in metadata.yaml's ``custom_data``
+(``REPEATS_KEY``); a message with a repeated stamp but other content is recorded.
 The latest ``/robust_pid_control/config`` JSON of every node goes into an MCAP metadata record
 named ``robust_pid_control`` when the bag is closed (SIGINT/SIGTERM -> ``close()``, exit 0).
 """
@@ -59,6 +66,9 @@ POLL_PERIOD_S = 0.005
 # At shutdown, time allowed for writing messages already received but not yet handled.
 DRAIN_BUDGET_S = 5.0
 MIN_CHUNK_SIZE = 1024
+# One message per control tick: a repeat of the last recorded one (same stamp, same bytes) is dropped.
+TICK_NAMES = (interface.JOINT_STATES, interface.JOINT_COMMAND, interface.INTERNALS, interface.CLOCK)
+REPEATS_KEY = "robust_pid_control/repeats_not_recorded"
 
 HELP = f"""usage: recorder [--ros-args -p NAME:=VALUE ...]
 
@@ -174,8 +184,8 @@ def qos_to_bag(profile):
 class _Topic:
     """One subscribed topic: its subscription and what the hot path needs."""
 
-    __slots__ = ("has_header", "in_bag", "is_clock", "is_config", "name", "qos", "record", "subscription",
-                 "type_name")
+    __slots__ = ("has_header", "in_bag", "is_clock", "is_config", "is_tick", "last", "name", "qos", "record",
+                 "repeats", "subscription", "type_name")
 
     def __init__(self, name, type_name, has_header, record=True):
         self.name = name
@@ -184,6 +194,9 @@ class _Topic:
         self.is_clock = name == interface.CLOCK_TOPIC
         self.is_config = interface.loop_name(name) == interface.CONFIG  # in any namespace
         self.record = record  # False: /clock, read only to time the others under sim time
+        self.is_tick = has_header and interface.loop_name(name) in TICK_NAMES
+        self.last = (None, b"")  # (stamp, bytes) of the last message written
+        self.repeats = 0  # messages not written: repeats of the last one (is_tick only)
         self.subscription = None
         self.qos = None
         self.in_bag = False
@@ -371,6 +384,11 @@ def _make_node_class():
                     self._sim_now_ns = stamp_ns
                 if not topic.record:
                     continue
+                if topic.is_tick:
+                    if topic.last[0] == stamp_ns and topic.last[1] == data:
+                        topic.repeats += 1
+                        continue
+                    topic.last = (stamp_ns, data)
                 if from_stamps:
                     if stamp_ns is not None and stamp_ns > self._sim_now_ns:
                         self._sim_now_ns = stamp_ns
@@ -424,6 +442,9 @@ def _make_node_class():
                 return
             self._drain()
             self._closed = True
+            repeats = {topic.name: topic.repeats for topic in self._topics.values() if topic.is_tick and topic.record}
+            if repeats:
+                self._bag.custom_data[REPEATS_KEY] = json.dumps(repeats)
             try:
                 if self._latest_config:
                     self._bag.add_metadata(CONFIG_METADATA_NAME, self._latest_config)
@@ -431,7 +452,9 @@ def _make_node_class():
             except BagError as error:
                 self.get_logger().error(str(error))
                 return
-            self.get_logger().info(f"closed {self._bag.path} ({self._bag.message_count} messages)")
+            dropped = ", ".join(f"{name} {count}" for name, count in repeats.items() if count)
+            self.get_logger().info(f"closed {self._bag.path} ({self._bag.message_count} messages; "
+                                   f"repeats of a tick not recorded: {dropped or 'none'})")
 
         def destroy_node(self):
             self._reader.destroy_node()
