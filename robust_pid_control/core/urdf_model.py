@@ -27,9 +27,24 @@ import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 
 from robust_pid_control.core.model import ManipulatorModel
+
+PINOCCHIO_INSTALL = "pip install pin, or apt install ros-jazzy-pinocchio"
+pin = None  # the pinocchio module, imported by _import_pinocchio when a URDF is first built
+
+
+def _import_pinocchio():
+    """Import Pinocchio on first use: the paper's closed-form arm (no URDF) runs without it."""
+    global pin
+    if pin is None:
+        try:
+            import pinocchio
+        except ImportError as error:
+            raise UrdfError(f"a URDF robot needs Pinocchio, which cannot be imported ({error}): "
+                            f"{PINOCCHIO_INSTALL}; the closed-form paper arm (robot unset) runs without it") from None
+        pin = pinocchio
+
 
 PARAMETERS_PER_BODY = 10
 # Pinocchio's Inertia.toDynamicParameters order (test_urdf_model.py checks it numerically).
@@ -70,6 +85,7 @@ def _parse_xml(xml, source):
 
 
 def _build(xml, source):
+    _import_pinocchio()
     root = _parse_xml(xml, source)
     for joint in root.iter("joint"):
         kind = joint.get("type")
