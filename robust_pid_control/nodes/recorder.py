@@ -21,6 +21,13 @@ Messages are never deserialized. Log time (``log_time``):
 
 Publish time is ``header.stamp`` read from the CDR bytes for types that start with a
 std_msgs/Header (or Clock), else the log time.
+
+Each tick is recorded once: arm_sim republishes a state while it waits for its answer (13-24
+copies of t = 0 while the loop starts), and the controller answers a repeat with its cached
+command, so on the per-tick loop topics (``TICK_NAMES``, in any namespace) a message with the
+same stamp and the same bytes as the one recorded before it on that topic is not written. The
+copies left out per topic are logged at close and stated in metadata.yaml's ``custom_data``
+(``REPEATS_KEY``); a message with a repeated stamp but other content is recorded.
 The latest ``/robust_pid_control/config`` JSON of every node goes into an MCAP metadata record
 named ``robust_pid_control`` when the bag is closed (SIGINT/SIGTERM -> ``close()``, exit 0).
 """
@@ -37,9 +44,11 @@ from robust_pid_control.bag.messages import header_stamp_ns, string_from_cdr
 from robust_pid_control.bag.writer import (
     COMPRESSIONS,
     DEFAULT_CHUNK_SIZE,
+    DEFAULT_COMPRESSION,
     BagError,
     BagExistsError,
     BagWriter,
+    compression_problem,
     offered_qos,
 )
 from robust_pid_control.nodes.runtime import ParameterError, run_node
@@ -57,6 +66,9 @@ POLL_PERIOD_S = 0.005
 # At shutdown, time allowed for writing messages already received but not yet handled.
 DRAIN_BUDGET_S = 5.0
 MIN_CHUNK_SIZE = 1024
+# One message per control tick: a repeat of the last recorded one (same stamp, same bytes) is dropped.
+TICK_NAMES = (interface.JOINT_STATES, interface.JOINT_COMMAND, interface.INTERNALS, interface.CLOCK)
+REPEATS_KEY = "robust_pid_control/repeats_not_recorded"
 
 HELP = f"""usage: recorder [--ros-args -p NAME:=VALUE ...]
 
@@ -68,7 +80,8 @@ parameters:
   bag_name          string    bag directory name (default rosbag2_YYYY_MM_DD-HH_MM_SS, like ros2 bag)
   chunk_size        int       MCAP chunk size in bytes, >= {MIN_CHUNK_SIZE} (default {DEFAULT_CHUNK_SIZE},
                               rosbag2's); a chunk reaches the disk as soon as it is full
-  compression       string    chunk compression: none (rosbag2's default), zstd or lz4
+  compression       string    chunk compression: zstd, lz4, none (default zstd; none: uncompressed,
+                              rosbag2's default); every MCAP reader reads all three
   overwrite         bool      replace an existing bag of the same name (default false)
   queue_depth       int       subscription history depth (default {DEFAULT_QUEUE_DEPTH})
   log_time          string    receive (the receive time; sim time from /clock under use_sim_time) or
@@ -83,7 +96,7 @@ PARAMETERS = {
     "output_directory": (".", "directory in which the bag directory is created"),
     "bag_name": ("", "bag directory name; empty: rosbag2_YYYY_MM_DD-HH_MM_SS"),
     "chunk_size": (DEFAULT_CHUNK_SIZE, "MCAP chunk size in bytes"),
-    "compression": ("none", "MCAP chunk compression: none, zstd or lz4"),
+    "compression": (DEFAULT_COMPRESSION, f"MCAP chunk compression: {', '.join(COMPRESSIONS)} (none: uncompressed)"),
     "overwrite": (False, "replace an existing bag of the same name"),
     "queue_depth": (DEFAULT_QUEUE_DEPTH, "subscription history depth"),
     "log_time": ("receive", "log times: receive (receive time, /clock under use_sim_time) or stamp (header.stamp)"),
@@ -125,8 +138,9 @@ def validate_config(values):
     if chunk_size < MIN_CHUNK_SIZE:
         raise ParameterError(f"chunk_size={chunk_size}: must be at least {MIN_CHUNK_SIZE} bytes")
     compression = values["compression"]
-    if compression not in COMPRESSIONS:
-        raise ParameterError(f"compression={compression!r}: must be one of {', '.join(COMPRESSIONS)}")
+    problem = compression_problem(compression)
+    if problem:
+        raise ParameterError(f"compression={compression!r}: {problem}")
     depth = values["queue_depth"]
     if depth < 1:
         raise ParameterError(f"queue_depth={depth}: must be at least 1")
@@ -170,8 +184,8 @@ def qos_to_bag(profile):
 class _Topic:
     """One subscribed topic: its subscription and what the hot path needs."""
 
-    __slots__ = ("has_header", "in_bag", "is_clock", "is_config", "name", "qos", "record", "subscription",
-                 "type_name")
+    __slots__ = ("has_header", "in_bag", "is_clock", "is_config", "is_tick", "last", "name", "qos", "record",
+                 "repeats", "subscription", "type_name")
 
     def __init__(self, name, type_name, has_header, record=True):
         self.name = name
@@ -180,6 +194,9 @@ class _Topic:
         self.is_clock = name == interface.CLOCK_TOPIC
         self.is_config = interface.loop_name(name) == interface.CONFIG  # in any namespace
         self.record = record  # False: /clock, read only to time the others under sim time
+        self.is_tick = has_header and interface.loop_name(name) in TICK_NAMES
+        self.last = (None, b"")  # (stamp, bytes) of the last message written
+        self.repeats = 0  # messages not written: repeats of the last one (is_tick only)
         self.subscription = None
         self.qos = None
         self.in_bag = False
@@ -367,6 +384,11 @@ def _make_node_class():
                     self._sim_now_ns = stamp_ns
                 if not topic.record:
                     continue
+                if topic.is_tick:
+                    if topic.last[0] == stamp_ns and topic.last[1] == data:
+                        topic.repeats += 1
+                        continue
+                    topic.last = (stamp_ns, data)
                 if from_stamps:
                     if stamp_ns is not None and stamp_ns > self._sim_now_ns:
                         self._sim_now_ns = stamp_ns
@@ -420,6 +442,9 @@ def _make_node_class():
                 return
             self._drain()
             self._closed = True
+            repeats = {topic.name: topic.repeats for topic in self._topics.values() if topic.is_tick and topic.record}
+            if repeats:
+                self._bag.custom_data[REPEATS_KEY] = json.dumps(repeats)
             try:
                 if self._latest_config:
                     self._bag.add_metadata(CONFIG_METADATA_NAME, self._latest_config)
@@ -427,7 +452,9 @@ def _make_node_class():
             except BagError as error:
                 self.get_logger().error(str(error))
                 return
-            self.get_logger().info(f"closed {self._bag.path} ({self._bag.message_count} messages)")
+            dropped = ", ".join(f"{name} {count}" for name, count in repeats.items() if count)
+            self.get_logger().info(f"closed {self._bag.path} ({self._bag.message_count} messages; "
+                                   f"repeats of a tick not recorded: {dropped or 'none'})")
 
         def destroy_node(self):
             self._reader.destroy_node()
