@@ -32,13 +32,14 @@ LAW = "robust_adaptive_pid_unknown"
 
 def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, reference=True,
                         states_type=None, commands=True, config=True, law=LAW, namespace="", duration_s=DURATION_S,
-                        scale=1.0, arm_parameters=None, skip_states=(), skip_commands=()):
+                        scale=1.0, arm_parameters=None, skip_states=(), skip_commands=(), switch=None):
     """A bag with q_d ≡ 0 (so e = q), e = s A sin ωt, ė = s B cos ωt, τ = s C sin ωt at 1 kHz for
     2 s (s = ``scale``, so every metric of ``closed_form_metrics`` scales by s).
 
     Like arm_sim: states k = 0..N (the last, at t = 2 s, is never answered) whose effort is the
     torque applied over the period before them; commands and internals for k = 0..N−1, except
-    the states ``skip_states`` and the commands ``skip_commands`` (sets of k: lost messages)."""
+    the states ``skip_states`` and the commands ``skip_commands`` (sets of k: lost messages).
+    ``switch`` = (k, law): the controller runs ``law`` from step k on (its internals say so)."""
     steps = round(duration_s * 1e9 / PERIOD_NS)
     with BagWriter(directory, name, chunk_size=16384) as bag:
         for topic, type_name in interface.TOPIC_TYPES.items():
@@ -71,7 +72,8 @@ def write_synthetic_bag(directory, name="synthetic", internal_error_offset=0.0, 
                 bag.write(interface.JOINT_COMMAND_TOPIC, messages.joint_state_cdr(t_ns, JOINTS, (), (), tau),
                           t_ns, t_ns)
             internals = [*(e + internal_error_offset), 1.0 + k, 2.0, 3.0, 0.1 * k, 1.0 / (k + 1)]
-            bag.write(interface.INTERNALS_TOPIC, messages.joint_state_cdr(t_ns, LABELS, internals, frame_id=law),
+            in_force = switch[1] if switch and k >= switch[0] else law
+            bag.write(interface.INTERNALS_TOPIC, messages.joint_state_cdr(t_ns, LABELS, internals, frame_id=in_force),
                       t_ns, t_ns)
     return bag.path
 
@@ -210,7 +212,7 @@ def test_several_bags_are_compared_with_ratios_to_the_first(tmp_path, synthetic,
     summaries = [summarize_run(load_run(p)) for p in (synthetic, other)]
     comparison = compare(summaries)
     assert comparison.mean_ratio("rms_error", 1) == pytest.approx(1.0)
-    assert "tracks as well" in verdict_lines(comparison)[0]
+    assert "tracks about as well as" in verdict_lines(comparison)[0]
     assert analyze([str(synthetic), str(other), "--json"]) == 0
     assert len(json.loads(capsys.readouterr().out)) == 2
 

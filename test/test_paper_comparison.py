@@ -107,18 +107,19 @@ def _summary(bags, law):
     return summarize_run(load_run(bags[law]))
 
 
-@pytest.mark.parametrize(("baseline", "other", "word"), [
-    ("adaptive_pd_known", "robust_adaptive_pid_known", "better"),      # scale 0.5 against 2: ×0.25
-    ("robust_adaptive_pid_known", "adaptive_pd_known", "worse"),       # ×4
-    ("adaptive_pd_unknown", "robust_adaptive_pid_unknown", "worse"),   # ×2
+@pytest.mark.parametrize(("baseline", "other", "word", "torque"), [
+    ("adaptive_pd_known", "robust_adaptive_pid_known", "better", "less"),      # scale 0.5 against 2: ×0.25
+    ("robust_adaptive_pid_known", "adaptive_pd_known", "worse", "more"),       # ×4
+    ("adaptive_pd_unknown", "robust_adaptive_pid_unknown", "worse", "more"),   # ×2
 ])
-def test_verdict_says_better_or_worse_with_the_ratios_of_the_scales(bags, baseline, other, word):
+def test_verdict_says_better_or_worse_with_the_ratios_of_the_scales(bags, baseline, other, word, torque):
     ratio = SCALES[other] / SCALES[baseline]
-    line, = verdict_lines(compare([_summary(bags, baseline), _summary(bags, other)]))
-    expected = (f"{other} vs {baseline}: tracks {word} than {baseline} after the transient at {ratio:.3g}× "
-                f"its RMS torque (rms error after transient ×{ratio:.3g}, max error after transient ×{ratio:.3g}, "
-                f"rms torque ×{ratio:.3g}, torque variation per s ×{ratio:.3g})")
-    assert line == expected
+    headline, *per_metric = verdict_lines(compare([_summary(bags, baseline), _summary(bags, other)]))
+    assert headline == (f"{other} vs {baseline}: tracks {word} than {baseline} after the transient, with {torque} "
+                        "RMS torque (per joint; ratios within ×0.952–×1.05 count as about equal)")
+    assert per_metric == [f"    {METRIC_LABELS[name][0]}: {word} on joint1 ×{ratio:.3g}, joint2 ×{ratio:.3g}"
+                          for name in ("rms_error_after_transient", "max_error_after_transient", "rms_torque",
+                                       "torque_variation_per_s")]
 
 
 def test_analyze_prints_the_verdict_of_each_run_against_the_first(bags, capsys):
@@ -129,14 +130,15 @@ def test_analyze_prints_the_verdict_of_each_run_against_the_first(bags, capsys):
     verdicts = [line for line in out.splitlines() if " vs adaptive_pd_known: " in line]
     assert len(verdicts) == 2
     assert verdicts[0].startswith("robust_adaptive_pid_known vs adaptive_pd_known: tracks better than "
-                                  "adaptive_pd_known after the transient at 0.25× its RMS torque")
+                                  "adaptive_pd_known after the transient, with less RMS torque")
     assert verdicts[1].startswith("robust_adaptive_pid_unknown vs adaptive_pd_known: tracks worse than "
-                                  "adaptive_pd_known after the transient at 1.5× its RMS torque")
+                                  "adaptive_pd_known after the transient, with more RMS torque")
 
 
 def test_no_samples_after_the_transient_is_not_comparable(bags):
     summaries = [summarize_run(load_run(bags[law]), transient_s=5.0) for law in ("adaptive_pd_known",
                                                                                   "robust_adaptive_pid_known")]
     line, = verdict_lines(compare(summaries))
-    assert "tracking not comparable (no samples after the transient)" in line
+    assert line == ("robust_adaptive_pid_known vs adaptive_pd_known: tracking not comparable "
+                    "(no samples after the transient)")
     assert math.isnan(compare(summaries).mean_ratio("rms_error_after_transient", 1))

@@ -1,8 +1,10 @@
 """Several runs side by side: each metric's ratio to the first run (the baseline).
 
 ``compare(summaries)`` returns a ``Comparison`` (data only); ``format_comparison`` in
-``analysis.tables`` renders the full table and ``verdict_lines`` answers the usual question in
-one line per run — "does it track better than the baseline, and at what torque cost".
+``analysis.tables`` renders the full table and ``verdict_lines`` answers the usual question per
+run — "does it track better than the baseline, and at what torque cost" — joint by joint: a run
+that is better on one joint and worse on another tracks "better on some joints and worse on
+others", and a ratio within ``TOLERANCE`` (±5 %) of 1 is "about equal", not better or worse.
 
 Runs of unequal length are compared over their common window (``comparable_summaries``): the
 metrics that grow with time (IAE, the time after the transient) would otherwise make the longer
@@ -16,10 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from robust_pid_control.analysis.run import summarize_run, truncated
+from robust_pid_control.analysis.tables import METRIC_LABELS
 from robust_pid_control.core.metrics import METRIC_NAMES
 
 VERDICT_METRICS = ("rms_error_after_transient", "max_error_after_transient", "rms_torque",
                    "torque_variation_per_s")
+TRACKING_METRICS = VERDICT_METRICS[:2]  # what "tracks better" is judged on, joint by joint
+TOLERANCE = 0.05  # a ratio within ×1/1.05 … ×1.05 of the baseline is "about equal"
 
 
 def run_labels(summaries):
@@ -88,18 +93,55 @@ def comparable_summaries(runs, transient_s):
     return [summarize_run(truncated(run, end), transient_s) for run in runs], note
 
 
+def judge(ratio, tolerance=TOLERANCE):
+    """"better" (ratio < 1/(1 + tolerance)), "worse" (> 1 + tolerance), "about equal" between, "n/a" for NaN."""
+    if math.isnan(ratio):
+        return "n/a"
+    return "better" if ratio < 1 / (1 + tolerance) else "worse" if ratio > 1 + tolerance else "about equal"
+
+
+def overall(verdicts):
+    """One word for several per-joint verdicts: the common one, "mixed" when some are better and
+    some worse (an "about equal" joint agrees with either), "n/a" when none is defined."""
+    defined = set(verdicts) - {"n/a"}
+    if not defined:
+        return "n/a"
+    if defined == {"about equal"}:
+        return "about equal"
+    return "mixed" if {"better", "worse"} <= defined else (defined - {"about equal"}).pop()
+
+
+def _per_joint(comparison, metric, index):
+    """"better on joint1 ×0.236, worse on joint2 ×1.4" (joints grouped by verdict)."""
+    joints = comparison.summaries[0]["joints"]
+    groups = {}
+    for joint, ratio in zip(joints, comparison.ratios[metric][index], strict=True):
+        groups.setdefault(judge(ratio), []).append(f"{joint} ×{ratio:.3g}")
+    return "; ".join(f"{word} on {', '.join(items)}" for word, items in groups.items())
+
+
+TRACKING_WORDS = {"better": "tracks better than", "worse": "tracks worse than",
+                  "about equal": "tracks about as well as",
+                  "mixed": "tracks better on some joints and worse on others than"}
+
+TORQUE_WORDS = {"better": "less", "worse": "more", "about equal": "about the same", "mixed": "mixed"}
+
+
 def verdict_lines(comparison):
-    """One line per non-baseline run: mean ratios of error and torque metrics to the baseline."""
+    """Per non-baseline run: a headline (tracking after the transient, judged per joint on the RMS
+    and the max error, with a tolerance of ±``TOLERANCE``), then one indented line per metric of
+    ``VERDICT_METRICS`` with each joint's verdict and ratio to the baseline."""
     base = comparison.labels[0]
     lines = []
     for index, label in enumerate(comparison.labels[1:], start=1):
-        parts = [f"{name.replace('_', ' ')} ×{comparison.mean_ratio(name, index):.3g}" for name in VERDICT_METRICS]
-        error = comparison.mean_ratio("rms_error_after_transient", index)
-        torque = comparison.mean_ratio("rms_torque", index)
-        if math.isnan(error):
-            judgement = "tracking not comparable (no samples after the transient)"
-        else:
-            judgement = (f"tracks {'better' if error < 1 else 'worse' if error > 1 else 'as well'} than {base} "
-                         f"after the transient at {torque:.3g}× its RMS torque")
-        lines.append(f"{label} vs {base}: {judgement} ({', '.join(parts)})")
+        tracking = overall([judge(r) for metric in TRACKING_METRICS for r in comparison.ratios[metric][index]])
+        if tracking == "n/a":
+            lines.append(f"{label} vs {base}: tracking not comparable (no samples after the transient)")
+            continue
+        torque = overall([judge(r) for r in comparison.ratios["rms_torque"][index]])
+        torque = TORQUE_WORDS.get(torque, "n/a")
+        lines.append(f"{label} vs {base}: {TRACKING_WORDS[tracking]} {base} after the transient, with {torque} "
+                     f"RMS torque (per joint; ratios within ×{1 / (1 + TOLERANCE):.3g}–×{1 + TOLERANCE:.3g} "
+                     "count as about equal)")
+        lines += [f"    {METRIC_LABELS[name][0]}: {_per_joint(comparison, name, index)}" for name in VERDICT_METRICS]
     return lines

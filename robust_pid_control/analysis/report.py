@@ -8,7 +8,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robust_pid_control.analysis.compare import comparable_summaries, compare, run_labels, verdict_lines
-from robust_pid_control.analysis.run import key_settings, load_run, summarize_run
+from robust_pid_control.analysis.laws import key_settings
+from robust_pid_control.analysis.run import load_run, summarize_run
 from robust_pid_control.analysis.tables import (
     METRIC_LABELS,
     format_comparison,

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from robust_pid_control import interface
+from robust_pid_control.analysis.laws import segments_from_frames, segments_in_window, window_label
 from robust_pid_control.bag.reader import BagReadError, decode_joint_trajectory, read_bag
 from robust_pid_control.core import config
 from robust_pid_control.core.base_parameters import estimate_coordinates
@@ -61,6 +62,13 @@ class RunSignals:
     message_count: int = 0
     timing: dict = None                 # real-time runs: analysis.timing.run_timing's block
     lost: dict = None                   # steps of the run the bag lacks (see _lost_steps), if any
+    law_segments: list = field(default_factory=list)  # [(law, first stamp ns)] of the internals
+    effort_limit: np.ndarray = None     # (n,) N·m, arm_sim's torque saturation, if recorded
+
+    @property
+    def law_window(self):
+        """[(law, from ns, to ns)] in force over the analysed samples (``analysis.laws``)."""
+        return segments_in_window(self.law_segments, int(self.t_ns[0]), int(self.t_ns[-1]))
 
     @property
     def t(self):
@@ -128,6 +136,19 @@ def true_parameters(parameters):
         return estimate_coordinates(config.nominal_model({**config.defaults(config.CONTROLLER), **controller}), plant)
     except (ValueError, KeyError, TypeError):
         return None
+
+
+def effort_limit(parameters, names):
+    """(n,) arm_sim's torque saturation, N·m (for a URDF robot left at the default: the URDF's
+    <limit effort>, as arm_sim does), or None when the bag has none for these joints."""
+    arm = parameters.get("arm_sim")
+    if arm is None or "effort_limit" not in arm:
+        return None
+    try:
+        limit = np.asarray(config.effort_limit({**config.defaults(config.ARM_SIM), **arm}), dtype=float)
+    except (ValueError, KeyError, TypeError, ImportError):
+        limit = np.asarray(arm["effort_limit"], dtype=float)
+    return limit if limit.shape == (len(names),) else None
 
 
 # -- reference -------------------------------------------------------------------------------
@@ -244,9 +265,8 @@ def _applied_torque(contents, path, names, states, rows, parameters, warnings):
         if unmatched and not (unmatched == 1 and not matched[-1]):
             warnings.append(f"{unmatched} of {stamps.size} states have no {interface.JOINT_COMMAND_TOPIC} "
                             "with their stamp and were left out")
-        limit = parameters.get("arm_sim", {}).get("effort_limit")
-        if limit is not None and len(limit) == len(names):
-            limit = np.asarray(limit, dtype=float)
+        limit = effort_limit(parameters, names)
+        if limit is not None:
             tau = np.minimum(np.maximum(tau, -limit), limit)
         return matched, tau
     # arm_sim's rule: a state's effort is the torque applied over the period before it, so the
@@ -302,10 +322,12 @@ def load_run(path):
     t_ns = states.stamp_ns[rows]
     trajectories = _trajectories(contents, names, path)
     q_d, qd_d = reference_at(trajectories, t_ns, states.log_time_ns[rows])
-    internals_t, internals, labels, law = _internals(contents, path, warnings)
-    law = law or str(parameters.get("controller", {}).get("law", "unknown"))
+    internals_t, internals, labels, segments = _internals(contents, path, warnings)
+    configured = str(parameters.get("controller", {}).get("law", "unknown"))
+    law = window_label(segments, int(t_ns[0]), int(t_ns[-1]), configured)
     run = RunSignals(str(path), law, names, t_ns, q, qd, q_d, qd_d, tau, internals_t, internals, labels,
-                     true_parameters(parameters), parameters, warnings, message_count=contents.message_count)
+                     true_parameters(parameters), parameters, warnings, message_count=contents.message_count,
+                     law_segments=segments, effort_limit=effort_limit(parameters, names))
     if run.parameter_true is None:
         warnings.append("true parameters unknown: the bag has no arm_sim configuration")
     _check_internals(run)
@@ -351,23 +373,23 @@ def _timing(contents, path, names, states, parameters, warnings):
 
 
 def _internals(contents, path, warnings):
-    """(stamps (M,), {label: (M,)}, labels in the law's order, active law at the end) or empties."""
+    """(stamps (M,), {label: (M,)}, labels in the last law's order, law segments) or empties."""
     series = _series(contents, interface.INTERNALS_TOPIC, path, required=False)
     if series is None:
         warnings.append(f"no {interface.INTERNALS_TOPIC}: estimates and the controller cross-check unavailable")
-        return np.empty(0, np.int64), {}, [], ""
+        return np.empty(0, np.int64), {}, [], []
     order = _sorted_unique(series)
     in_order = order.size == series.count
     columns = {label: values if in_order else values[order] for label, values in series.columns("position").items()}
     frame_ids = series.frame_ids()[order]
-    law = str(frame_ids[-1]) if frame_ids.size else ""
     switches = np.flatnonzero(frame_ids[1:] != frame_ids[:-1])
     for index in switches.tolist():
         warnings.append(f"law switched from {frame_ids[index]} to {frame_ids[index + 1]} at "
                         f"t = {series.stamp_ns[order][index + 1] * 1e-9:.4f} s")
     last_row = order[-1]
     last_group = next(g for g in series.groups if np.any(g.rows == last_row))
-    return series.stamp_ns[order], columns, list(last_group.names), law
+    stamps = series.stamp_ns[order]
+    return stamps, columns, list(last_group.names), segments_from_frames(stamps, frame_ids)
 
 
 def _check_internals(run):
@@ -398,7 +420,9 @@ def truncated(run, end_ns):
     """``run`` restricted to the samples at t <= ``end_ns`` (the internals stay: the summary reads
     them at or before the last sample kept)."""
     keep = run.t_ns <= end_ns
-    return replace(run, t_ns=run.t_ns[keep], q=run.q[keep], qd=run.qd[keep], q_d=run.q_d[keep],
+    t_ns = run.t_ns[keep]
+    law = window_label(run.law_segments, int(t_ns[0]), int(t_ns[-1]), run.law)
+    return replace(run, law=law, t_ns=t_ns, q=run.q[keep], qd=run.qd[keep], q_d=run.q_d[keep],
                    qd_d=run.qd_d[keep], tau=run.tau[keep], warnings=list(run.warnings))
 
 
@@ -424,6 +448,10 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
     if run.parameter_true is None:
         summary["metrics"]["parameter_true"] = None
     summary["bag"] = run.bag
+    window = run.law_window
+    if len(window) > 1:
+        summary["law_segments"] = [{"law": law, "start_s": begin * 1e-9, "end_s": end * 1e-9}
+                                   for law, begin, end in window]
     if run.internals_difference is not None and run.internals_difference > INTERNALS_TOLERANCE:
         summary["internals_disagreement"] = {"max_abs_error_difference": run.internals_difference,
                                              "tolerance": INTERNALS_TOLERANCE}
@@ -434,20 +462,3 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
     if run.warnings:
         summary["warnings"] = list(run.warnings)
     return summary
-
-
-KEY_SETTINGS = {
-    "controller": ("law", "control_period", "kp", "kd", "ki", "gamma", "phi", "parameterization", "bound", "lambda1",
-                   "lambda2", "boundary_layer", "epsilon_floor", "bound_leakage"),
-    "arm_sim": ("mode", "disturbance.type", "rk4_substeps", "duration"),
-    "trajectory": ("reference.type", "duration"),
-}
-
-
-def key_settings(run):
-    """[(node.name, value)] of the settings worth printing above the metrics table."""
-    result = []
-    for node, names in KEY_SETTINGS.items():
-        parameters = run.parameters.get(node, {})
-        result.extend((f"{node}.{name}", parameters[name]) for name in names if name in parameters)
-    return result

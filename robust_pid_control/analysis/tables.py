@@ -2,6 +2,8 @@
 
 import math
 
+import numpy as np
+
 from robust_pid_control.core.metrics import METRIC_NAMES
 
 METRIC_LABELS = {
@@ -34,21 +36,45 @@ def format_summary(summary):
     joints = summary["joints"]
     metrics = summary["metrics"]
     lines = [f"law {summary['law']}: {summary['duration_s']:.3f} s, transient {summary['transient_s']:g} s"]
+    if summary.get("law_segments"):
+        lines[0] += " — switched: " + ", then ".join(
+            f"{s['law']} for {s['start_s']:.4g}–{s['end_s']:.4g} s" for s in summary["law_segments"])
     rows = [[f"{METRIC_LABELS[name][0]} [{METRIC_LABELS[name][1]}]", *map(format_number, metrics[name])]
             for name in METRIC_NAMES]
     lines.append(render_table(rows, ["metric", *joints]))
     if metrics.get("parameter_estimate_final") is not None:
-        estimate, true = metrics["parameter_estimate_final"], metrics.get("parameter_true")
-        true = true if true else [None] * len(estimate)
-        pairs = ", ".join(f"p{i + 1} {format_number(e)} (true {format_number(t)})" for i, (e, t) in
-                          enumerate(zip(estimate, true, strict=True)))
-        lines.append(f"final P̂: {pairs}")
+        lines.append(format_estimate(metrics["parameter_estimate_final"], metrics.get("parameter_true")))
     for label, value in summary.get("final_estimates", {}).items():
         lines.append(f"final {label}: {format_number(value)}")
     timing = summary.get("timing")
     if timing:
         lines.append(format_timing(timing))
     return "\n".join(lines)
+
+
+LISTED_ESTIMATES = 6  # a longer P̂ (URDF robots: 10 per link) is summarised, the JSON has every entry
+WORST_LISTED = 3
+
+
+def format_estimate(estimate, true):
+    """``final P̂:`` each p̂i with its true pi; for more than ``LISTED_ESTIMATES`` entries, the
+    relative error ‖P̂ − P‖ / ‖P‖ and the entries furthest from the truth instead."""
+    if len(estimate) <= LISTED_ESTIMATES:
+        true = true if true else [None] * len(estimate)
+        return "final P̂: " + ", ".join(f"p{i + 1} {format_number(e)} (true {format_number(t)})"
+                                        for i, (e, t) in enumerate(zip(estimate, true, strict=True)))
+    estimate = np.asarray(estimate, dtype=float)
+    if not true or len(true) != estimate.size:
+        return (f"final P̂ ({estimate.size} entries, true P unknown): ‖P̂‖ = {format_number(np.linalg.norm(estimate))}, "
+                f"largest |p̂i| {format_number(np.abs(estimate).max())} (all entries: --json)")
+    true = np.asarray(true, dtype=float)
+    error = estimate - true
+    norm = np.linalg.norm(true)
+    worst = np.argsort(-np.abs(error), kind="stable")[:WORST_LISTED]
+    listed = ", ".join(f"p{i + 1} {format_number(estimate[i])} (true {format_number(true[i])})" for i in worst)
+    return (f"final P̂ ({estimate.size} entries): ‖P̂ − P‖ = {format_number(np.linalg.norm(error))}, ‖P‖ = "
+            f"{format_number(norm)} (relative {format_number(np.linalg.norm(error) / norm if norm else math.nan)}); "
+            f"furthest from P: {listed} (all entries: --json)")
 
 
 def format_timing(timing):

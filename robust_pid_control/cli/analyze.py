@@ -55,7 +55,7 @@ def _prefixes(runs):
 
 
 def _settings_line(run):
-    from robust_pid_control.analysis.run import key_settings
+    from robust_pid_control.analysis.laws import key_settings
 
     settings = key_settings(run)
     return "settings: " + (", ".join(f"{name}={value}" for name, value in settings) if settings else "none recorded")
