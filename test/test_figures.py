@@ -42,9 +42,11 @@ def test_each_run_gets_its_figures_with_the_expected_axes(bags, law, tmp_path):
     assert {name: len(figure.axes) for name, figure in produced.items()} == EXPECTED_AXES[law]
     for figure in produced.values():
         assert law in figure._suptitle.get_text()
+        # one legend below the panels, none over a curve
+        assert len(figure.legends) == 1 and figure.legends[0].get_texts()
         for ax in figure.axes:
             assert ax.get_ylabel() and "[" in ax.get_ylabel()
-            assert ax.get_legend() is not None
+            assert ax.get_legend() is None
     for path in figures.save_figures(produced, tmp_path, law):
         _check_png(path)
 
@@ -52,9 +54,11 @@ def test_each_run_gets_its_figures_with_the_expected_axes(bags, law, tmp_path):
 def test_comparison_figures_overlay_every_run(bags):
     runs = [load_run(path) for path in bags.values()]
     produced = figures.comparison_figures(runs)
-    # per link: the whole run and a zoom after the transient; one legend entry per run
+    # per link: the whole run and a zoom after the transient; one legend entry per run (the
+    # paper arm's 2000 N·m limit is far off the torques' scale: named in the title, not drawn)
     assert {name: len(figure.axes) for name, figure in produced.items()} == {"errors": 4, "torques": 4}
     assert all(len(ax.lines) == len(runs) for figure in produced.values() for ax in figure.axes)
+    assert all("±2000 N·m limit off scale" in ax.get_title() for ax in produced["torques"].axes)
     assert all(len(figure.legends) == 1 and len(figure.legends[0].get_texts()) == len(runs)
                for figure in produced.values())
 
@@ -77,3 +81,10 @@ def test_the_envelope_keeps_the_extremes_of_long_signals():
     y = np.sin(t) + (np.arange(t.size) == 54_321) * 5.0
     t_small, y_small = figures.envelope(t, y, max_points=500)
     assert t_small.size <= 1000 + 2 * 200 and y_small.max() == y.max() and y_small.min() == y.min()
+
+
+def test_epsilon_decays_on_a_log_axis_and_the_bound_estimate_on_a_linear_one(bags):
+    bound, epsilon = figures.run_figures(load_run(bags["robust_adaptive_pid_unknown"]))["bound"].axes
+    assert (bound.get_yscale(), epsilon.get_yscale()) == ("linear", "log")
+    low, high = epsilon.get_ylim()
+    assert high / low > 1e6  # ε(0) = 1 falls by orders of magnitude in 0.4 s (λ2 = 40): all of it in view

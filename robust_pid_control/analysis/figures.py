@@ -13,41 +13,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-MAX_POINTS = 4000  # envelope bins per line (two points each)
-FIGURE_WIDTH = 10.0
+from robust_pid_control.analysis.estimate_figure import estimate_figure
+from robust_pid_control.analysis.plotting import FIGURE_WIDTH, envelope, figure_legend, grid, plot
 
-
-def envelope(t, y, max_points=MAX_POINTS):
-    """(t, y) reduced to the min and max of ``max_points`` equal bins (unchanged when short)."""
-    t, y = np.asarray(t), np.asarray(y)
-    if t.size <= 2 * max_points:
-        return t, y
-    bins = t.size // max_points
-    count = bins * max_points
-    shaped = y[:count].reshape(max_points, bins)
-    times = t[:count].reshape(max_points, bins)
-    low, high = np.nanargmin(shaped, axis=1), np.nanargmax(shaped, axis=1)
-    first, second = np.minimum(low, high), np.maximum(low, high)
-    rows = np.arange(max_points)
-    t_out = np.stack([times[rows, first], times[rows, second]], 1).ravel()
-    y_out = np.stack([shaped[rows, first], shaped[rows, second]], 1).ravel()
-    return np.append(t_out, t[count:]), np.append(y_out, y[count:])
-
-
-def _plot(axes, t, y, *args, **kwargs):
-    finite = np.isfinite(y)
-    axes.plot(*envelope(t[finite], y[finite]), *args, **kwargs)
-
-
-def _grid(rows, columns, title, height_per_row=2.6):
-    figure = Figure(figsize=(FIGURE_WIDTH, height_per_row * rows + 0.6), layout="constrained")
-    axes = figure.subplots(rows, columns, squeeze=False, sharex=True)
-    figure.suptitle(title)
-    for ax in axes[-1]:
-        ax.set_xlabel("time t [s]")
-    for ax in axes.ravel():
-        ax.grid(True, alpha=0.3)
-    return figure, axes
+__all__ = ["comparison_figures", "envelope", "estimate_figure", "run_figures", "write_figures"]
 
 
 def _label(run):
@@ -56,71 +25,98 @@ def _label(run):
     return run.law if name in (run.law, f"{run.law}_0") else f"{run.law} ({name})"
 
 
+def _link(run, j):
+    return f"link {j + 1} ({run.joint_names[j]})"
+
+
 def tracking_figure(run):
-    """Position and velocity tracking per link (cf. the paper's Figures 5, 7, 9)."""
+    """Position (left) and velocity (right) tracking, one row per link (cf. the paper's Figures 5, 7, 9)."""
     n = len(run.joint_names)
-    figure, axes = _grid(2, n, f"{run.law}: position and velocity tracking")
+    figure, axes = grid(n, 2, f"{run.law}: position and velocity tracking", 2.6 if n <= 3 else 1.7)
     t = run.t
-    for j, joint in enumerate(run.joint_names):
-        _plot(axes[0, j], t, run.q[:, j], label=f"q ({joint})")
-        _plot(axes[0, j], t, run.q_d[:, j], "--", label="q_d")
-        axes[0, j].set(title=f"link {j + 1} ({joint}) position", ylabel="angle [rad]")
-        _plot(axes[1, j], t, run.qd[:, j], label=f"q̇ ({joint})")
-        _plot(axes[1, j], t, run.qd_d[:, j], "--", label="q̇_d")
-        axes[1, j].set(title=f"link {j + 1} ({joint}) velocity", ylabel="angular velocity [rad/s]")
-        for ax in axes[:, j]:
-            ax.legend(loc="upper right")
+    for j in range(n):
+        plot(axes[j, 0], t, run.q[:, j], label="actual q, q̇")
+        plot(axes[j, 0], t, run.q_d[:, j], "--", label="reference q_d, q̇_d")
+        axes[j, 0].set(title=f"{_link(run, j)} position", ylabel="angle [rad]")
+        plot(axes[j, 1], t, run.qd[:, j])
+        plot(axes[j, 1], t, run.qd_d[:, j], "--")
+        axes[j, 1].set(title=f"{_link(run, j)} velocity", ylabel="velocity [rad/s]")
+    figure_legend(figure)
     return figure
 
 
 def _per_link(run, values, title, ylabel, name):
+    """One panel per link: one column up to three links, else two (so seven links fit a screen)."""
     n = len(run.joint_names)
-    figure, axes = _grid(n, 1, f"{run.law}: {title}")
-    for j, joint in enumerate(run.joint_names):
-        _plot(axes[j, 0], run.t, values[:, j], label=f"{name} ({joint})")
-        axes[j, 0].set(title=f"link {j + 1} ({joint})", ylabel=ylabel)
-        axes[j, 0].legend(loc="upper right")
-    return figure
+    columns = 1 if n <= 3 else 2
+    rows = -(-n // columns)
+    figure, axes = grid(rows, columns, f"{run.law}: {title}", 2.6 if n <= 3 else 2.2)
+    for j in range(n):
+        ax = axes.ravel(order="F")[j] if columns > 1 else axes[j, 0]
+        plot(ax, run.t, values[:, j], label=name)
+        ax.set(title=_link(run, j), ylabel=ylabel)
+    for ax in axes.ravel(order="F")[n:]:
+        ax.set_visible(False)
+    if columns > 1 and n % rows:  # the last panel of the short column carries its time axis
+        last = axes.ravel(order="F")[n - 1]
+        last.xaxis.set_tick_params(labelbottom=True)
+        last.set_xlabel("time t [s]")
+    return figure, axes.ravel(order="F")[:n]
 
 
 def error_figure(run):
     """Tracking error e = q − q_d per link (cf. Figures 6, 8, 10)."""
-    return _per_link(run, run.error, "tracking errors", "error e [rad]", "e")
+    figure, _ = _per_link(run, run.error, "tracking errors", "error e [rad]", "tracking error e")
+    figure_legend(figure)
+    return figure
+
+
+LIMIT_SHOWN_WITHIN = 1.5  # a limit above 1.5 × max |τ| is named in the title, not drawn (it would squash τ)
+
+
+def draw_effort_limit(ax, limit, peak):
+    """±``limit`` (N·m) as red dashed lines when the torque (``peak`` = max |τ|) comes near it."""
+    if limit is None or not np.isfinite(limit):
+        return
+    if peak >= limit / LIMIT_SHOWN_WITHIN:
+        for sign in (1, -1):
+            ax.axhline(sign * limit, color="tab:red", linestyle="--", linewidth=1,
+                       label="effort limit ±τ_max" if sign > 0 else None)
+        low, high = ax.get_ylim()
+        ax.set_ylim(min(low, -1.1 * limit), max(high, 1.1 * limit))  # the lines clear of the frame
+    else:
+        ax.set_title(f"{ax.get_title()} (±{limit:.4g} N·m limit off scale)")
 
 
 def torque_figure(run):
-    """Applied torque per link."""
-    return _per_link(run, run.tau, "control torques", "torque τ [N·m]", "τ")
-
-
-def estimate_figure(run):
-    """p̂_i over time with the true p_i dashed (None for laws without estimates)."""
-    labels = run.estimate_labels()
-    if not labels:
-        return None
-    figure, axes = _grid(len(labels), 1, f"{run.law}: parameter estimates", height_per_row=2.2)
-    for i, label in enumerate(labels):
-        ax = axes[i, 0]
-        _plot(ax, run.internals_t, run.internals[label], label=f"p̂{i + 1}")
-        if run.parameter_true is not None and i < len(run.parameter_true):
-            ax.axhline(run.parameter_true[i], linestyle="--", color="k", label=f"true p{i + 1}")
-        ax.set(title=f"p{i + 1}", ylabel=f"p̂{i + 1} [kg·m²]")
-        ax.legend(loc="upper right")
+    """Applied torque per link, with arm_sim's effort limit ±τ_max where the torque comes near it."""
+    figure, axes = _per_link(run, run.tau, "control torques", "torque τ [N·m]", "applied torque τ")
+    limits = run.effort_limit if run.effort_limit is not None else [None] * len(axes)
+    for j, (ax, limit) in enumerate(zip(axes, limits, strict=True)):
+        draw_effort_limit(ax, limit, float(np.nanmax(np.abs(run.tau[:, j]))) if run.tau.size else 0.0)
+    figure_legend(figure)
     return figure
 
 
 def bound_figure(run):
-    """b̂ and ε of the unknown-bound laws (eqs. 33, 34); None for the other laws."""
+    """b̂ and ε of the unknown-bound laws (eqs. 33, 34); None for the other laws. ε decays
+    exponentially (34), so it is drawn on a log axis (symmetric log if it changes sign)."""
     if not run.unknown_bound:
         return None
-    figure, axes = _grid(2, 1, f"{run.law}: bound estimate b̂ and ε", height_per_row=2.2)
-    _plot(axes[0, 0], run.internals_t, run.internals["b_hat"], label="b̂")
-    axes[0, 0].set(title="bound estimate (33)", ylabel="b̂ [N·m]")
-    if "epsilon" in run.internals:
-        _plot(axes[1, 0], run.internals_t, run.internals["epsilon"], label="ε")
-    axes[1, 0].set(title="ε (34)", ylabel="ε [–]")
-    for ax in axes[:, 0]:
-        ax.legend(loc="upper right")
+    figure, axes = grid(2, 1, f"{run.law}: bound estimate b̂ and ε", height_per_row=2.2)
+    plot(axes[0, 0], run.internals_t, run.internals["b_hat"], label="estimate")
+    axes[0, 0].set(title="bound estimate b̂ (33)", ylabel="b̂ [N·m]")
+    epsilon = run.internals.get("epsilon")
+    if epsilon is not None:
+        plot(axes[1, 0], run.internals_t, epsilon)
+        finite = epsilon[np.isfinite(epsilon)]
+        if finite.size and (finite > 0).all():
+            axes[1, 0].set_yscale("log")
+        elif finite.size:
+            nonzero = np.abs(finite[finite != 0])
+            axes[1, 0].set_yscale("symlog", linthresh=float(nonzero.min()) if nonzero.size else 1e-12)
+    axes[1, 0].set(title="ε (34), log scale", ylabel="ε [–]")
+    figure_legend(figure)
     return figure
 
 
@@ -128,11 +124,11 @@ def lyapunov_figure(run):
     """The Lyapunov value (12)/(35) when the controller published it."""
     if "lyapunov" not in run.internals:
         return None
-    figure, axes = _grid(1, 1, f"{run.law}: Lyapunov function", height_per_row=3.0)
-    _plot(axes[0, 0], run.internals_t, run.internals["lyapunov"], label="V")
+    figure, axes = grid(1, 1, f"{run.law}: Lyapunov function", height_per_row=3.0)
+    plot(axes[0, 0], run.internals_t, run.internals["lyapunov"], label="Lyapunov value V")
     axes[0, 0].set(title="Lyapunov value V (nominal model)", ylabel="V [J]")
     axes[0, 0].set_yscale("symlog", linthresh=1e-6)
-    axes[0, 0].legend(loc="upper right")
+    figure_legend(figure)
     return figure
 
 
@@ -154,7 +150,7 @@ def timing_figure(run):
     over_time.axhline(period_us, color="tab:red", linewidth=1, label=f"control period {period_us:g} µs")
     over_time.set(xlabel="time t [s]", ylabel="latency [µs]", yscale="log",
                   title="state→command latency as received by the recorder")
-    over_time.legend(loc="upper right")
+    figure_legend(figure)
     histogram.hist(latency[answered], bins=100, log=True)
     histogram.axvline(period_us, color="tab:red", linewidth=1)
     histogram.set(xlabel="latency [µs]", ylabel="states")
@@ -174,8 +170,16 @@ def run_figures(run):
 ZOOM_AFTER_S = 1.0  # the right column starts after the initial transient, where the laws differ
 
 
-def _overlay(runs, attribute, title, ylabel, name):
-    """Per link: the whole run (left) and, zoomed, the run after ``ZOOM_AFTER_S`` (right)."""
+def _shared_limit(runs, joint):
+    """The effort limit (N·m) of ``joint`` when every run that has it records the same one, else None."""
+    limits = {float(run.effort_limit[run.joint_names.index(joint)]) if run.effort_limit is not None else None
+              for run in runs if joint in run.joint_names}
+    return limits.pop() if len(limits) == 1 else None
+
+
+def _overlay(runs, attribute, title, ylabel, limits=False):
+    """Per link: the whole run (left) and, zoomed, the run after ``ZOOM_AFTER_S`` (right);
+    ``limits``: draw the runs' shared effort limit where the curves come near it."""
     joints = runs[0].joint_names
     figure = Figure(figsize=(FIGURE_WIDTH * 1.3, 2.8 * len(joints) + 1.2), layout="constrained")
     axes = figure.subplots(len(joints), 2, squeeze=False)
@@ -183,25 +187,29 @@ def _overlay(runs, attribute, title, ylabel, name):
     for j, joint in enumerate(joints):
         for column, start in enumerate((None, ZOOM_AFTER_S)):
             ax = axes[j, column]
+            peak = 0.0
             for run in runs:
                 if joint not in run.joint_names:
                     continue
                 t, values = run.t, getattr(run, attribute)[:, run.joint_names.index(joint)]
                 keep = slice(None) if start is None else t >= t[0] + start
-                _plot(ax, t[keep], values[keep], label=_label(run) if (j, column) == (0, 0) else None, alpha=0.8)
+                plot(ax, t[keep], values[keep], label=_label(run), alpha=0.8)
+                peak = max(peak, float(np.nanmax(np.abs(values[keep]), initial=0.0)))
             span = "whole run" if start is None else f"after {start:g} s"
-            ax.set(title=f"link {j + 1} ({joint}) {name}, {span}", ylabel=ylabel)
+            ax.set(title=f"link {j + 1} ({joint}), {span}", ylabel=ylabel)
+            if limits:
+                draw_effort_limit(ax, _shared_limit(runs, joint), peak)
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time t [s]")
-    figure.legend(loc="outside lower center", ncols=min(len(runs), 3))
+    figure_legend(figure)
     return figure
 
 
 def comparison_figures(runs):
     """{name: Figure} overlaying several runs: tracking errors and torques per link."""
-    return {"errors": _overlay(runs, "error", "tracking errors", "error e [rad]", "error"),
-            "torques": _overlay(runs, "tau", "control torques", "torque τ [N·m]", "torque")}
+    return {"errors": _overlay(runs, "error", "tracking errors", "error e [rad]"),
+            "torques": _overlay(runs, "tau", "control torques", "torque τ [N·m]", limits=True)}
 
 
 def save_figures(figures, directory, prefix):
