@@ -20,6 +20,7 @@ from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
+from robust_pid_control.core.parameter_types import coerce
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
 from robust_pid_control.core.robots import ROBOTS, Payload, load_arm
 from robust_pid_control.core.simulation import period_ns_from_seconds
@@ -142,6 +143,10 @@ _LAW_DESCRIPTIONS = {
     "bound_leakage": "unknown bound: σ-leakage on b̂, db̂/dt = λ1ξ‖x‖ − σb̂ (0 = paper)",
 }
 
+# The laws' defaults that have one entry per model parameter, in a form that fits any model (the paper's
+# Φ = diag(5, 5, 5) and P̂(0) = 0 on its 3-parameter arm; the same rule on a URDF's 10 per body).
+MODEL_SIZED_DEFAULTS = {"phi": [5.0], "p_hat0": []}
+
 # The controller's output (nodes/command_output.py validates them): arm_sim's JointState, or the
 # std_msgs/Float64MultiArray of ros2_control's effort_controllers/JointGroupEffortController.
 # Value: whole periods between a state and the application of its command (laws.sampling_margin):
@@ -164,7 +169,8 @@ COMMAND_OUTPUT = (
 CONTROLLER = (
     Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)", tuple(LAWS)),
     JOINTS,
-    *(Param(key, value, _LAW_DESCRIPTIONS[key]) for key, value in DEFAULT_SETTINGS.items()),
+    *(Param(key, MODEL_SIZED_DEFAULTS.get(key, value), _LAW_DESCRIPTIONS[key])
+      for key, value in DEFAULT_SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),
     *_urdf_params("controller's nominal model"),
     Param("parameterization", "barycentric", "URDF model only: the adaptive laws' P — barycentric: 10 per moving "
@@ -480,12 +486,44 @@ def nominal_model(parameters):
     return base_parameter_model(nominal)
 
 
+# Between them these laws read every law setting: each setting is checked by them whatever the law
+# in force (a PD law's ki too), so a later switch of law cannot be refused for a size set earlier.
+CHECKING_LAWS = ("robust_adaptive_pid_unknown", "robust_adaptive_pid_known")
+
+
+def settings_problems(model, settings, names):
+    """Every problem of the law ``settings`` for ``model``, each setting checked on its own (the
+    others at values valid for any model), so that all are reported at once; [] when none."""
+    def check(values):
+        for law in CHECKING_LAWS:
+            LAWS[law](model, values, warn=lambda _message: None, joint_names=names)
+
+    alone = {**law_settings(defaults(CONTROLLER)), "kp": [1.0] * len(names), "kd": [1.0] * len(names),
+             "allow_kd_ne_ki": True}
+    try:
+        check({**settings, "allow_kd_ne_ki": True})
+        return []
+    except ValueError:
+        pass
+    problems = []
+    for key in settings:
+        try:
+            check({**alone, key: settings[key]} if key != "allow_kd_ne_ki" else alone)
+        except ValueError as error:
+            problems.append(str(error))
+    return problems
+
+
 def law_from(parameters, warn=None):
-    """The controller's law from its parameters (``GainError``, a ValueError, on bad values)."""
+    """The controller's law from its parameters (``GainError``, a ValueError, on bad values: every
+    bad setting in one message, sizes checked whichever the law)."""
     names = joint_names(parameters)
     nominal = nominal_model(parameters)
     truth = (nominal, float(sum(parameters["bound"]))) if parameters.get("report_lyapunov", True) else None
     cls = law_class(parameters["law"])
+    problems = settings_problems(nominal, law_settings(parameters), names)
+    if problems:
+        raise GainError("; ".join(problems))
     return cls(nominal, law_settings(parameters), truth=truth, warn=warn, joint_names=names)
 
 
@@ -512,6 +550,40 @@ def reference_from(parameters):
                                  _joint_vector(parameters, "point_to_point.goal", n),
                                  float(parameters["point_to_point.move_duration"]),
                                  float(parameters["point_to_point.start_time"]))
+
+
+def loop_parameters(parameters):
+    """{node: parameters} of one closed loop (arm_sim, controller, trajectory), made consistent and
+    checked as a whole, before any node starts: the trajectory's ``joint_names``, left at their
+    default, become the controller's model's (a URDF's joints); then every node's problem and a
+    mismatch of joint names in one ValueError. Returns ``parameters``."""
+    problems = []
+    try:
+        model_joints = joint_names(parameters["controller"])
+        if list(parameters["trajectory"]["joint_names"]) == JOINTS.default:
+            parameters["trajectory"]["joint_names"] = list(model_joints)
+    except ValueError as error:
+        model_joints = None
+        problems.append(f"controller: {error}")
+    checks = (("arm_sim", arm_setup), ("controller", lambda values: (law_from(values, warn=lambda _m: None),
+                                                                      controller_checks(values))),
+              ("trajectory", trajectory_from))
+    for node, build in checks:
+        try:
+            build(parameters[node])
+        except ValueError as error:
+            if f"controller: {error}" not in problems:
+                problems.append(f"{node}: {error}")
+    for node in ("arm_sim", "trajectory"):
+        try:
+            names = joint_names(parameters[node])
+        except ValueError:
+            continue                    # reported above
+        if model_joints is not None and names != model_joints:
+            problems.append(f"{node}: joint_names = {names}: must be the controller's model's joints {model_joints}")
+    if problems:
+        raise ValueError("; ".join(problems))
+    return parameters
 
 
 def trajectory_from(parameters):
@@ -609,10 +681,12 @@ def package_parameter_names():
 
 
 def foreign_parameter_message(file, name):
-    """The line for a ``/**`` (all nodes) entry that no node of this package declares."""
+    """The line for a ``/**`` (all nodes) entry that no node of this package declares (``file``
+    None: without the file's name, for a list of that file's problems)."""
     close = difflib.get_close_matches(name, sorted(package_parameter_names()), n=1)
     hint = f"; did you mean {close[0]!r}?" if close else "; the nodes' parameters are in docs/parameters.md"
-    return f"parameter file {file}: section /** sets {name!r}, which no node of robust_pid_control has{hint}"
+    where = f"parameter file {file}: " if file is not None else ""
+    return f"{where}section /** sets {name!r}, which no node of robust_pid_control has{hint}"
 
 
 def unknown_parameter_message(node, name, valid):
@@ -620,23 +694,64 @@ def unknown_parameter_message(node, name, valid):
     return f"{node} has no parameter {name!r}; valid: {', '.join(sorted(valid))}"
 
 
+# The nodes a parameter file may have sections for: every node of the package, and /** (all).
+FILE_SECTIONS = ("**", *NODE_PARAMETERS, "recorder")
+
+
+def _section_problems(node, values):
+    """The problems of one section's {name: value}: unknown names (a typo: the closest real one
+    is named) and values of the wrong type (``parameter_types.coerce``)."""
+    if node == "recorder":
+        return [unknown_parameter_message(node, name, RECORDER_PARAMETER_NAMES) for name in values
+                if name not in RECORDER_PARAMETER_NAMES and not is_standard_parameter(name)]
+    nodes = list(NODE_PARAMETERS) if node == "**" else [node]
+    specs = {spec.name: spec for n in nodes for spec in NODE_PARAMETERS[n]}
+    problems = []
+    for name, value in values.items():
+        if name in specs:
+            try:
+                coerce(specs[name], value)
+            except ValueError as error:
+                problems.append(f"{'/**' if node == '**' else node}: {error}")
+        elif is_standard_parameter(name) or (node == "**" and name in package_parameter_names()):
+            continue
+        elif node == "**":
+            problems.append(foreign_parameter_message(None, name))
+        else:
+            problems.append(unknown_parameter_message(node, name, specs))
+    return problems
+
+
+def file_problems(path, sections):
+    """Every problem of a parameter file's ``sections`` (``load_parameter_file``), for any node
+    of the package: a section for no node of it (with the closest name), an unknown name, a value
+    of the wrong type. One line for the file, problems separated by '; '; None when it is valid."""
+    problems = []
+    for node, values in sections.items():
+        if node not in FILE_SECTIONS:
+            close = difflib.get_close_matches(node, FILE_SECTIONS[1:], n=1)
+            hint = f"; did you mean {close[0]!r}?" if close else ""
+            problems.append(f"section {node!r} is for no node of robust_pid_control (valid: "
+                            f"{', '.join(FILE_SECTIONS[1:])}, /**, each optionally /**/<node> or /<node>){hint}")
+        else:
+            problems += _section_problems(node, values)
+    return f"parameter file {path}: {'; '.join(problems)}" if problems else None
+
+
 def node_parameters(node, files=(), overrides=None):
-    """Defaults of ``node`` updated by the files (in order) and ``overrides``; unknown names rejected."""
-    specs = NODE_PARAMETERS[node]
-    parameters = defaults(specs)
-    for file in files:
-        sections = load_parameter_file(file)
+    """Defaults of ``node`` updated by the files (in order) and ``overrides``. The files are checked
+    whole first (``file_problems``): every problem of every file in one ValueError."""
+    parameters = defaults(NODE_PARAMETERS[node])
+    loaded = [(file, load_parameter_file(file)) for file in files]
+    problems = [problem for problem in (file_problems(file, sections) for file, sections in loaded) if problem]
+    if problems:
+        raise ValueError("; ".join(problems))
+    specs = {spec.name: spec for spec in NODE_PARAMETERS[node]}
+    for _file, sections in loaded:
         for section in ("**", node):
             for name, value in sections.get(section, {}).items():
-                if name not in parameters:
-                    if is_standard_parameter(name):
-                        continue
-                    if section == "**":         # another node's parameter, or a typo
-                        if name in package_parameter_names():
-                            continue
-                        raise ValueError(foreign_parameter_message(file, name))
-                    raise ValueError(f"parameter file {file}: {unknown_parameter_message(node, name, parameters)}")
-                parameters[name] = value
+                if name in specs:
+                    parameters[name] = coerce(specs[name], value)
     parameters.update(overrides or {})
     return parameters
 

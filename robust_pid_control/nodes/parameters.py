@@ -17,64 +17,16 @@ another node of this package: a ``/**:`` section of a file shared by every node 
 name another node declares cannot be told apart from one meant for this node by mistake.)
 """
 
+import sys
+
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.parameter import Parameter
 
-from robust_pid_control.core import config
+from robust_pid_control.core import config, parameter_types
 from robust_pid_control.nodes.runtime import ParameterError
 
-
-def _element(spec):
-    """An example element of a list parameter (its declared element type, else double)."""
-    if spec.element is not None:
-        return spec.element
-    return spec.default[0] if spec.default else 0.0
-
-
-def _type_name(default):
-    if isinstance(default, bool):
-        return "bool"
-    if isinstance(default, int):
-        return "integer"
-    if isinstance(default, float):
-        return "double"
-    if isinstance(default, str):
-        return "string"
-    element = _type_name(default[0]) if default else "double"
-    return f"{element}[]"
-
-
-def _scalar(expected, value):
-    """``value`` as the type of ``expected`` (int -> float allowed); raises TypeError."""
-    if isinstance(expected, bool):
-        if isinstance(value, bool):
-            return value
-    elif isinstance(expected, int):
-        if isinstance(value, int) and not isinstance(value, bool):
-            return value
-    elif isinstance(expected, float):
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            return float(value)
-    elif isinstance(expected, str) and isinstance(value, str):
-        return value
-    raise TypeError
-
-
-def coerce(spec, value):
-    """``value`` converted to the type of ``spec.default``; ``ValueError`` naming the parameter."""
-    default = spec.default
-    try:
-        if isinstance(default, list):
-            if value is None:  # rcl reads an empty YAML list (``ki: []``) as "not set"
-                return []
-            if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-                raise TypeError
-            element = _element(spec)
-            return [_scalar(element, v) for v in value]
-        return _scalar(default, value)
-    except TypeError:
-        expected = f"{_type_name(_element(spec))}[]" if isinstance(default, list) else _type_name(default)
-        raise ValueError(f"{spec.name} = {value!r}: must be of type {expected}") from None
+# The type rule is core's (the CLIs and the launch check files with it too).
+_element, coerce = parameter_types.element, parameter_types.coerce
 
 
 def declare(node, specs, read_only=()):
@@ -98,7 +50,43 @@ def declare(node, specs, read_only=()):
             kind = Parameter.Type.STRING_ARRAY if isinstance(_element(spec), str) else Parameter.Type.DOUBLE_ARRAY
             node.set_parameters([Parameter(spec.name, kind, [])])
     refuse_unknown_overrides(node, [spec.name for spec in specs])
+    refuse_mistyped_file_values(node, specs)
     return values
+
+
+def params_files(argv):
+    """The ``--params-file`` paths among the ROS arguments of ``argv`` (a process's command line)."""
+    files, ros = [], False
+    for index, argument in enumerate(argv):
+        if argument == "--ros-args":
+            ros = True
+        elif argument == "--":
+            ros = False
+        elif ros and argument == "--params-file" and index + 1 < len(argv):
+            files.append(argv[index + 1])
+    return files
+
+
+def refuse_mistyped_file_values(node, specs, argv=None):
+    """ParameterError for a value of the wrong type in any of the node's ``--params-file``s.
+
+    rcl merges the files before the node sees them and keeps an earlier file's value when a later
+    one has another type (``gamma: "five"`` after config/'s ``gamma: 5.0``): the node would run
+    with 5.0. Each file's sections for this node (``/**``, ``<name>``, ``/<name>``, ``/**/<name>``)
+    are checked with the type rule the CLIs use (``parameter_types.coerce``)."""
+    by_name = {spec.name: spec for spec in specs}
+    for path in params_files(sys.argv if argv is None else argv):
+        try:
+            sections = config.load_parameter_file(path)
+        except ValueError:
+            continue                    # rcl has read it; a file it cannot parse fails rclpy.init
+        for section in ("**", node.get_name()):
+            for name, value in sections.get(section, {}).items():
+                if name in by_name:
+                    try:
+                        coerce(by_name[name], value)
+                    except ValueError as error:
+                        raise ParameterError(f"{error} (in --params-file {path})") from None
 
 
 def refuse_unknown_overrides(node, own_names):
