@@ -17,6 +17,7 @@ EXECUTABLES = {
     "analyze": "robust_pid_control.cli.analyze:main",
     "experiment": "robust_pid_control.cli.experiment:main",
     "sweep": "robust_pid_control.cli.sweep:main",
+    "gains_template": "robust_pid_control.cli.gains_template:main",
 }
 
 setup(

@@ -30,6 +30,7 @@ is in the ``process has died`` line and in this file's one-line error).
 
 import os
 import signal
+import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -39,8 +40,10 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from robust_pid_control.cli.experiment import recorder_parameters, startup_wiring
+from robust_pid_control.cli.experiment import params_file_text, recorder_parameters, startup_wiring
+from robust_pid_control.core import config
 from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments, node_parameters
+from robust_pid_control.core.robots import is_shipped
 
 PACKAGE = "robust_pid_control"
 NODE_FILES = ("sim.yaml", "trajectory.yaml")
@@ -70,44 +73,65 @@ def _on_node_exit(event, context):
                      "stopped every node, the experiment failed")
 
 
-def _values(node, files):
-    """The node's parameters from ``files``; {} when they are invalid (the node says why, in one line)."""
-    try:
-        return node_parameters(node, files)
-    except ValueError:
-        return {}
+def _files(args, share):
+    """{node: its parameter files, in order}: config/ (or config/robots/<robot>/), then params_file."""
+    extra_files = [args["params_file"]] if args["params_file"] else []
+    sim_file, trajectory_file = (os.path.join(share, "config", name) for name in NODE_FILES)
+    law_file = os.path.join(share, "config", f"{args['law']}.yaml")
+    controller_files = [law_file]
+    if is_shipped(args["robot"]):   # config/robots/<robot>/: sim.yaml (arm_sim, trajectory, controller) and <law>.yaml
+        sim_file = trajectory_file = os.path.join(share, "config", "robots", args["robot"], ROBOT_SIM_FILE)
+        law_file = os.path.join(share, "config", "robots", args["robot"], f"{args['law']}.yaml")
+        controller_files = [sim_file, law_file]
+    return {"arm_sim": [sim_file, *extra_files], "trajectory": [trajectory_file, *extra_files],
+            "controller": [*controller_files, *extra_files]}
+
+
+def _standard_parameters(node, files):
+    """rclpy's own parameters (use_sim_time, qos_overrides.*) the files set for ``node``: passed on."""
+    return {name: value for file in files for section, values in config.load_parameter_file(file).items()
+            if section in ("**", node) for name, value in values.items() if config.is_standard_parameter(name)}
+
+
+def _parameters(args, share):
+    """{node: its whole parameter set}, merged and checked here, before any node starts.
+
+    rcl merging the files itself would keep an earlier file's value where a later one has another
+    type (gamma: "five": silently 5.0), and take a later ``p_hat0: []`` for "not set"; merged by
+    ``core.config`` (as experiment does) every problem is this launch's one-line error instead."""
+    files = _files(args, share)
+    urdf = {"robot": os.path.abspath(args["robot"])} if args["robot"] and not is_shipped(args["robot"]) else None
+    parameters = {node: node_parameters(node, node_files, urdf if node != "trajectory" else None)
+                  for node, node_files in files.items()}
+    duration = args["duration"]
+    parameters["arm_sim"].update({"mode": args["mode"], "duration": duration, "start_timeout": args["start_timeout"]})
+    if duration > 0:
+        parameters["trajectory"]["duration"] = duration
+    config.loop_parameters(parameters)
+    # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost),
+    # by name: a viewer started early must not make up the count; viewers params_file names are
+    # waited for as well (as experiment does).
+    for node, wiring in startup_wiring(parameters["arm_sim"], parameters["controller"], args["record"]).items():
+        parameters[node].update(wiring)
+    return {node: {**_standard_parameters(node, files[node]), **values} for node, values in parameters.items()}
+
+
+def _params_file(node, values):
+    """One node's parameters as a --params-file of its own (a temporary file, as launch_ros writes)."""
+    handle, path = tempfile.mkstemp(prefix=f"{PACKAGE}_{node}_", suffix=".yaml")
+    with os.fdopen(handle, "w") as file:
+        file.write(params_file_text({"/**": values}))
+    return path
 
 
 def _nodes(context):
     args = launch_arguments({spec.name: LaunchConfiguration(spec.name).perform(context)
                              for spec in LAUNCH_ARGUMENTS})
-    share = get_package_share_directory(PACKAGE)
-    extra_files = [args["params_file"]] if args["params_file"] else []
-    sim_file, trajectory_file = (os.path.join(share, "config", name) for name in NODE_FILES)
-    law_file = os.path.join(share, "config", f"{args['law']}.yaml")
-    controller_files = [law_file]
-    if args["robot"]:       # config/robots/<robot>/: sim.yaml (arm_sim, trajectory, controller) and <law>.yaml
-        sim_file = trajectory_file = os.path.join(share, "config", "robots", args["robot"], ROBOT_SIM_FILE)
-        law_file = os.path.join(share, "config", "robots", args["robot"], f"{args['law']}.yaml")
-        controller_files = [sim_file, law_file]
-    duration = args["duration"]
-    # With the recorder on, the loop starts only once it listens too (nothing of t = 0 is lost),
-    # by name: a viewer started early must not make up the count; viewers params_file names are
-    # waited for as well (as experiment does).
-    wiring = startup_wiring(_values("arm_sim", [sim_file, *extra_files]),
-                            _values("controller", [*controller_files, *extra_files]), args["record"])
-    nodes = [
-        Node(package=PACKAGE, executable="arm_sim", name="arm_sim", output="screen",
-             parameters=[sim_file, *extra_files,
-                         {"mode": args["mode"], "duration": duration, **wiring["arm_sim"],
-                          "start_timeout": args["start_timeout"]}]),
-        Node(package=PACKAGE, executable="trajectory", name="trajectory", output="screen",
-             parameters=[trajectory_file, *extra_files, {"duration": duration} if duration > 0 else {}]),
-        # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
-        Node(package=PACKAGE, executable="controller", name="controller", output="screen",
-             parameters=[*controller_files, *extra_files,
-                         wiring["controller"]]),
-    ]
+    parameters = _parameters(args, get_package_share_directory(PACKAGE))
+    # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
+    nodes = [Node(package=PACKAGE, executable=node, name=node, output="screen",
+                  parameters=[_params_file(node, parameters[node])])
+             for node in ("arm_sim", "trajectory", "controller")]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",
                           parameters=[{**recorder_parameters(args["mode"]), "bag_name": args["bag_name"],

@@ -30,7 +30,7 @@ import yaml
 from robust_pid_control import interface
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
-from robust_pid_control.core.config import nested_parameters
+from robust_pid_control.core.config import loop_parameters, nested_parameters
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
 from robust_pid_control.core.robots import ROBOTS
@@ -39,6 +39,9 @@ from robust_pid_control.ros_env import apply_ros_defaults, experiment_domain_id
 ALL_LAWS = (*PAPER_LAWS, "pd_gravity", "computed_torque")
 PROGRESS = r"sim time ([0-9.]+) s in ([0-9.]+) s wall: real-time factor ([0-9.]+)"
 RECORDER_READY = r"recording \d+ topics"
+# An rclpy ERROR line of a node: a refusal (a rejected trajectory, ...) that is the run's failure,
+# said at once, rather than a wait elsewhere for what the refusing node never does.
+NODE_ERROR = r"\[ERROR\] \[[0-9.]+\] \[[^\]]+\]: (.*)"
 START_TIMEOUT_S = 60.0
 # What the recorder records: the loop's topics but /clock. In lockstep the log times are the
 # messages' stamps (the sim time each was made at, exactly), so nothing in the bag needs /clock
@@ -118,10 +121,15 @@ def write_params_file(path, parameters, law, output):
     # of the loop rate each). Their log lines carry wall time.
     mode = parameters["arm_sim"].get("mode", "lockstep")
     sections["recorder"] = {**recorder_parameters(mode), "output_directory": str(output), "bag_name": law}
-    document = {node: {"ros__parameters": nested_parameters(values)} for node, values in sections.items()}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False))
+    path.write_text(params_file_text(sections))
     return path
+
+
+def params_file_text(sections):
+    """{section: {dotted.name: value}} as ``--params-file`` YAML rcl reads (no aliases, nested names)."""
+    document = {node: {"ros__parameters": nested_parameters(values)} for node, values in sections.items()}
+    return yaml.dump(document, Dumper=_NoAliasDumper, sort_keys=False)
 
 
 class Progress:
@@ -178,6 +186,13 @@ def run_law(law, parameters, output, env, interrupted, overwrite=False):
                                  f"  its last output (full log {nodes[name].log_path}):\n    {lines}")
 
     progress = Progress(law, duration_s)
+    refusals = []
+
+    def check_refusals():
+        if refusals:
+            name, reason = refusals[0]
+            raise NodeFailed(f"node {name} refused during the {law} run: {reason} (full log {nodes[name].log_path})")
+
     try:
         recorder = start("recorder", ["-p", "overwrite:=true"] if overwrite else [])
         if not recorder.wait_for_line(RECORDER_READY, START_TIMEOUT_S, alive=lambda: not interrupted()):
@@ -186,10 +201,11 @@ def run_law(law, parameters, output, env, interrupted, overwrite=False):
             check_alive(["recorder"])
             raise NodeFailed(f"node recorder did not become ready within {START_TIMEOUT_S:g} s")
         for name in ("trajectory", "controller", "arm_sim"):
-            start(name)
+            start(name).watch(NODE_ERROR, lambda match, name=name: refusals.append((name, match.group(1))))
         nodes["arm_sim"].watch(PROGRESS, progress.update)
         while nodes["arm_sim"].returncode is None and not interrupted():
             check_alive(["recorder", "trajectory", "controller"])
+            check_refusals()
             time.sleep(0.05)
         if interrupted():
             raise Interrupted()
@@ -225,6 +241,7 @@ def experiment(argv):
     for law in laws:
         parameters = experiment_parameters(law, args.config, args.duration, args.control_rate, args.robot)
         parameters["arm_sim"]["mode"] = args.mode
+        loop_parameters(parameters)         # every problem at once; the trajectory's joints follow the model
         if parameters["controller"]["command_type"] != "joint_state":
             raise CliError(f"controller.command_type = {parameters['controller']['command_type']!r}: experiment runs "
                            "arm_sim's loop, which takes joint_state commands (float64_multi_array feeds ros2_control; "

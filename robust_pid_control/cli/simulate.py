@@ -17,6 +17,7 @@ import warnings
 
 from robust_pid_control.analysis.tables import format_summary
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
+from robust_pid_control.core.config import loop_parameters
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
 from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
@@ -50,7 +51,8 @@ def simulate(argv):
         raise CliError(f"--duration {args.duration}: must be > 0 s")
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
-    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate, args.robot)
+    parameters = loop_parameters(experiment_parameters(args.law, args.config, args.duration, args.control_rate,
+                                                       args.robot))
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
                                                                   file=sys.stderr, flush=True))

@@ -22,7 +22,7 @@ from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.parameter_types import coerce
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
-from robust_pid_control.core.robots import ROBOTS, Payload, load_arm
+from robust_pid_control.core.robots import ROBOTS, Payload, is_shipped, load_arm, looks_like_path
 from robust_pid_control.core.simulation import period_ns_from_seconds
 from robust_pid_control.interface import DEFAULT_JOINT_NAMES
 
@@ -226,8 +226,9 @@ def _spec(specs, name):
 LAUNCH_ARGUMENTS = (
     Param("law", "robust_adaptive_pid_known", "control law (config/<law>.yaml)", tuple(LAWS)),
     Param("params_file", "", "extra --params-file YAML applied after config/ to every node"),
-    Param("robot", "", "a shipped robot: its config/robots/<robot>/ files replace config/ ('' = the paper's "
-          "arm); for a URDF file give robot (or robot_description) in params_file", ("", *ROBOTS)),
+    Param("robot", "", f"a shipped robot ({', '.join(ROBOTS)}): its config/robots/<robot>/ files replace "
+          "config/; or a URDF file path (arm_sim's and the controller's robot; its gains from params_file: "
+          "gains_template --robot FILE writes one); '' = the paper's arm"),
     Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
     Param("duration", 10.0, "sim time to run, s (0 = run until stopped)"),
     Param("start_timeout", _spec(ARM_SIM, "start_timeout").default,
@@ -266,6 +267,10 @@ def launch_arguments(texts):
             values[spec.name] = _launch_value(spec, text)
         except ValueError as error:
             raise ValueError(f"{spec.name}:={text}: {error}") from None
+    robot = values["robot"]
+    if robot and not is_shipped(robot) and not (looks_like_path(robot) and Path(robot).is_file()):
+        what = "no such file" if looks_like_path(robot) else f"must be one of {', '.join(ROBOTS)} or a URDF file path"
+        raise ValueError(f"robot:={robot}: {what} ('' = the paper's arm)")
     if values["params_file"]:
         try:
             load_parameter_file(values["params_file"])
