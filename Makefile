@@ -75,8 +75,9 @@ known-bugs: venv
 test-stressed: venv lint
 	$(BIN)/python test/with_cpu_load.py --burners $(BURNERS) -- $(BIN)/python -m pytest $(XDIST) $(PYTEST_ARGS)
 
+# Repeatable: each run replaces the demo's own previous output, runs/demo/ (and nothing else of runs/).
 demo: venv
-	$(BIN)/experiment --law all --duration 10 --control-rate 2000 --mode lockstep --output runs $(DEMO_ARGS)
+	$(BIN)/experiment --law all --duration 10 --control-rate 2000 --mode lockstep --output runs/demo --overwrite $(DEMO_ARGS)
 
 bench: venv
 	for script in bench/bench_*.py; do $(BIN)/python $$script || exit 1; done

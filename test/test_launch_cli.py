@@ -93,12 +93,11 @@ def test_an_existing_bag_name_fails_the_launch_unless_overwrite(workdir):
 
 
 def test_a_failing_node_stops_every_node_and_the_launch_exits_non_zero(workdir):
-    params = workdir / "typo.yaml"
-    params.write_text("controller:\n  ros__parameters:\n    kp: not-a-list\n")
-    run = launch(workdir, f"duration:={DURATION_S}", f"params_file:={params}")
+    (workdir / "runs" / "taken").mkdir(parents=True)       # the recorder refuses to replace it
+    run = launch(workdir, f"duration:={DURATION_S}", "bag_name:=taken")
     assert run.returncode == 1, run.stdout
-    assert "controller: error: kp = 'not-a-list'" in run.stdout
-    assert re.search(r"controller-\d+ exited with status 2", run.stdout), run.stdout
+    assert re.search(r"recorder: error: .*already exists", run.stdout), run.stdout
+    assert re.search(r"recorder-\d+ exited with status 2", run.stdout), run.stdout
     # every node's process ended (the others stopped by launch whenever the signal reached
     # them: while importing or running), quietly
     ended = re.findall(r"\[(arm_sim|trajectory|controller|recorder)-\d+\]: process has (?:finished|died)", run.stdout)
@@ -113,6 +112,8 @@ def test_a_failing_node_stops_every_node_and_the_launch_exits_non_zero(workdir):
     ("record:=maybe", r"record:=maybe: must be true or false"),
     ("start_timeout:=-1", r"start_timeout:=-1: must be a number of seconds >= 0 \(0 = wait forever\)"),
     ("params_file:=missing.yaml", r"params_file:=missing.yaml: cannot read parameter file missing.yaml: No such file"),
+    ("robot:=ur6", r"robot:=ur6: must be one of two_link_paper, three_link_planar, ur5, panda or a URDF file path"),
+    ("robot:=/nowhere/arm.urdf", r"robot:=/nowhere/arm.urdf: no such file"),
 ])
 def test_a_bad_argument_is_one_line_naming_it_and_no_node_starts(workdir, argument, named):
     run = launch(workdir, argument)
@@ -187,3 +188,42 @@ def test_exit_rule_of_the_launch_file(status, shutting_down, fails):
         assert actions is None
     else:
         assert [type(action.event) for action in actions] == [Shutdown]
+
+
+@pytest.mark.parametrize(("text", "named"), [
+    # a later file of another type: rcl kept config/'s gamma 5.0 and the launch exited 0
+    ("/**/controller:\n  ros__parameters:\n    gamma: five\n", r"controller: gamma = 'five': must be of type double"),
+    ("controller:\n  ros__parameters:\n    kp: [1000.0, '400']\n",
+     r"controller: kp = \[1000.0, '400'\]: must be of type"),
+    ("controller:\n  ros__parameters:\n    kp: not-a-list\n", r"controller: kp = 'not-a-list': must be of type"),
+    ("controler:\n  ros__parameters:\n    gamma: 4.0\n", r"section 'controler' .*did you mean 'controller'\?"),
+])
+def test_a_bad_value_in_params_file_is_one_line_naming_it_and_no_node_starts(workdir, text, named):
+    params = workdir / "bad.yaml"
+    params.write_text(text)
+    run = launch(workdir, f"duration:={DURATION_S}", f"params_file:={params}")
+    assert run.returncode == 1, run.stdout
+    errors = [line for line in run.stdout.splitlines() if "ERROR" in line or "error:" in line]
+    assert len(errors) == 1 and re.search(named, errors[0]), run.stdout
+    assert "process started" not in run.stdout
+    assert_no_traceback(run.stdout)
+
+
+def test_a_urdf_path_runs_as_robot_with_an_empty_p_hat0_from_params_file(workdir):
+    urdf = workdir / "my2link.urdf"
+    urdf.write_text((ROOT / "urdf" / "two_link_paper.urdf").read_text().replace('"joint1"', '"shoulder"')
+                    .replace('"joint2"', '"elbow"'))
+    params = workdir / "gains.yaml"
+    params.write_text("/**/controller:\n  ros__parameters:\n    law: adaptive_pd_known\n    p_hat0: []\n")
+    run = launch(workdir, f"duration:={DURATION_S}", f"robot:={urdf}", f"params_file:={params}", "bag_name:=mine")
+    assert run.returncode == 0, run.stdout
+    assert "law adaptive_pd_known" in run.stdout
+    assert_no_traceback(run.stdout)
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(workdir / "runs" / "mine") as reader:
+        connection = next(c for c in reader.connections if c.topic == interface.JOINT_STATES_TOPIC)
+        _, _, raw = next(reader.messages(connections=[connection]))
+    assert store.deserialize_cdr(raw, connection.msgtype).name == ["shoulder", "elbow"]

@@ -74,3 +74,17 @@ def test_ros2_param_and_topic_echo_against_nodes_started_with_ros2_run(log_dir):
         for node in (trajectory, arm_sim):
             assert node.interrupt() == 0, node.process.output()
             assert "Traceback" not in node.process.output(), node.process.output()
+
+
+def test_ros2_param_set_checks_sizes_whatever_the_law_in_force(log_dir):
+    # Under a PD law ki is unused: a 2-entry ki for the UR5's 6 joints was accepted, and only the
+    # later switch to a PID law was refused.
+    ur5 = REPO / "config" / "robots" / "ur5"
+    args = ["--ros-args", "--params-file", str(ur5 / "sim.yaml"), "--params-file", str(ur5 / "adaptive_pd_known.yaml")]
+    with Ros2Run("controller", args, log_dir) as controller:
+        controller.process.wait_for_line(r"law adaptive_pd_known", READY_TIMEOUT_S)
+        refused = param(log_dir, "set", "/controller", "ki", "[90.0, 140.0]")
+        assert re.search(r"Setting parameter failed: ki = \[90.0, 140.0\]: must have 6 entries \(one per joint "
+                         r"\(shoulder_pan_joint, ", refused.stdout), refused.stdout
+        assert "Set parameter successful" in param(log_dir, "set", "/controller", "ki", "[]").stdout
+        assert controller.interrupt() == 0, controller.process.output()
