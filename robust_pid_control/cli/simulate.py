@@ -18,6 +18,7 @@ import warnings
 from robust_pid_control.analysis.tables import format_summary
 from robust_pid_control.bag.writer import COMPRESSIONS, DEFAULT_COMPRESSION, compression_problem
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
+from robust_pid_control.core.config import loop_parameters
 from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
@@ -62,8 +63,8 @@ def simulate(argv):
     problem = compression_problem(args.compression) if args.output else ""
     if problem:   # before the run, not after it
         raise CliError(f"--compression {args.compression}: {problem}")
-    parameters = experiment_parameters(args.law, args.config, args.duration, args.control_rate, args.robot,
-                                       args.command_delay, args.delay_compensation)
+    parameters = loop_parameters(experiment_parameters(args.law, args.config, args.duration, args.control_rate,
+                                                       args.robot, args.command_delay, args.delay_compensation))
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
                                                                   file=sys.stderr, flush=True))
