@@ -81,7 +81,7 @@ def test_1kHz_with_the_envelope_off_rides_the_effort_limit(tmp_path):
 
 def test_1kHz_with_a_huge_effort_limit_diverges_and_fails_cleanly(tmp_path):
     config = tmp_path / "huge_limit.yaml"
-    config.write_text("/**:\n  ros__parameters:\n    effort_limit: [1.0e12, 1.0e12]\n"
+    config.write_text("/**:\n  ros__parameters:\n    effort_limit: [1.0e+12, 1.0e+12]\n"
                       "    max_velocity: 0.0\n    max_tracking_error: 0.0\n")
     result = simulate("--duration", "1", "--control-rate", "1000", "--config", str(config))
     assert result.returncode == 1 and "Traceback" not in result.stderr
