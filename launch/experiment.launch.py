@@ -34,7 +34,7 @@ import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler
+from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, OpaqueFunction, RegisterEventHandler
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
@@ -138,7 +138,10 @@ def _nodes(context):
                                        "output_directory": args["output_directory"],
                                        "overwrite": args["overwrite"]}]))
     handlers = [RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_node_exit)) for node in nodes]
-    return [*handlers, *nodes]
+    notes = [] if args["duration"] > 0 else [LogInfo(msg=(
+        f"duration:=0: runs until stopped; the reference ends at {parameters['trajectory']['duration']:g} s (the "
+        "trajectory's duration) and holds its last point (docs/parameters.md, launch arguments: duration)"))]
+    return [*notes, *handlers, *nodes]
 
 
 def generate_launch_description():

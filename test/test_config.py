@@ -111,3 +111,22 @@ def test_spin_wait_must_be_shorter_than_the_period_only_in_real_time():
         config.arm_setup({**fast, "mode": "realtime"})
     with pytest.raises(ValueError, match=r"realtime.spin_wait = -1.0"):
         config.arm_setup({**fast, "realtime.spin_wait": -1.0})
+
+
+def test_an_empty_list_in_a_later_file_overrides_an_earlier_value(tmp_path):
+    """What the launch merges for its nodes: rcl alone reads ``p_hat0: []`` as "not set"."""
+    first = write(tmp_path, "controller:\n  ros__parameters:\n    p_hat0: [0.0, 0.0, 0.0]\n")
+    second = tmp_path / "second.yaml"
+    second.write_text("/**/controller:\n  ros__parameters:\n    p_hat0: []\n")
+    assert config.node_parameters("controller", [first, second])["p_hat0"] == []
+
+
+def test_every_problem_of_every_file_and_section_is_in_one_message(tmp_path):
+    path = write(tmp_path, "arm_sim:\n  ros__parameters:\n    rk4_substeps: 1.5\ncontroller:\n  ros__parameters:\n"
+                           "    gamma: five\n    kpp: 1\ntrajectry:\n  ros__parameters:\n    duration: 1.0\n")
+    with pytest.raises(ValueError) as error:
+        config.node_parameters("trajectory", [path])
+    message = str(error.value)
+    assert message.startswith(f"parameter file {path}: arm_sim: rk4_substeps = 1.5: must be of type integer; ")
+    assert "controller: gamma = 'five': must be of type double; controller has no parameter 'kpp'" in message
+    assert message.endswith("did you mean 'trajectory'?")

@@ -216,8 +216,8 @@ def test_invalid_parameters_are_rejected_before_any_node_starts(tmp_path):
     bad.write_text(yaml.safe_dump({"controller": {"ros__parameters": {"kp": [-1.0, 400.0]}}}))
     result = run([str(BIN / "experiment"), "--law", LAW, "--config", str(bad), "--output", str(tmp_path / "runs")])
     assert result.returncode == 2
-    assert result.stderr.strip().splitlines() == ["experiment: error: kp = [-1.0, 400.0]: every entry must be a "
-                                                  "finite number > 0 (joint1: -1.0)"]
+    assert result.stderr.strip().splitlines() == ["experiment: error: controller: kp = [-1.0, 400.0]: every entry must "
+                                                  "be a finite number > 0 (joint1: -1.0)"]
     assert not (tmp_path / "runs" / "logs").exists()
 
 

@@ -152,6 +152,8 @@ def test_stopping_the_launch_while_its_nodes_import_ends_it_quietly_with_status_
         assert run.wait(timeout=120) == 0, run.output()
     output = run.output()
     assert_no_traceback(output)
+    # what an unbounded run does with the reference, said at the start
+    assert "duration:=0: runs until stopped; the reference ends at 10 s" in output, output
     # No node died, except where asyncio lost a node's status and said so (launch then prints
     # "exit code 255" for it; the launch file's STATUS_LOST_BY_ASYNCIO, seen under load).
     for name, pid, status in re.findall(r"\[(\w+)-\d+\]: process has died \[pid (\d+), exit code (-?\d+)", output):

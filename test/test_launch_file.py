@@ -45,8 +45,6 @@ def test_every_parameter_file_the_launch_file_names_exists():
     assert set(law.choices) == set(LAWS)
     for name in [*(f"{law}.yaml" for law in law.choices), *literal("NODE_FILES")]:
         assert (ROOT / "config" / name).is_file(), name
-    robots = next(spec for spec in config.LAUNCH_ARGUMENTS if spec.name == "robot").choices
-    assert set(robots) == {"", *ROBOTS}
     for robot in ROBOTS:
         for name in [*(f"{law}.yaml" for law in law.choices), literal("ROBOT_SIM_FILE")]:
             assert (ROOT / "config" / "robots" / robot / name).is_file(), (robot, name)
@@ -54,10 +52,19 @@ def test_every_parameter_file_the_launch_file_names_exists():
 
 def test_launch_file_starts_the_four_nodes_with_experiments_start_up_rule():
     source = LAUNCH.read_text()
-    for executable in ("arm_sim", "trajectory", "controller", "recorder"):
-        assert f'executable="{executable}"' in source
+    assert 'for node in ("arm_sim", "trajectory", "controller")' in source and 'executable="recorder"' in source
+    pytest.importorskip("launch_ros")
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("experiment_launch", LAUNCH)
+    launch_file = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(launch_file)
     # the recorder must be listening before t = 0: experiment's own wiring (startup_wiring)
-    assert "wiring = startup_wiring(" in source and '**wiring["arm_sim"]' in source and 'wiring["controller"]' in source
+    for record, listeners in ((True, ["recorder"]), (False, [])):
+        parameters = launch_file._parameters(config.launch_arguments({"record": str(record)}), str(ROOT))
+        assert parameters["arm_sim"]["subscriber_nodes"] == ["controller", *listeners]
+        assert parameters["arm_sim"]["min_subscribers"] == 1 + len(listeners)
+        assert parameters["controller"]["command_subscriber_nodes"] == ["arm_sim", *listeners]
 
 
 def test_the_start_up_wiring_names_the_loops_nodes_and_keeps_the_users():

@@ -8,6 +8,7 @@ YAML files into the same dicts. The defaults are the paper's experiment (NOTES.m
 
 import difflib
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -230,7 +231,10 @@ LAUNCH_ARGUMENTS = (
           "config/; or a URDF file path (arm_sim's and the controller's robot; its gains from params_file: "
           "gains_template --robot FILE writes one); '' = the paper's arm"),
     Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
-    Param("duration", 10.0, "sim time to run, s (0 = run until stopped)"),
+    Param("duration", 10.0, "sim time to run, s, and the reference's length (0 = run until stopped: the reference "
+          "is one message and keeps the trajectory's duration, 10 s unless params_file sets it under trajectory:, then "
+          "holds its last point; the unknown-bound laws' b̂ keeps growing at 2 kHz and runs away after some tens of s "
+          "— the safety envelope then ends the run, exit 1 — unless epsilon_floor / bound_leakage are set)"),
     Param("start_timeout", _spec(ARM_SIM, "start_timeout").default,
           "arm_sim gives up, and the launch fails, when the loop has not started after this many s (0 = wait forever)"),
     Param("record", True, "record an MCAP bag"),
@@ -614,11 +618,21 @@ def _flatten(tree, prefix=""):
     return flat
 
 
+class _RclYamlLoader(yaml.SafeLoader):
+    """YAML as rcl reads parameter files: ``1.0e12`` (no exponent sign) is a double, as in YAML
+    1.2, not the string PyYAML's YAML 1.1 makes of it (which the type check would then refuse)."""
+
+
+_RclYamlLoader.add_implicit_resolver("tag:yaml.org,2002:float",
+                                     re.compile(r"^[-+]?(?:[0-9]+\.[0-9]*|\.[0-9]+|[0-9]+)[eE][-+]?[0-9]+$"),
+                                     list("-+0123456789."))
+
+
 def read_yaml(path, what, error=ValueError):
     """The YAML document of ``path``; ``error`` naming ``what`` and the path if it cannot be read
     or parsed."""
     try:
-        return yaml.safe_load(Path(path).read_text())
+        return yaml.load(Path(path).read_text(), Loader=_RclYamlLoader)
     except OSError as failure:
         raise error(f"cannot read {what} {path}: {failure.strerror}") from None
     except yaml.YAMLError as failure:
