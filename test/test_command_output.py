@@ -220,7 +220,9 @@ def test_float64_commands_are_the_offline_laws_torques_in_the_effort_controllers
     rng = np.random.default_rng(13)
     with RosSession() as session:
         robot = FakeRos2Control(session)
-        with start_controller({"command_joints": ["joint2", "joint1"], "state_timeout": 0.0}) as controller:
+        # Uncompensated (the law at the measured state): the commands are ControllerStep's own.
+        with start_controller({"command_joints": ["joint2", "joint1"], "state_timeout": 0.0,
+                               "delay_compensation": "none"}) as controller:
             controller.wait_for_line(r"commands: std_msgs/Float64MultiArray on /effort_controller/commands in the "
                                      r"order \['joint2', 'joint1'\]; state_timeout off; zeros on shutdown", 30)
             warning = controller.wait_for_line("too low for law", 30)
