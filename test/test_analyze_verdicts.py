@@ -68,8 +68,8 @@ def test_a_run_better_on_one_joint_and_worse_on_another_is_mixed_with_per_joint_
     out = _analyze(scaled_bags["baseline"], scaled_bags["mixed"])
     headline, rms, peak, torque, variation = _verdict(out, "computed_torque")
     assert headline == ("computed_torque vs pd_gravity: tracks better on some joints and worse on others than "
-                        "pd_gravity after the transient, with mixed RMS torque (per joint; ratios within "
-                        "×0.952–×1.05 count as about equal)")
+                        "pd_gravity after the transient (RMS e: mixed, max |e|: mixed), with mixed RMS torque "
+                        "(per joint; ratios within ×0.952–×1.05 count as about equal)")
     assert rms == "    RMS e after transient: better on joint1 ×0.5; worse on joint2 ×1.4"
     assert peak == "    max |e| after transient: better on joint1 ×0.5; worse on joint2 ×1.4"
     assert torque == "    RMS τ: better on joint1 ×0.5; worse on joint2 ×1.4"
@@ -82,7 +82,9 @@ def test_a_run_better_on_one_joint_and_worse_on_another_is_mixed_with_per_joint_
 ])
 def test_ratios_within_the_tolerance_are_about_equal_not_better_or_worse(scaled_bags, case, tracking, rms_line):
     headline, rms, *_ = _verdict(_analyze(scaled_bags["baseline"], scaled_bags[case]), "computed_torque")
-    assert headline.startswith(f"computed_torque vs pd_gravity: {tracking} pd_gravity after the transient")
+    word = tracking.split()[1] if case == "worse" else "about equal"
+    assert headline.startswith(f"computed_torque vs pd_gravity: {tracking} pd_gravity after the transient "
+                               f"(RMS e: {word}, max |e|: {word})")
     assert rms == f"    RMS e after transient: {rms_line}"
 
 

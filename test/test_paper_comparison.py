@@ -115,8 +115,9 @@ def _summary(bags, law):
 def test_verdict_says_better_or_worse_with_the_ratios_of_the_scales(bags, baseline, other, word, torque):
     ratio = SCALES[other] / SCALES[baseline]
     headline, *per_metric = verdict_lines(compare([_summary(bags, baseline), _summary(bags, other)]))
-    assert headline == (f"{other} vs {baseline}: tracks {word} than {baseline} after the transient, with {torque} "
-                        "RMS torque (per joint; ratios within ×0.952–×1.05 count as about equal)")
+    assert headline == (f"{other} vs {baseline}: tracks {word} than {baseline} after the transient (RMS e: {word}, "
+                        f"max |e|: {word}), with {torque} RMS torque (per joint; ratios within ×0.952–×1.05 count "
+                        "as about equal)")
     assert per_metric == [f"    {METRIC_LABELS[name][0]}: {word} on joint1 ×{ratio:.3g}, joint2 ×{ratio:.3g}"
                           for name in ("rms_error_after_transient", "max_error_after_transient", "rms_torque",
                                        "torque_variation_per_s")]
@@ -130,9 +131,11 @@ def test_analyze_prints_the_verdict_of_each_run_against_the_first(bags, capsys):
     verdicts = [line for line in out.splitlines() if " vs adaptive_pd_known: " in line]
     assert len(verdicts) == 2
     assert verdicts[0].startswith("robust_adaptive_pid_known vs adaptive_pd_known: tracks better than "
-                                  "adaptive_pd_known after the transient, with less RMS torque")
+                                  "adaptive_pd_known after the transient (RMS e: better, max |e|: better), "
+                                  "with less RMS torque")
     assert verdicts[1].startswith("robust_adaptive_pid_unknown vs adaptive_pd_known: tracks worse than "
-                                  "adaptive_pd_known after the transient, with more RMS torque")
+                                  "adaptive_pd_known after the transient (RMS e: worse, max |e|: worse), "
+                                  "with more RMS torque")
 
 
 def test_no_samples_after_the_transient_is_not_comparable(bags):

@@ -134,14 +134,15 @@ def verdict_lines(comparison):
     base = comparison.labels[0]
     lines = []
     for index, label in enumerate(comparison.labels[1:], start=1):
+        words = {metric: overall([judge(r) for r in comparison.ratios[metric][index]]) for metric in VERDICT_METRICS}
         tracking = overall([judge(r) for metric in TRACKING_METRICS for r in comparison.ratios[metric][index]])
         if tracking == "n/a":
             lines.append(f"{label} vs {base}: tracking not comparable (no samples after the transient)")
             continue
-        torque = overall([judge(r) for r in comparison.ratios["rms_torque"][index]])
-        torque = TORQUE_WORDS.get(torque, "n/a")
-        lines.append(f"{label} vs {base}: {TRACKING_WORDS[tracking]} {base} after the transient, with {torque} "
-                     f"RMS torque (per joint; ratios within ×{1 / (1 + TOLERANCE):.3g}–×{1 + TOLERANCE:.3g} "
-                     "count as about equal)")
+        detail = ", ".join(f"{METRIC_LABELS[metric][0].removesuffix(' after transient')}: {words[metric]}"
+                           for metric in TRACKING_METRICS)
+        lines.append(f"{label} vs {base}: {TRACKING_WORDS[tracking]} {base} after the transient ({detail}), with "
+                     f"{TORQUE_WORDS.get(words['rms_torque'], 'n/a')} RMS torque (per joint; ratios within "
+                     f"×{1 / (1 + TOLERANCE):.3g}–×{1 + TOLERANCE:.3g} count as about equal)")
         lines += [f"    {METRIC_LABELS[name][0]}: {_per_joint(comparison, name, index)}" for name in VERDICT_METRICS]
     return lines
