@@ -65,3 +65,14 @@ def test_a_urdf_robots_long_estimate_is_summarised_in_one_line_and_json_keeps_ev
 def test_a_short_estimate_lists_every_entry_with_its_true_value(size):
     line = format_estimate(list(range(size)), [0.5] * size)
     assert line == "final P̂: " + ", ".join(f"p{i + 1} {i} (true 0.5)" for i in range(size))
+
+
+def test_the_experiment_reports_settings_show_only_the_laws_own_settings(tmp_path):
+    from robust_pid_control.analysis.report import write_report
+
+    bags = {law: _bag(tmp_path / law, law) for law in ("pd_gravity", "robust_adaptive_pid_known")}
+    lines = write_report(bags, tmp_path / "report", plots=False).markdown_path.read_text().splitlines()
+    pd_line = next(line for line in lines if line.startswith("- `pd_gravity`"))
+    pid_line = next(line for line in lines if line.startswith("- `robust_adaptive_pid_known`"))
+    assert "controller.kp=" in pd_line and not any(f"controller.{name}=" in pd_line for name in LAW_SETTINGS)
+    assert all(f"controller.{name}=" in pid_line for name in ("gamma", "phi", "bound"))
