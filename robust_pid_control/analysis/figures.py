@@ -1,11 +1,13 @@
 """Figures of recorded runs, like the paper's Figures 5–10, from ``RunSignals`` only (no bag I/O).
 
-``run_figures(run)`` -> {name: Figure}: ``tracking`` (q and q_d, q̇ and q̇_d per link),
-``errors`` (e per link), ``torques`` (τ per link), for adaptive laws ``estimates`` (p̂_i with the
-true p_i dashed), for unknown-bound laws ``bound`` (b̂ and ε), and ``lyapunov`` when published.
+``run_figures(run)`` -> {name: Figure}: ``tracking`` (a row per link: q and q_d, q̇ and q̇_d),
+``errors`` (e per link), ``torques`` (τ per link, with arm_sim's effort limit where τ comes near
+it), for adaptive laws ``estimates`` (``estimate_figure``), for unknown-bound laws ``bound`` (b̂,
+and ε on a log axis), ``lyapunov`` when published, ``timing`` for real-time runs.
 ``comparison_figures(runs)`` -> overlays of the errors and torques of several runs.
 ``write_figures(runs, prefixes, directory)`` writes all of them as PNG files.
-Long signals are drawn through a min/max envelope per pixel column, so chattering stays visible.
+Long signals are drawn through a min/max envelope per pixel column, so chattering stays visible;
+every figure has one legend, below its panels (docs/analysis.md shows what each draws).
 """
 
 from pathlib import Path
