@@ -88,3 +88,20 @@ def test_epsilon_decays_on_a_log_axis_and_the_bound_estimate_on_a_linear_one(bag
     assert (bound.get_yscale(), epsilon.get_yscale()) == ("linear", "log")
     low, high = epsilon.get_ylim()
     assert high / low > 1e6  # ε(0) = 1 falls by orders of magnitude in 0.4 s (λ2 = 40): all of it in view
+
+
+def test_a_legend_of_long_labels_wraps_into_rows_that_fit_the_figure():
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from robust_pid_control.analysis.plotting import figure_legend
+
+    figure = Figure(figsize=(9.2, 4.0), layout="constrained")
+    ax = figure.subplots()
+    for i in range(4):  # the sweep's pair labels are this long
+        ax.plot([0, 1], [i, i], label=f"robust_adaptive_pid_unknown/adaptive_pd_unknown_{i}")
+    figure_legend(figure)
+    FigureCanvasAgg(figure).draw()
+    legend = figure.legends[0].get_window_extent()
+    assert len(figure.legends[0].get_texts()) == 4
+    assert legend.x0 >= 0 and legend.x1 <= figure.bbox.width

@@ -9,6 +9,7 @@ import matplotlib.image
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from test_sweep import SMALL, sweep_cli, write_spec
 
 from robust_pid_control.analysis.tables import METRIC_LABELS
@@ -97,3 +98,6 @@ def test_the_figure_panels_are_titled_in_words_with_units_and_one_legend_below(s
             assert "/" not in ax.get_title() and "_" not in ax.get_title()
             assert re.search(r"\[.+\]", ax.get_ylabel()) and ax.get_legend() is None
         assert figure.axes[-1].get_xlabel().startswith("payload [kg]")
+        FigureCanvasAgg(figure).draw()
+        legend = figure.legends[0].get_window_extent()
+        assert legend.x0 >= 0 and legend.x1 <= figure.bbox.width  # the pairs' long labels fit across

@@ -49,6 +49,10 @@ def figure_legend(figure):
         lines, names = ax.get_legend_handles_labels()
         for line, label in zip(lines, names, strict=True):
             entries.setdefault(label, line)
-    figure.legend(list(entries.values()), list(entries), loc="outside lower center", ncols=max(1, min(len(entries), 4)))
+    # as many columns as the longest entry lets fit across the figure (≈ 7 px a character at 10 pt)
+    widest = 50 + 7 * max((len(label) for label in entries), default=0)
+    columns = int(figure.get_figwidth() * figure.dpi // widest)
+    figure.legend(list(entries.values()), list(entries), loc="outside lower center",
+                  ncols=max(1, min(len(entries), 4, columns)))
 
 
