@@ -17,7 +17,12 @@ by the state stamps).
 
 Arguments are checked before any node starts (``core.config.launch_arguments``: one line
 naming the argument and what is valid; a ``params_file`` that is missing or not a parameter
-file is refused). Each run records a new bag, ``<output_directory>/rosbag2_YYYY_MM_DD-HH_MM_SS``
+file is refused), and so are the parameters: the files are merged here by ``core.config`` (as
+``experiment`` merges them) and each node gets one file of its own, so a wrong type, a misspelt
+name or section and every size problem are one line before any node starts, and ``p_hat0: []``
+in ``params_file`` overrides config/ (rcl alone keeps the earlier value in both cases).
+``robot`` takes a shipped robot's name or a URDF file path (arm_sim's and the controller's robot).
+Each run records a new bag, ``<output_directory>/rosbag2_YYYY_MM_DD-HH_MM_SS``
 as ``ros2 bag record`` names it, unless ``bag_name`` is given; an existing bag of that name is
 replaced only with ``overwrite:=true`` (otherwise the recorder refuses and the launch fails).
 
