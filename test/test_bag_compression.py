@@ -15,7 +15,7 @@ from test_bag_writer import write_loop_bag
 
 from robust_pid_control import interface
 from robust_pid_control.bag import writer
-from robust_pid_control.bag.reader import read_bag
+from robust_pid_control.bag.reader import BagReadError, read_bag
 from robust_pid_control.bag.writer import BagWriter, compression_problem
 from robust_pid_control.nodes.recorder import validate_config
 from robust_pid_control.nodes.runtime import ParameterError
@@ -99,3 +99,11 @@ def test_a_missing_compression_package_is_one_line_naming_it_and_how_to_install_
 
 def test_unknown_compression_names_the_valid_ones():
     assert compression_problem("brotli") == "must be one of zstd, lz4, none"
+
+
+def test_reading_zstd_chunks_without_zstandard_names_the_package_not_a_broken_bag(tmp_path, monkeypatch):
+    write_loop_bag(tmp_path, "zstd", steps=50)
+    monkeypatch.setitem(sys.modules, "zstandard", None)
+    with pytest.raises(BagReadError, match="has zstd chunks, which need the Python package zstandard") as error:
+        read_bag(tmp_path / "loop")
+    assert "pip install zstandard" in str(error.value) and "not closed" not in str(error.value)

@@ -524,16 +524,22 @@ class _FileScan:
             buffer, base = self.array, p
         else:
             raw = bytes(data[p:p + records_length])
-            if compression == "zstd":
-                import zstandard
+            try:
+                if compression == "zstd":
+                    import zstandard
 
-                records = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
-            elif compression == "lz4":
-                import lz4.frame
+                    records = zstandard.ZstdDecompressor().decompress(raw, max_output_size=size)
+                elif compression == "lz4":
+                    import lz4.frame
 
-                records = lz4.frame.decompress(raw)
-            else:
-                raise ValueError(f"unsupported chunk compression {compression!r}")
+                    records = lz4.frame.decompress(raw)
+                else:
+                    raise ValueError(f"unsupported chunk compression {compression!r}")
+            except ImportError as error:   # the bag is fine: say what to install
+                package = "zstandard" if compression == "zstd" else "lz4"
+                raise BagReadError(f"{self.path} has {compression} chunks, which need the Python package "
+                                   f"{package} ({error}): pip install {package}, or apt install "
+                                   f"python3-{package}") from None
             if len(records) != size:
                 raise ValueError("chunk decompressed to the wrong size")
             buffer, base, records_length = np.frombuffer(records, np.uint8), 0, size
@@ -627,6 +633,8 @@ class _FileScan:
         self.array = np.frombuffer(data, np.uint8)
         try:
             self._records(data)
+        except BagReadError:
+            raise
         except (ValueError, struct.error, UnicodeDecodeError, IndexError) as error:
             self.closed = False
             self.error = str(error) or type(error).__name__
