@@ -300,3 +300,29 @@ class RosSession:
 
     def __exit__(self, *_exc):
         self.close()
+
+
+# The loop's nodes and what tests collect of it (test_nodes_loop, test_nodes_delay).
+ARM_SIM = "robust_pid_control.nodes.arm_sim"
+CONTROLLER = "robust_pid_control.nodes.controller"
+TRAJECTORY = "robust_pid_control.nodes.trajectory"
+PERIOD_NS = 500_000
+
+
+def collect_qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    return QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def state_tuple(msg):
+    """(stamp ns, position, velocity, effort) of a JointState."""
+    from robust_pid_control.nodes.conversions import stamp_ns
+    return stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity), list(msg.effort)
+
+
+def first_per_stamp(messages):
+    """arm_sim republishes a state while it waits: keep the first message of every stamp."""
+    unique = {}
+    for message in messages:
+        unique.setdefault(message[0], message)
+    return [unique[stamp] for stamp in sorted(unique)]

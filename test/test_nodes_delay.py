@@ -6,34 +6,29 @@ import warnings
 
 import numpy as np
 import pytest
-from node_helpers import RosSession, start_node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from node_helpers import (
+    ARM_SIM,
+    CONTROLLER,
+    PERIOD_NS,
+    TRAJECTORY,
+    RosSession,
+    collect_qos,
+    first_per_stamp,
+    start_node,
+    state_tuple,
+)
 from sensor_msgs.msg import JointState
 
 from robust_pid_control import interface
 from robust_pid_control.core.offline import experiment_parameters, run_offline
 from robust_pid_control.nodes.conversions import stamp_ns
 
-ARM_SIM = "robust_pid_control.nodes.arm_sim"
-CONTROLLER = "robust_pid_control.nodes.controller"
-TRAJECTORY = "robust_pid_control.nodes.trajectory"
-COLLECT_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-PERIOD_NS = 500_000
-
-
-def state_tuple(msg):
-    return stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity), list(msg.effort)
+COLLECT_QOS = collect_qos()
 
 
 def command_tuple(msg):
     return stamp_ns(msg.header.stamp), list(msg.effort)
 
-
-def first_per_stamp(messages):
-    unique = {}
-    for message in messages:
-        unique.setdefault(message[0], message)
-    return [unique[stamp] for stamp in sorted(unique)]
 
 
 @pytest.mark.parametrize("law", ["robust_adaptive_pid_unknown", "adaptive_pd_known"])
@@ -53,8 +48,8 @@ def test_the_pipelined_lockstep_loop_with_two_periods_of_delay_is_the_offline_ru
             assert arm.wait(timeout=90) == 0, arm.output()
             assert f"command delay {delay} periods (0 commands dropped" in arm.stderr
             session.wait_until(lambda: any(s[0] == steps * PERIOD_NS for s in states), 10, "the last state")
-            session.wait_until(lambda: any(c[0] == (steps - 1 + delay) * PERIOD_NS for c in commands), 10,
-                               "the answer to the last stepped state")
+            session.wait_until(lambda: any(c[0] == (steps - 1) * PERIOD_NS for c in commands), 10,
+                               "the command arm_sim applied last")
             assert trajectory.stop() == 0 and controller.stop() == 0, trajectory.output() + controller.output()
     received = first_per_stamp(states)
     assert [s[0] for s in received] == [k * PERIOD_NS for k in range(steps + 1)]

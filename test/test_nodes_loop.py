@@ -6,8 +6,18 @@ import warnings
 
 import numpy as np
 import pytest
-from node_helpers import RosSession, start_node, start_relayed_controller
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from node_helpers import (
+    ARM_SIM,
+    CONTROLLER,
+    PERIOD_NS,
+    TRAJECTORY,
+    RosSession,
+    collect_qos,
+    first_per_stamp,
+    start_node,
+    start_relayed_controller,
+    state_tuple,
+)
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
@@ -15,23 +25,7 @@ from robust_pid_control import interface
 from robust_pid_control.core.offline import experiment_parameters, run_offline
 from robust_pid_control.nodes.conversions import LATCHED_SUBSCRIPTION_QOS, stamp_ns
 
-ARM_SIM = "robust_pid_control.nodes.arm_sim"
-CONTROLLER = "robust_pid_control.nodes.controller"
-TRAJECTORY = "robust_pid_control.nodes.trajectory"
-COLLECT_QOS = QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)
-PERIOD_NS = 500_000
-
-
-def state_tuple(msg):
-    return stamp_ns(msg.header.stamp), list(msg.position), list(msg.velocity), list(msg.effort)
-
-
-def first_per_stamp(states):
-    """arm_sim republishes a state while it waits: keep the first message of every stamp."""
-    unique = {}
-    for state in states:
-        unique.setdefault(state[0], state)
-    return [unique[stamp] for stamp in sorted(unique)]
+COLLECT_QOS = collect_qos()
 
 
 # Every law family: the 2-joint scalar form (adaptive laws) and the array form (references).

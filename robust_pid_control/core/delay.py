@@ -83,7 +83,7 @@ class DelayCompensator:
         # Predicted states of the next D ticks (t_ns, q, q̇), oldest first, for the correction.
         self._predictions = deque()
         self._predictor = None        # (model, its ArmPlant)
-        self._state_reference = None  # the reference at the state's own time (what the log records)
+        self._state_t_ns = None       # the answered state's time (the log's reference is sampled there)
 
     @property
     def law(self):
@@ -95,8 +95,11 @@ class DelayCompensator:
 
     @property
     def _reference(self):
-        """The reference at the answered state's time t_k (the law sampled it at t_k + D·T)."""
-        return self._state_reference
+        """The reference at the answered state's time t_k (a predicting law sampled it at t_k + D·T);
+        sampled only when asked (the offline log asks, the node does not)."""
+        if self.delay_periods and self.compensation == "predict":
+            return self.controller.trajectory.sample_ns(self._state_t_ns)
+        return self.controller._reference
 
     @property
     def last_t_ns(self):
@@ -147,15 +150,12 @@ class DelayCompensator:
     def command(self, t_ns, q, qd):
         """The command for tick t + D·T, computed from the state (q, q̇) measured at ``t_ns``."""
         controller, delay = self.controller, self.delay_periods
-        self._state_reference = controller.trajectory.sample_ns(t_ns) if delay else None
-        if not delay:
-            tau = controller.command(t_ns, q, qd)
-            self._state_reference = controller._reference
-            return tau
-        if self.compensation == "none":
+        self._state_t_ns = t_ns
+        if not delay or self.compensation == "none":
             tau = controller.command(t_ns, q, qd)
         else:
             tau = controller.command(t_ns + delay * self.period_ns, *self.predict(t_ns, q, qd))
-        self.pending.popleft()
-        self.pending.append(tau)
+        if self.pending:
+            self.pending.popleft()
+            self.pending.append(tau)
         return tau
