@@ -254,7 +254,9 @@ class RosSession:
         self.node.create_subscription(JointState, RELAYED_COMMAND_TOPIC, forward, qos)
         return publisher
 
-    def wait_until(self, predicate, timeout=30.0, what="condition"):
+    def wait_until(self, predicate, timeout=30.0, what="condition", details=None):
+        """Return once ``predicate()`` holds (checked under the session's lock), else fail naming
+        ``what`` and, if given, ``details()``: what was there instead."""
         timeout = max(timeout, HANG_GUARD_S)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -262,7 +264,9 @@ class RosSession:
                 if predicate():
                     return
             time.sleep(0.02)
-        raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        with self.lock:
+            found = f"; {details()}" if details is not None else ""
+        raise AssertionError(f"timed out after {timeout} s waiting for {what}{found}")
 
     def set_parameters(self, node_name, values, timeout=10.0, atomically=False):
         """Set parameters of ``node_name`` ({name: value}) one by one, or all at once with

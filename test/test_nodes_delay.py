@@ -30,7 +30,6 @@ def command_tuple(msg):
     return stamp_ns(msg.header.stamp), list(msg.effort)
 
 
-
 @pytest.mark.parametrize("law", ["robust_adaptive_pid_unknown", "adaptive_pd_known"])
 def test_the_pipelined_lockstep_loop_with_two_periods_of_delay_is_the_offline_run(ros_domain, law):
     duration, delay = 1.0, 2
@@ -49,7 +48,9 @@ def test_the_pipelined_lockstep_loop_with_two_periods_of_delay_is_the_offline_ru
             assert f"command delay {delay} periods (0 commands dropped" in arm.stderr
             session.wait_until(lambda: any(s[0] == steps * PERIOD_NS for s in states), 10, "the last state")
             session.wait_until(lambda: any(c[0] == (steps - 1) * PERIOD_NS for c in commands), 10,
-                               "the command arm_sim applied last")
+                               "the command arm_sim applied last",
+                               lambda: f"last command ticks seen: {sorted(c[0] // PERIOD_NS for c in commands)[-8:]}"
+                                       f" of {len(commands)}; controller: {controller.output()[-2000:]}")
             assert trajectory.stop() == 0 and controller.stop() == 0, trajectory.output() + controller.output()
     received = first_per_stamp(states)
     assert [s[0] for s in received] == [k * PERIOD_NS for k in range(steps + 1)]
