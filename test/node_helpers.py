@@ -218,6 +218,7 @@ class RosSession:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
+        self._subscriptions = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
@@ -234,8 +235,15 @@ class RosSession:
             with self.lock:
                 received.append(convert(msg))
 
-        self.node.create_subscription(msg_type, topic, on_message, qos)
+        self._subscriptions[topic] = self.node.create_subscription(msg_type, topic, on_message, qos)
         return received
+
+    def wait_for_publisher(self, topic, timeout=30.0):
+        """Wait until the ``collect`` subscription of ``topic`` is matched with a publisher. A
+        volatile subscription misses what is sent before the match, and under load the match
+        with one node can come seconds after that node already talks to the others."""
+        subscription = self._subscriptions[topic]
+        self.wait_until(lambda: subscription.get_publisher_count() > 0, timeout, f"a publisher on {topic}")
 
     def relay_commands(self, qos, before_forwarding=None):
         """Forward every command of a ``start_relayed_controller`` to arm_sim, after calling

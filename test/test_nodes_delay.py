@@ -30,6 +30,11 @@ def command_tuple(msg):
     return stamp_ns(msg.header.stamp), list(msg.effort)
 
 
+def seen(commands, controller):
+    ticks = sorted(c[0] // PERIOD_NS for c in commands)
+    return f"last command ticks seen: {ticks[-8:]} of {len(ticks)}; {controller.output()[-2000:]}"
+
+
 @pytest.mark.parametrize("law", ["robust_adaptive_pid_unknown", "adaptive_pd_known"])
 def test_the_pipelined_lockstep_loop_with_two_periods_of_delay_is_the_offline_run(ros_domain, law):
     duration, delay = 1.0, 2
@@ -41,17 +46,18 @@ def test_the_pipelined_lockstep_loop_with_two_periods_of_delay_is_the_offline_ru
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, COLLECT_QOS, state_tuple)
         commands = session.collect(JointState, interface.JOINT_COMMAND_TOPIC, COLLECT_QOS, command_tuple)
         with start_node(TRAJECTORY, {"duration": duration}) as trajectory, \
-                start_node(CONTROLLER, {"law": law, "command_delay_periods": delay}) as controller, \
-                start_node(ARM_SIM, {"duration": duration, "min_subscribers": 2,
-                                     "command_delay_periods": delay}) as arm:
-            assert arm.wait(timeout=90) == 0, arm.output()
-            assert f"command delay {delay} periods (0 commands dropped" in arm.stderr
-            session.wait_until(lambda: any(s[0] == steps * PERIOD_NS for s in states), 10, "the last state")
-            session.wait_until(lambda: any(c[0] == (steps - 1) * PERIOD_NS for c in commands), 10,
-                               "the command arm_sim applied last",
-                               lambda: f"last command ticks seen: {sorted(c[0] // PERIOD_NS for c in commands)[-8:]}"
-                                       f" of {len(commands)}; controller: {controller.output()[-2000:]}")
-            assert trajectory.stop() == 0 and controller.stop() == 0, trajectory.output() + controller.output()
+                start_node(CONTROLLER, {"law": law, "command_delay_periods": delay}) as controller:
+            # arm_sim waits for the session's state subscription (min_subscribers), nothing waits
+            # for the session to hear the controller: under load it once heard none of a run's commands.
+            session.wait_for_publisher(interface.JOINT_COMMAND_TOPIC)
+            with start_node(ARM_SIM, {"duration": duration, "min_subscribers": 2,
+                                      "command_delay_periods": delay}) as arm:
+                assert arm.wait(timeout=90) == 0, arm.output()
+                assert f"command delay {delay} periods (0 commands dropped" in arm.stderr
+                session.wait_until(lambda: any(s[0] == steps * PERIOD_NS for s in states), 10, "the last state")
+                session.wait_until(lambda: any(c[0] == (steps - 1) * PERIOD_NS for c in commands), 10,
+                                   "the command arm_sim applied last", lambda: seen(commands, controller))
+                assert trajectory.stop() == 0 and controller.stop() == 0, trajectory.output() + controller.output()
     received = first_per_stamp(states)
     assert [s[0] for s in received] == [k * PERIOD_NS for k in range(steps + 1)]
     np.testing.assert_array_equal(np.array([s[1] for s in received]), np.vstack([log.q, log.final_q]))
