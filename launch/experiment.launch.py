@@ -3,6 +3,7 @@
     ros2 launch robust_pid_control experiment.launch.py law:=adaptive_pd_known duration:=10.0
     ros2 launch robust_pid_control experiment.launch.py params_file:=/path/my_gains.yaml record:=false
     ros2 launch robust_pid_control experiment.launch.py robot:=ur5 law:=adaptive_pd_unknown
+    ros2 launch robust_pid_control experiment.launch.py robot:=panda plant:=mujoco
     ros2 launch robust_pid_control experiment.launch.py --show-args
 
 A thin mirror of the ``experiment`` command, sharing its parameter files in ``config/``:
@@ -112,6 +113,8 @@ def _parameters(args, share):
     parameters["arm_sim"].update({"mode": args["mode"], "duration": duration, "start_timeout": args["start_timeout"]})
     if duration > 0:
         parameters["trajectory"]["duration"] = duration
+    if args["plant"]:                   # '' keeps the files' plant.engine
+        parameters["arm_sim"]["plant.engine"] = args["plant"]
     if args["command_delay"] != "":     # one D for both nodes; '' keeps the files' values
         for node in ("arm_sim", "controller"):
             parameters[node]["command_delay_periods"] = args["command_delay"]

@@ -30,7 +30,7 @@ import yaml
 from robust_pid_control import interface
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
-from robust_pid_control.core.config import loop_parameters, nested_parameters
+from robust_pid_control.core.config import PLANT_ENGINES, loop_parameters, nested_parameters
 from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
 from robust_pid_control.core.offline import build_loop, experiment_parameters
@@ -82,6 +82,8 @@ def parser():
     p.add_argument("--command-delay", type=int, metavar="D", help="arm_sim applies each command D periods after "
                    "the state it answers and the controller predicts over them (both nodes' command_delay_periods)")
     p.add_argument("--delay-compensation", choices=COMPENSATIONS, help="the controller's delay_compensation")
+    p.add_argument("--plant", choices=PLANT_ENGINES, help="arm_sim's plant.engine: model (eq. (1) of the plant "
+                   "model by RK4) or mujoco (MuJoCo with the mujoco.* joint effects; default: the config's, model)")
     p.add_argument("--output", default="runs", metavar="DIR", help="output directory (default runs)")
     p.add_argument("--overwrite", action="store_true", help="replace bags of the same law in DIR")
     p.add_argument("--transient", type=float, default=1.0, help="transient excluded by late metrics, s")
@@ -244,7 +246,7 @@ def experiment(argv):
     runs = {}
     for law in laws:
         parameters = experiment_parameters(law, args.config, args.duration, args.control_rate, args.robot,
-                                           args.command_delay, args.delay_compensation)
+                                           args.command_delay, args.delay_compensation, args.plant)
         parameters["arm_sim"]["mode"] = args.mode
         loop_parameters(parameters)         # every problem at once; the trajectory's joints follow the model
         if parameters["controller"]["command_type"] != "joint_state":

@@ -18,7 +18,7 @@ import warnings
 from robust_pid_control.analysis.tables import format_summary
 from robust_pid_control.bag.writer import COMPRESSIONS, DEFAULT_COMPRESSION, compression_problem
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
-from robust_pid_control.core.config import loop_parameters
+from robust_pid_control.core.config import PLANT_ENGINES, loop_parameters
 from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
@@ -42,6 +42,10 @@ def parser():
                    "config's, 0)")
     p.add_argument("--delay-compensation", choices=COMPENSATIONS, help="the controller's delay_compensation "
                    "(default: the config's, predict)")
+    p.add_argument("--plant", choices=PLANT_ENGINES, help="arm_sim's plant.engine: model (eq. (1) of the plant "
+                   "model by RK4) or mujoco (MuJoCo with the mujoco.* joint effects; default: the config's, model)")
+    p.add_argument("--render", metavar="FILE.mp4|FILE.gif", help="also render the arm following the reference "
+                   "(a translucent ghost at q_d, time and law in a corner) to this video, offscreen (needs mujoco)")
     p.add_argument("--config", action="append", default=[], metavar="YAML",
                    help="parameter file(s) in --params-file layout, applied in order")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
@@ -64,7 +68,8 @@ def simulate(argv):
     if problem:   # before the run, not after it
         raise CliError(f"--compression {args.compression}: {problem}")
     parameters = loop_parameters(experiment_parameters(args.law, args.config, args.duration, args.control_rate,
-                                                       args.robot, args.command_delay, args.delay_compensation))
+                                                       args.robot, args.command_delay, args.delay_compensation,
+                                                       args.plant))
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
                                                                   file=sys.stderr, flush=True))

@@ -21,6 +21,7 @@ from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
+from robust_pid_control.core.mujoco_plant import INTEGRATORS, JointEffects, MujocoEngine
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.parameter_types import coerce
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
@@ -43,6 +44,7 @@ class Param:
 JOINTS = Param("joint_names", list(DEFAULT_JOINT_NAMES), "joint names, in model order")
 CONTROL_PERIOD = Param("control_period", 0.0005, "control period T, s (0.5 ms = 2 kHz; the paper's "
                        "gains need >= 1.5 kHz)")
+PLANT_ENGINES = ("model", "mujoco")
 EFFORT_LIMIT = Param("effort_limit", [2000.0, 2000.0], "torque saturation per joint, N·m (> 0); left at this "
                      "default with a URDF model (robot / robot_description): the URDF's <limit effort>")
 
@@ -81,6 +83,20 @@ ARM_SIM = (
     Param("payload.com", [0.0, 0.0, 0.0], "URDF plant only: payload position in payload.link's frame, m"),
     Param("plant.mass_scale", 1.0, "URDF plant only: every body's mass and inertia times this (> 0; a "
           "parameter error the nominal model does not know)"),
+    Param("plant.engine", "model", "the physics of the plant: model = eq. (1) of the plant model (the closed form, "
+          "or Pinocchio for a URDF) by RK4; mujoco = MuJoCo (pip install mujoco) compiling the URDF (robot '' = "
+          "urdf/two_link_paper.urdf, plant.r1..g at their defaults), with the mujoco.* joint effects; the "
+          "controller's model is unchanged", PLANT_ENGINES),
+    Param("mujoco.integrator", "rk4", "plant.engine mujoco: MuJoCo's integrator, rk4_substeps steps per control "
+          "period with τ and u held over each (rk4: the order of the model plant's RK4)", INTEGRATORS),
+    Param("mujoco.armature", [], "plant.engine mujoco: rotor inertia added to M's diagonal, kg·m², one per joint "
+          "(>= 0; [] = 0)", element=0.0),
+    Param("mujoco.damping", [], "plant.engine mujoco: viscous joint damping, N·m·s/rad, one per joint (>= 0; "
+          "[] = 0)", element=0.0),
+    Param("mujoco.frictionloss", [], "plant.engine mujoco: Coulomb (dry) joint friction, N·m, one per joint "
+          "(>= 0 and below the joint's effort_limit; [] = 0)", element=0.0),
+    Param("mujoco.joint_limits", False, "plant.engine mujoco: enforce the URDF's <limit lower upper> (MuJoCo's "
+          "soft limit constraint); false = no limits, as the model plant"),
     Param("initial_position", [0.6, 0.3], "q(0), rad (the paper's [q1 q2] = [0.6 0.3])"),
     Param("initial_velocity", [0.0, 0.0], "q̇(0), rad/s"),
     Param("disturbance.type", "paper", "disturbance model u", tuple(DISTURBANCE_TYPES)),
@@ -241,6 +257,8 @@ LAUNCH_ARGUMENTS = (
           "config/; or a URDF file path (arm_sim's and the controller's robot; its gains from params_file: "
           "gains_template --robot FILE writes one); '' = the paper's arm"),
     Param("mode", "lockstep", "arm_sim mode", _spec(ARM_SIM, "mode").choices),
+    Param("plant", "", f"arm_sim's plant.engine ({', '.join(PLANT_ENGINES)}; '' = the parameter files' value)",
+          ("", *PLANT_ENGINES)),
     Param("duration", 10.0, "sim time to run, s, and the reference's length (0 = run until stopped: the reference "
           "is one message and keeps the trajectory's duration, 10 s unless params_file sets it under trajectory:, then "
           "holds its last point; the unknown-bound laws' b̂ keeps growing at 2 kHz and runs away after some tens of s "
@@ -451,6 +469,41 @@ class ArmSetup:
     realtime: RealtimeSetup
     sensor_noise: SensorNoise
     command_delay_periods: int = 0
+    engine: object = None       # plant.engine mujoco: the MujocoEngine that steps the plant
+
+
+def _effects(parameters, names, limits, source):
+    """``JointEffects`` of the mujoco.* parameters; ValueError naming the robot, joint and value."""
+    values = {}
+    for name in ("armature", "damping", "frictionloss"):
+        key = f"mujoco.{name}"
+        entries = [float(v) for v in parameters[key]] or [0.0] * len(names)
+        if len(entries) != len(names):
+            raise ValueError(f"{key} = {entries}: must have {len(names)} entries, one per joint ({', '.join(names)}), "
+                             "or [] for none")
+        for joint, value, limit in zip(names, entries, limits, strict=True):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{key} = {value!r} for joint {joint} of {source}: must be a finite number >= 0")
+            if name == "frictionloss" and not value < limit:
+                raise ValueError(f"{key} = {value!r} for joint {joint} of {source}: must be below its effort_limit "
+                                 f"{limit} N·m (the joint could never move)")
+        values[name] = tuple(entries)
+    return JointEffects(**values, joint_limits=bool(parameters["mujoco.joint_limits"]))
+
+
+def plant_engine(parameters, names, limits):
+    """The ``MujocoEngine`` of plant.engine mujoco (None for model); ValueError naming the problem."""
+    if parameters["plant.engine"] != "mujoco":
+        return None
+    arm = urdf_arm(parameters, plant=True)
+    if arm is None:     # the closed-form paper arm: its URDF, which has the same M, C, G
+        changed = [p.name for p in _model_params("plant", "") if float(parameters[p.name]) != p.default]
+        if changed:
+            raise ValueError(f"plant.engine = 'mujoco' with robot '' compiles urdf/two_link_paper.urdf, the paper's "
+                             f"arm; {', '.join(changed)} differ from it: set robot to a URDF of that arm")
+        arm = load_arm("two_link_paper")
+    source = parameters.get("robot") or arm.source
+    return MujocoEngine(arm, _effects(parameters, names, limits, source), parameters["mujoco.integrator"])
 
 
 def arm_setup(parameters):
@@ -474,7 +527,8 @@ def arm_setup(parameters):
                     _joint_vector(parameters, "initial_velocity", len(names)),
                     period_ns, substeps, limits, parameters["mode"], timeout, round(duration * 1e9),
                     start_timeout, envelope, realtime_setup(parameters, period_ns), sensor_noise_from(parameters),
-                    delay_periods_from("command_delay_periods", parameters["command_delay_periods"]))
+                    delay_periods_from("command_delay_periods", parameters["command_delay_periods"]),
+                    plant_engine(parameters, names, limits))
 
 
 def sensor_noise_from(parameters):

@@ -15,14 +15,15 @@ from robust_pid_control.core.simulation import ArmPlant, ControllerStep, Diverge
 
 
 def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=None, robot=None,
-                          command_delay=None, delay_compensation=None):
+                          command_delay=None, delay_compensation=None, plant=None):
     """{node: parameters} for arm_sim, controller and trajectory: defaults, then ``files``,
     then the explicit options (law, duration — applied to the sim and the reference —, rate).
 
     ``robot``: a shipped robot's name puts its config/robots/<name>/ files (sim.yaml and the
     law's) before ``files``; a URDF file path sets arm_sim's and the controller's ``robot``
     (the gains then come from ``files``). ``command_delay``: arm_sim's and the controller's
-    ``command_delay_periods`` (one D for both); ``delay_compensation`` the controller's."""
+    ``command_delay_periods`` (one D for both); ``delay_compensation`` the controller's; ``plant``
+    arm_sim's ``plant.engine`` (model or mujoco)."""
     overrides = {}
     if robot and is_shipped(robot):
         files = [*robot_config_files(robot, law or config.defaults(config.CONTROLLER)["law"]), *files]
@@ -37,6 +38,8 @@ def experiment_parameters(law=None, files=(), duration_s=None, control_rate_hz=N
             parameters[node]["command_delay_periods"] = command_delay
     if delay_compensation is not None:
         parameters["controller"]["delay_compensation"] = delay_compensation
+    if plant is not None:
+        parameters["arm_sim"]["plant.engine"] = plant
     if duration_s is not None:
         parameters["arm_sim"]["duration"] = float(duration_s)
         parameters["trajectory"]["duration"] = float(duration_s)
@@ -76,7 +79,7 @@ def build_loop(parameters, warn=None, trajectory=None):
             warn(message)
     plant = ArmPlant(arm.model, arm.disturbance, trajectory, arm.substeps, arm.effort_limit,
                      sensor_noise=arm.sensor_noise, command_delay_periods=arm.command_delay_periods
-                     + config.command_delay_periods(controller_parameters))
+                     + config.command_delay_periods(controller_parameters), engine=arm.engine)
     controller = ControllerStep(law, trajectory, effort_limit, period_ns)
     if delay:
         controller = DelayCompensator(controller, delay, compensation, period_ns)

@@ -78,10 +78,14 @@ class ArmPlant:
     ``command_delay_periods`` D: the plant applies the answer to state k at tick k + D (the
     commands in flight of its interface, ``delay.CommandPipeline``; the loop's business).
     ``trajectory`` (a ``SampledTrajectory``) is needed only for error-dependent disturbances:
-    u(t, e, ė) is evaluated at every RK4 stage with the reference sampled at the stage time."""
+    u(t, e, ė) is evaluated at every RK4 stage with the reference sampled at the stage time.
+
+    ``engine``: another physics engine for the step (``mujoco_plant.MujocoEngine``: ``engine.step(t_ns,
+    period_ns, q, q̇, τ, disturbance_at, substeps)``); None = eq. (1) of ``model`` by this RK4. ``model``
+    stays what the loop reports (joints, true parameters)."""
 
     def __init__(self, model, disturbance, trajectory=None, substeps=1, effort_limit=None,
-                 state_limit=1e6, sensor_noise=None, command_delay_periods=0):
+                 state_limit=1e6, sensor_noise=None, command_delay_periods=0, engine=None):
         if int(substeps) < 1:
             raise ValueError(f"rk4_substeps = {substeps!r}: must be an integer >= 1")
         self.model, self.disturbance, self.trajectory = model, disturbance, trajectory
@@ -96,6 +100,7 @@ class ArmPlant:
         self._rk4 = (None,) * 6       # (model, disturbance, trajectory, substeps, period, RK4)
         self._limit = _EffortLimit()
         self._batch = None        # (model, disturbance, their batch forms) for step_generic
+        self.engine = engine
 
     def measure(self, k, q, qd):
         """The measured (q, q̇) of state k (at t = k·T): the state itself without sensor noise."""
@@ -195,8 +200,21 @@ class ArmPlant:
         self._rk4 = (model, disturbance, trajectory, self.substeps, period_ns, rk4)
         return rk4
 
+    def disturbance_at(self, t_ns, q, qd):
+        """u(t, e, ė) at state (q, q̇) and time ``t_ns``, the reference sampled there (a float list)."""
+        disturbance, trajectory = self.disturbance, self.trajectory
+        if trajectory is None or not getattr(disturbance, "uses_errors", True):
+            return self._disturbance_evaluator()(t_ns * 1e-9, None, None)
+        q_d, qd_d, _ = trajectory.sample_floats_ns(t_ns)
+        return self._disturbance_evaluator()(t_ns * 1e-9, [a - b for a, b in zip(_floats(q), q_d, strict=True)],
+                                             [a - b for a, b in zip(_floats(qd), qd_d, strict=True)])
+
     def step(self, t_ns, period_ns, q, qd, tau):
         """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held."""
+        if self.engine is not None:
+            q, qd = self.engine.step(t_ns, period_ns, q, qd, tau, self.disturbance_at, self.substeps)
+            self.check_state(t_ns + period_ns, q, qd)
+            return q, qd
         if self._two_link:
             try:
                 q1, q2 = q.tolist() if isinstance(q, np.ndarray) else _floats(q)

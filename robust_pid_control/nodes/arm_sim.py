@@ -105,7 +105,7 @@ class ArmSimNode(Node):
         self.finished = False
         self.exit_code = 0
         self.plant = ArmPlant(setup.model, setup.disturbance, None, setup.substeps, setup.effort_limit,
-                           sensor_noise=setup.sensor_noise)
+                           sensor_noise=setup.sensor_noise, engine=setup.engine)
         self._needs_reference = isinstance(setup.disturbance, AffineDisturbance)
         self._envelope = setup.envelope
         self._reference = None      # the reference the envelope's tracking error is measured against
