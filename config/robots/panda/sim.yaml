@@ -23,6 +23,13 @@
       com: [0.0, 0.0, 0.1]
     control_period: 0.0005
     effort_limit: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+    # plant.engine: mujoco only (docs/mujoco.md): armature 0.1 kg·m² and damping 1 N·m·s/rad per joint as
+    # MuJoCo Menagerie's panda.xml; Coulomb friction = half the range A/2 of the sigmoid friction identified by
+    # Gaz et al., IEEE RA-L 2019 (its Coulomb level at speed), rounded to 0.01 N·m.
+    mujoco:
+      armature: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
+      damping: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+      frictionloss: [0.27, 0.44, 0.32, 0.64, 0.42, 0.15, 0.28]
     max_saturated_time: 0.5  # the start saturates a joint for up to 0.25 s (computed_torque), the default limit
 /**/controller:
   ros__parameters:

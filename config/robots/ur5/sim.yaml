@@ -22,6 +22,13 @@
       com: [0.0, 0.0, 0.05]
     control_period: 0.0005
     effort_limit: [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
+    # plant.engine: mujoco only (docs/mujoco.md): armature 0.1 kg·m² per joint as MuJoCo Menagerie's UR5e;
+    # damping and Coulomb friction chosen, not identified — 1 N·m·s/rad (the Panda's Menagerie value) and
+    # 2 % of each joint's effort limit. Menagerie's UR5e damping (200 / 15) belongs to its position servos.
+    mujoco:
+      armature: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1]
+      damping: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+      frictionloss: [3.0, 3.0, 3.0, 0.56, 0.56, 0.56]
     max_saturated_time: 0.5  # the start saturates a joint for up to 0.25 s (computed_torque), the default limit
 /**/controller:
   ros__parameters:
