@@ -64,6 +64,8 @@ def simulate(argv):
         raise CliError(f"--duration {args.duration}: must be > 0 s")
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
+    if args.render and not args.render.lower().endswith((".mp4", ".gif")):
+        raise CliError(f"--render {args.render}: must end in .mp4 or .gif")
     problem = compression_problem(args.compression) if args.output else ""
     if problem:   # before the run, not after it
         raise CliError(f"--compression {args.compression}: {problem}")
@@ -76,6 +78,8 @@ def simulate(argv):
     except DivergenceError as error:
         raise CliError(str(error), status=1) from None
     summary = summarize(log, args.transient)
+    if args.render:
+        summary["render"] = render(log, parameters, args.render)
     if args.output:
         from robust_pid_control.bag.export import write_simulation_bag
 
@@ -88,7 +92,23 @@ def simulate(argv):
         print(format_summary(summary))
         if args.output:
             print(f"bag: {summary['bag']}")
+        if args.render:
+            print(f"render: {summary['render']}")
     return 0
+
+
+def render(log, parameters, path):
+    """Render the run to ``path`` (the plant's arm, its URDF; the paper arm's for robot ''); the path."""
+    from robust_pid_control.analysis.render import RenderError, render_run
+    from robust_pid_control.core.config import urdf_arm
+    from robust_pid_control.core.robots import load_arm
+
+    try:
+        arm = urdf_arm(parameters["arm_sim"], plant=True) or load_arm("two_link_paper")
+        render_run(arm, log.t, log.q, log.q_d, log.law, path)
+    except (RenderError, ValueError) as error:
+        raise CliError(str(error)) from None
+    return str(path)
 
 
 def main(argv=None):

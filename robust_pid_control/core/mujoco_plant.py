@@ -18,6 +18,7 @@ No rclpy, and ``mujoco`` is imported on first use: the package runs without it.
 """
 
 import math
+import os
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 
@@ -38,6 +39,8 @@ def import_mujoco():
     """The ``mujoco`` module; MujocoError with the install line when it cannot be imported."""
     global mujoco
     if mujoco is None:
+        # Rendering (analysis/render.py) is offscreen: EGL unless the user chose (GL is bound at import).
+        os.environ.setdefault("MUJOCO_GL", "egl")
         try:
             import mujoco as module
         except ImportError as error:
