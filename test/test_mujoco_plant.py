@@ -75,7 +75,8 @@ def loop(robot, plant, law="pd_gravity", duration=0.5, arm_sim=None, trajectory=
 def test_without_disturbance_the_mujoco_loop_is_the_rk4_loop(robot):
     """u = 0, effects off: MuJoCo's RK4 at the control period is the package's RK4 on the same
     dynamics — the runs agree to round-off (measured 3e-14 / 2e-12 rad over 2 s)."""
-    model, mujoco_run = (loop(robot, plant, arm_sim={"disturbance.type": "none"}) for plant in ("model", "mujoco"))
+    effects_off = {"disturbance.type": "none", "mujoco.armature": [], "mujoco.damping": [], "mujoco.frictionloss": []}
+    model, mujoco_run = (loop(robot, plant, arm_sim=effects_off) for plant in ("model", "mujoco"))
     assert np.abs(model.q - model.q_d).max() > 0.1          # a real transient, not a resting arm
     assert np.abs(mujoco_run.q - model.q).max() < 1e-9
     assert np.abs(mujoco_run.qd - model.qd).max() < 1e-7
