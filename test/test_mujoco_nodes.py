@@ -21,12 +21,12 @@ from node_helpers import (
 
 pytest.importorskip("mujoco", reason="mujoco is optional (plant.engine: mujoco): pip install mujoco")
 
-from sensor_msgs.msg import JointState  # noqa: E402
+from sensor_msgs.msg import JointState
 
-from robust_pid_control import interface  # noqa: E402
-from robust_pid_control.cli.experiment import params_file_text  # noqa: E402
-from robust_pid_control.core.config import loop_parameters  # noqa: E402
-from robust_pid_control.core.offline import experiment_parameters, run_offline  # noqa: E402
+from robust_pid_control import interface
+from robust_pid_control.cli.experiment import params_file_text
+from robust_pid_control.core.config import loop_parameters
+from robust_pid_control.core.offline import experiment_parameters, run_offline
 
 DURATION_S = 1.0
 STEPS = round(DURATION_S * 1e9 / PERIOD_NS)

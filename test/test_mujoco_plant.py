@@ -3,6 +3,7 @@ M, C q̇ + G and G of the same URDF (payload and mass scale included), the packa
 closed loop, and the physics each joint effect must have (armature on M's diagonal, damping as a
 velocity-proportional torque, Coulomb friction holding a joint, limits stopping it)."""
 
+import itertools
 import math
 import re
 import subprocess
@@ -14,6 +15,7 @@ import pytest
 mujoco = pytest.importorskip("mujoco", reason="mujoco is optional (plant.engine: mujoco): pip install mujoco")
 
 from robust_pid_control.core.config import loop_parameters  # noqa: E402
+from robust_pid_control.core.model import TwoLinkPlanarArm  # noqa: E402
 from robust_pid_control.core.mujoco_plant import JointEffects, MujocoEngine, MujocoError  # noqa: E402
 from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline  # noqa: E402
 from robust_pid_control.core.robots import load_arm  # noqa: E402
@@ -90,7 +92,7 @@ def test_with_the_papers_disturbance_the_difference_is_its_sampling_first_order_
         runs = [loop("two_link_paper", plant, arm_sim={"rk4_substeps": substeps}) for plant in ("model", "mujoco")]
         differences.append(np.abs(runs[0].q - runs[1].q).max())
     assert 1e-7 < differences[0] < 1e-3, differences
-    for coarse, fine in zip(differences, differences[1:], strict=False):
+    for coarse, fine in itertools.pairwise(differences):
         assert 0.4 < fine / coarse < 0.6, differences
 
 
@@ -133,7 +135,7 @@ def test_coulomb_friction_holds_a_joint_below_its_level_and_not_above():
 def test_joint_limits_stop_the_joint_only_when_asked():
     arm = load_arm("panda")
     n, zero = arm.n_joints, (0.0,) * arm.n_joints
-    lower, upper = arm.position_limits[3]          # joint 4: [−3.07, −0.07] rad
+    upper = arm.position_limits[3][1]          # joint 4: [−3.07, −0.07] rad
     q = np.array([0.0, 0.0, 0.0, upper - 0.05, 0.0, 1.5, 0.0])
     push = np.zeros(n)
     push[3] = 20.0
@@ -165,11 +167,18 @@ def test_bad_joint_effects_are_one_line_naming_robot_joint_and_value(values, mes
         loop_parameters(arm_sim_parameters(**values))
 
 
-def test_the_closed_form_arm_on_mujoco_refuses_other_link_lengths():
+def test_the_closed_form_arm_on_mujoco_is_eqs_40_41_with_the_plant_parameters():
+    """robot '': MuJoCo compiles the paper arm's URDF with plant.r1..m2 and g — the closed form's
+    M, C q̇ + G (eqs. 40–41, TwoLinkPlanarArm) for other values than the URDF's too."""
+    values = {"plant.r1": 1.2, "plant.r2": 0.6, "plant.m1": 0.9, "plant.m2": 1.4, "plant.g": 9.0}
     parameters = experiment_parameters("pd_gravity", [], 0.5, None, None, plant="mujoco")
-    parameters["arm_sim"]["plant.r1"] = 1.2
-    with pytest.raises(ValueError, match=r"^arm_sim: plant\.engine = 'mujoco' with robot '' .* plant\.r1 differ"):
-        build_loop(loop_parameters(parameters), warn=False)
+    parameters["arm_sim"].update(values)
+    plant, _, _ = build_loop(loop_parameters(parameters), warn=False)
+    closed_form = TwoLinkPlanarArm(**{name.split(".")[1]: value for name, value in values.items()})
+    for q, qd in random_states(closed_form, 25, seed=7):
+        np.testing.assert_allclose(plant.engine.mass_matrix(q), closed_form.mass_matrix(q), atol=1e-9)
+        np.testing.assert_allclose(plant.engine.bias(q, qd), closed_form.coriolis_matrix(q, qd) @ qd
+                                   + closed_form.gravity_vector(q), atol=1e-9)
 
 
 def test_a_urdf_mujoco_cannot_compile_is_one_line_naming_it():

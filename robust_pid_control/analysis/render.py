@@ -79,7 +79,7 @@ def render_run(arm, t, q, q_d, law, path, fps=30, width=480, height=360):
     headlight.ambient[:], headlight.diffuse[:] = (0.5, 0.5, 0.5), (0.7, 0.7, 0.7)
     try:
         renderer = mj.Renderer(engine.model, height, width)
-    except Exception as error:   # noqa: BLE001 — GL set-up failures come as several types
+    except Exception as error:
         raise RenderError(f"cannot render offscreen with MUJOCO_GL={os.environ['MUJOCO_GL']} "
                           f"({' '.join(str(error).split())}): try MUJOCO_GL=egl (GPU or Mesa EGL) or "
                           "MUJOCO_GL=osmesa (software; apt install libosmesa6)") from None

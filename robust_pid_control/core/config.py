@@ -21,11 +21,11 @@ from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
-from robust_pid_control.core.mujoco_plant import INTEGRATORS, JointEffects, MujocoEngine
+from robust_pid_control.core.mujoco_plant import INTEGRATORS, JointEffects, MujocoEngine, paper_arm_urdf
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.parameter_types import coerce
 from robust_pid_control.core.reference import REFERENCE_TYPES, SampledTrajectory
-from robust_pid_control.core.robots import ROBOTS, Payload, is_shipped, load_arm, looks_like_path
+from robust_pid_control.core.robots import ROBOTS, Payload, is_shipped, load_arm, load_urdf, looks_like_path, resolve
 from robust_pid_control.core.simulation import period_ns_from_seconds
 from robust_pid_control.interface import DEFAULT_JOINT_NAMES
 
@@ -85,7 +85,7 @@ ARM_SIM = (
           "parameter error the nominal model does not know)"),
     Param("plant.engine", "model", "the physics of the plant: model = eq. (1) of the plant model (the closed form, "
           "or Pinocchio for a URDF) by RK4; mujoco = MuJoCo (pip install mujoco) compiling the URDF (robot '' = "
-          "urdf/two_link_paper.urdf, plant.r1..g at their defaults), with the mujoco.* joint effects; the "
+          "urdf/two_link_paper.urdf with plant.r1..g), with the mujoco.* joint effects; the "
           "controller's model is unchanged", PLANT_ENGINES),
     Param("mujoco.integrator", "rk4", "plant.engine mujoco: MuJoCo's integrator, rk4_substeps steps per control "
           "period with τ and u held over each (rk4: the order of the model plant's RK4)", INTEGRATORS),
@@ -495,15 +495,15 @@ def plant_engine(parameters, names, limits):
     """The ``MujocoEngine`` of plant.engine mujoco (None for model); ValueError naming the problem."""
     if parameters["plant.engine"] != "mujoco":
         return None
-    arm = urdf_arm(parameters, plant=True)
-    if arm is None:     # the closed-form paper arm: its URDF, which has the same M, C, G
-        changed = [p.name for p in _model_params("plant", "") if float(parameters[p.name]) != p.default]
-        if changed:
-            raise ValueError(f"plant.engine = 'mujoco' with robot '' compiles urdf/two_link_paper.urdf, the paper's "
-                             f"arm; {', '.join(changed)} differ from it: set robot to a URDF of that arm")
-        arm = load_arm("two_link_paper")
+    arm, gravity = urdf_arm(parameters, plant=True), None
+    if arm is None:     # the closed-form paper arm, eqs. (40)–(41): its URDF with the plant.* values
+        model = model_from(parameters, "plant")
+        xml, _, _ = resolve("two_link_paper")
+        arm = load_urdf(paper_arm_urdf(xml, model.r1, model.r2, model.m1, model.m2),
+                        "the closed-form paper arm (urdf/two_link_paper.urdf with plant.r1, r2, m1, m2)")
+        gravity = model.g
     source = parameters.get("robot") or arm.source
-    return MujocoEngine(arm, _effects(parameters, names, limits, source), parameters["mujoco.integrator"])
+    return MujocoEngine(arm, _effects(parameters, names, limits, source), parameters["mujoco.integrator"], gravity)
 
 
 def arm_setup(parameters):

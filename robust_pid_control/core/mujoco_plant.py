@@ -157,15 +157,31 @@ def mujoco_urdf(xml, source, locked, payload, mass_scale):
     return ElementTree.tostring(root, encoding="unicode")
 
 
+def paper_arm_urdf(xml, r1, r2, m1, m2):
+    """urdf/two_link_paper.urdf (``xml``) with link lengths r1, r2 (m) and tip masses m1, m2 (kg):
+    the closed-form arm of eqs. (40)–(41) with the ``plant.*`` parameters, as a URDF."""
+    root = ElementTree.fromstring(xml)
+    links = {link.get("name"): link for link in root.iter("link")}
+    joints = {joint.get("name"): joint for joint in root.iter("joint")}
+    for link, length, mass in (("link1", r1, m1), ("link2", r2, m2)):
+        inertial = links[link].find("inertial")
+        inertial.find("origin").set("xyz", f"{float(length)!r} 0 0")
+        inertial.find("mass").set("value", repr(float(mass)))
+    joints["joint2"].find("origin").set("xyz", f"{float(r1)!r} 0 0")
+    joints["tip_joint"].find("origin").set("xyz", f"{float(r2)!r} 0 0")
+    return ElementTree.tostring(root, encoding="unicode")
+
+
 class MujocoEngine:
     """The plant ``arm`` (a ``UrdfArm``: its URDF, locks, payload, mass scale) compiled by MuJoCo,
     with ``effects`` (``JointEffects``; None = none) and ``integrator`` (one of ``INTEGRATORS``).
 
     Joint vectors are in ``arm.joint_names`` order. ``step`` is what ``ArmPlant`` calls; the
     accessors (``mass_matrix``, ``bias``, ``gravity``) are MuJoCo's M(q) (+ armature), C(q, q̇) q̇ + G(q)
-    and G(q), for parity checks against Pinocchio."""
+    and G(q), for parity checks against Pinocchio. ``gravity``: g in m/s² along −z (None: the URDF
+    convention, 9.81, as Pinocchio's)."""
 
-    def __init__(self, arm, effects=None, integrator="rk4"):
+    def __init__(self, arm, effects=None, integrator="rk4", gravity=None):
         mj = import_mujoco()
         if integrator not in INTEGRATORS:
             raise MujocoError(f"mujoco.integrator = {integrator!r}: must be one of {', '.join(INTEGRATORS)}")
@@ -183,6 +199,8 @@ class MujocoEngine:
         self._dof = np.array([model.jnt_dofadr[j] for j in joints])
         self._identity = bool(np.array_equal(self._qpos, np.arange(len(joints)))
                               and np.array_equal(self._dof, np.arange(len(joints))))
+        if gravity is not None:
+            model.opt.gravity[:] = (0.0, 0.0, -float(gravity))
         model.opt.integrator = {"rk4": mj.mjtIntegrator.mjINT_RK4, "euler": mj.mjtIntegrator.mjINT_EULER,
                                 "implicitfast": mj.mjtIntegrator.mjINT_IMPLICITFAST}[integrator]
         effects = effects or JointEffects.none(len(joints))

@@ -123,6 +123,11 @@ def _cached_arm(xml, source, locked, payload, mass_scale):
     return UrdfArm(xml, source, dict(locked), payload, mass_scale)
 
 
+def load_urdf(xml, source):
+    """The ``UrdfArm`` of URDF text ``xml`` (cached by text), ``source`` naming it in errors."""
+    return _cached_arm(xml, source, (), None, 1.0)
+
+
 def load_arm(robot="", robot_description="", locked_joints=(), payload=None, mass_scale=1.0):
     """The ``UrdfArm`` for these parameters (cached: the nodes validate parameters often), or
     None for the closed-form arm. ``locked_joints``: extra names to lock at 0."""

@@ -37,15 +37,16 @@ def _built(spec, item, trajectories):
     plant, controller, arm = build_loop(parameters, warn=False, trajectory=trajectories[reference])
     key = (item.law, arm.period_ns, arm.duration_ns or controller.trajectory.duration_ns, arm.substeps,
            reference, type(arm.disturbance).__name__,
-           bool(plant.command_delay_periods or getattr(controller, "delay_periods", 0)))
+           bool(plant.command_delay_periods or getattr(controller, "delay_periods", 0) or plant.engine is not None))
     return key, (item, parameters, plant, controller, arm)
 
 
 def run_batched(spec, items, auto=False):
     """{scenario id: row} of ``items`` (scenarios of a robot with a batched model), batch by batch.
 
-    A group of scenarios with command delay (ros2_control's command_type) has no batched form:
-    refused, or with ``auto`` run one by one by simulate's code, as is a group under ``MIN_BATCH``."""
+    A group of scenarios with command delay (ros2_control's command_type) or a MuJoCo plant has no
+    batched form: refused, or with ``auto`` run one by one by simulate's code, as is a group under
+    ``MIN_BATCH``."""
     if not robot_from(spec["robot"]).batched:
         raise ValueError(f"robot {spec['robot']} has no batched model; use --engine single")
     groups, trajectories = {}, {}
@@ -55,8 +56,8 @@ def run_batched(spec, items, auto=False):
     rows = {}
     for (_, period_ns, duration_ns, *_, delayed), members in groups.items():
         if delayed and not auto:
-            raise ValueError("command_type float64_multi_array (one period of command delay) has no batched form; "
-                             "use --engine single")
+            raise ValueError("command_type float64_multi_array (one period of command delay) and plant.engine mujoco "
+                             "have no batched form; use --engine single")
         if delayed or (auto and len(members) < MIN_BATCH):
             rows.update((member[0].scenario_id, run_single(spec, member[0])) for member in members)
             continue

@@ -84,6 +84,8 @@ def scenario_parameters(spec, item):
     arm, controller, factors = parameters["arm_sim"], parameters["controller"], item.factors
     if "disturbance_type" in factors:
         arm["disturbance.type"] = factors["disturbance_type"]
+    if "plant" in factors:
+        arm["plant.engine"] = factors["plant"]
     if "disturbance_seed" in factors:
         arm["disturbance.seed"] = factors["disturbance_seed"]
     scale = factors.get("disturbance_scale")

@@ -26,7 +26,13 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from robust_pid_control.core.config import NODE_PARAMETERS, load_parameter_file, node_parameters, read_yaml
+from robust_pid_control.core.config import (
+    NODE_PARAMETERS,
+    PLANT_ENGINES,
+    load_parameter_file,
+    node_parameters,
+    read_yaml,
+)
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.sweep.robots import robot_from
@@ -85,6 +91,8 @@ def factor_table(robot):
         "noise_seed": Factor("seed of the sensor noise", 0, 2**32 - 1, integer=True),
         "duration": Factor("simulated time (s)", 0.0, low_open=True, structural=True),
         "transient": Factor("seconds excluded by the 'after transient' metrics", 0.0),
+        "plant": Factor("the plant's physics (arm_sim plant.engine): model = eq. (1) by RK4, mujoco = MuJoCo "
+                        "(run one by one: no batched form)", choices=PLANT_ENGINES, structural=True),
     }
     for parameter in robot.model_parameters:
         table[f"nominal_error.{parameter}"] = Factor(
