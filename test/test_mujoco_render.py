@@ -2,6 +2,7 @@
 arm and a ghost at the reference pose differ where the run's tracking error does, and bad paths or
 a missing GL context are one line."""
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -60,3 +61,18 @@ def test_render_without_a_gl_context_names_the_mujoco_gl_to_try(tmp_path):
     lines = result.stderr.strip().splitlines()
     assert result.returncode == 2 and "Traceback" not in result.stderr, result.stderr
     assert lines[-1].startswith("simulate: error: ") and "MUJOCO_GL=egl" in lines[-1]
+
+
+def test_analyze_renders_a_bag_of_a_mujoco_run_as_simulate_renders_the_run(tmp_path):
+    """The bag's recorded config gives the arm (robot, plant) and its states and reference the frames:
+    the same frames as simulate --render of the same run."""
+    result = simulate("--plant", "mujoco", "--output", str(tmp_path / "bags"), "--render", str(tmp_path / "sim.gif"),
+                      "--json")
+    assert result.returncode == 0, result.stderr
+    bag = json.loads(result.stdout)["bag"]
+    analyzed = subprocess.run([str(BIN / "analyze"), bag, "--render", str(tmp_path / "bag.gif")],
+                              capture_output=True, text=True, timeout=240)
+    assert analyzed.returncode == 0, analyzed.stderr
+    from_bag, from_run = (imageio.mimread(str(tmp_path / name), memtest=False) for name in ("bag.gif", "sim.gif"))
+    assert len(from_bag) == len(from_run) == 15
+    assert all(np.array_equal(a, b) for a, b in zip(from_bag, from_run, strict=True))

@@ -64,6 +64,22 @@ def _label(frame, text):
     return np.asarray(image)
 
 
+def plant_arm(arm_sim):
+    """The arm to draw for arm_sim's parameters (a run's, a bag's): its URDF plant, else the paper
+    arm's URDF with the closed form's plant.r1..m2 (kinematics only: r1, r2 matter)."""
+    from robust_pid_control.core import config
+    from robust_pid_control.core.mujoco_plant import paper_arm_urdf
+    from robust_pid_control.core.robots import load_urdf, resolve
+
+    values = {**config.defaults(config.ARM_SIM), **arm_sim}
+    arm = config.urdf_arm(values, plant=True)
+    if arm is None:
+        model = config.model_from(values, "plant")
+        arm = load_urdf(paper_arm_urdf(resolve("two_link_paper")[0], model.r1, model.r2, model.m1, model.m2),
+                        "the closed-form paper arm")
+    return arm
+
+
 def render_run(arm, t, q, q_d, law, path, fps=30, width=480, height=360):
     """Write the frames of a run to ``path`` (.mp4 or .gif): ``arm`` the plant's ``UrdfArm``, t (N,) s,
     q and q_d (N, n) rad; one frame per 1/fps s of sim time. Returns the number of frames."""

@@ -30,6 +30,8 @@ def parser():
                    "baseline of a comparison")
     p.add_argument("--json", action="store_true", help="print JSON (one object per bag, a list for several)")
     p.add_argument("--plots", metavar="DIR", help="write PNG figures to DIR")
+    p.add_argument("--render", metavar="FILE.mp4|FILE.gif", help="render the first bag's arm following its "
+                   "reference (a translucent ghost at q_d, time and law in a corner), offscreen (needs mujoco)")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
                    help="seconds excluded by the 'after transient' metrics (default 1)")
     return p
@@ -67,6 +69,8 @@ def analyze(argv):
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
     if args.plots:
         require_plotting("leave out --plots")
+    if args.render and not args.render.lower().endswith((".mp4", ".gif")):
+        raise CliError(f"--render {args.render}: must end in .mp4 or .gif")
     from robust_pid_control.analysis.compare import comparable_summaries, compare, run_labels, verdict_lines
     from robust_pid_control.analysis.run import summarize_run
 
@@ -96,7 +100,21 @@ def analyze(argv):
         print("\n\n".join(blocks))
     if paths:
         print(f"{NAME}: wrote {len(paths)} figures to {args.plots}", file=sys.stderr)
+    if args.render:
+        _render(runs[0], args.render)
+        print(f"{NAME}: rendered {runs[0].bag} to {args.render}", file=sys.stderr)
     return 0
+
+
+def _render(run, path):
+    """The bag's arm (arm_sim's recorded robot and plant) following its reference, to ``path``."""
+    from robust_pid_control.analysis.render import RenderError, plant_arm, render_run
+
+    try:
+        arm = plant_arm(run.parameters.get("arm_sim", {}))
+        render_run(arm, run.t, run.q, run.q_d, run.law, path)
+    except (RenderError, ValueError) as error:
+        raise CliError(str(error)) from None
 
 
 def main(argv=None):

@@ -99,13 +99,10 @@ def simulate(argv):
 
 def render(log, parameters, path):
     """Render the run to ``path`` (the plant's arm, its URDF; the paper arm's for robot ''); the path."""
-    from robust_pid_control.analysis.render import RenderError, render_run
-    from robust_pid_control.core.config import urdf_arm
-    from robust_pid_control.core.robots import load_arm
+    from robust_pid_control.analysis.render import RenderError, plant_arm, render_run
 
     try:
-        arm = urdf_arm(parameters["arm_sim"], plant=True) or load_arm("two_link_paper")
-        render_run(arm, log.t, log.q, log.q_d, log.law, path)
+        render_run(plant_arm(parameters["arm_sim"]), log.t, log.q, log.q_d, log.law, path)
     except (RenderError, ValueError) as error:
         raise CliError(str(error)) from None
     return str(path)
