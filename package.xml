@@ -30,6 +30,7 @@
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
   <exec_depend>python3-zstandard</exec_depend>
   <exec_depend>python3-lz4</exec_depend>
+  <exec_depend>python3-pil</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>example-robot-data</exec_depend>
   <exec_depend>launch</exec_depend>

@@ -38,9 +38,11 @@ setup(
     # provides them, and the standalone set-up installs them from requirements-ros.txt.
     # pin (Pinocchio) and example-robot-data: the URDF models (core/urdf_model.py, core/robots.py).
     install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
-                      "zstandard", "lz4", "pin", "example-robot-data"],
+                      "zstandard", "lz4", "pin", "example-robot-data", "pillow"],
     # sweep writes Parquet (pyarrow); --ray needs ray. Both optional: sweep says how to install them.
-    extras_require={"sweep": ["pyarrow"], "ray": ["pyarrow", "ray"],
+    # plant.engine: mujoco needs mujoco; --render mujoco and imageio (+ its ffmpeg for .mp4). Optional too.
+    extras_require={"sweep": ["pyarrow"], "ray": ["pyarrow", "ray"], "mujoco": ["mujoco"],
+                    "render": ["mujoco", "imageio", "imageio-ffmpeg"],
                     "test": ["pytest", "pytest-xdist", "hypothesis", "rosbags", "catkin_pkg",
                              "colcon-common-extensions", "ruff", "pyarrow", "ray"]},
     zip_safe=True,

@@ -37,7 +37,7 @@ def test_launch_file_declares_and_checks_the_arguments_of_config():
     assert "launch_arguments(" in source
     assert {spec.name for spec in config.LAUNCH_ARGUMENTS} == {
         "law", "params_file", "robot", "mode", "duration", "start_timeout", "record", "output_directory",
-        "bag_name", "overwrite", "command_delay"}
+        "bag_name", "overwrite", "command_delay", "plant"}
 
 
 def test_every_parameter_file_the_launch_file_names_exists():

@@ -42,11 +42,13 @@ KNOWN_IMPORTS = {
     "rosbags": ("python3-rosbags-pip", "rosbags"),
     "catkin_pkg": ("python3-catkin-pkg", "catkin_pkg"),
     "pinocchio": ("pinocchio", "pin"),
+    "PIL": ("python3-pil", "pillow"),       # render's text corner; matplotlib needs it anyway
 }
 # Optional dependencies: {module: setup.py extra}. Only the feature that needs one imports it, and
 # says how to install it when it is missing (sweep: pyarrow; sweep --ray: ray); neither has a
-# rosdep key (no Debian package), so package.xml does not name them.
-OPTIONAL_IMPORTS = {"pyarrow": "sweep", "ray": "ray"}
+# rosdep key (no Debian package), so package.xml does not name them. MuJoCo (plant.engine: mujoco)
+# and imageio (--render) likewise.
+OPTIONAL_IMPORTS = {"pyarrow": "sweep", "ray": "ray", "mujoco": "mujoco", "imageio": "render"}
 
 
 def declared_executables():
