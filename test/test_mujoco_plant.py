@@ -17,7 +17,7 @@ mujoco = pytest.importorskip("mujoco", reason="mujoco is optional (plant.engine:
 from robust_pid_control.core.config import loop_parameters  # noqa: E402
 from robust_pid_control.core.model import TwoLinkPlanarArm  # noqa: E402
 from robust_pid_control.core.mujoco_plant import JointEffects, MujocoEngine, MujocoError  # noqa: E402
-from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline  # noqa: E402
+from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline, summarize  # noqa: E402
 from robust_pid_control.core.robots import load_arm  # noqa: E402
 from robust_pid_control.core.urdf_model import Payload  # noqa: E402
 
@@ -203,3 +203,20 @@ def test_without_mujoco_plant_mujoco_is_one_line_and_the_model_plant_runs(tmp_pa
     assert len(lines) == 1 and "needs the Python package mujoco" in lines[0] and "pip install mujoco" in lines[0]
     ran = subprocess.run(simulate, capture_output=True, text=True, env=env, timeout=120)
     assert ran.returncode == 0, ran.stderr
+
+
+def test_the_sweep_factor_plant_runs_mujoco_scenarios_as_simulate_plant_mujoco():
+    """factor plant: a MuJoCo scenario (no batched form) runs one by one, its row = run_offline's."""
+    from robust_pid_control.sweep.runner import run_chunk
+    from robust_pid_control.sweep.scenarios import scenario, scenario_parameters
+    from robust_pid_control.sweep.spec import normalize
+
+    spec = normalize({"laws": ["adaptive_pd_known"], "duration": 0.3, "samples": 1,
+                      "factors": {"plant": {"values": ["model", "mujoco"]}}})
+    rows = run_chunk(spec, range(2), engine="auto")
+    metric = "rms_error/joint1"
+    assert rows["plant"] == ["model", "mujoco"]
+    expected = [summarize(run_offline(loop_parameters(scenario_parameters(spec, scenario(spec, i))), warn=False))
+                for i in range(2)]
+    assert [row["metrics"]["rms_error"][0] for row in expected] == rows[metric]
+    assert rows[metric][0] != rows[metric][1]      # the two plants differ (u is held on MuJoCo)

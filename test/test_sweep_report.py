@@ -38,8 +38,8 @@ def _table_rows(text, heading):
 
 def test_every_factor_of_the_robot_has_a_unit_or_is_declared_unitless():
     for robot in ROBOTS.values():
-        for name in factor_table(robot):
-            assert factor_unit(name) is not None or name.endswith("seed") or name == "disturbance_type", name
+        for name, factor in factor_table(robot).items():     # categorical factors (words) have none
+            assert factor_unit(name) is not None or name.endswith("seed") or factor.choices, name
 
 
 def test_a_random_factors_levels_are_the_medians_of_equal_count_bins_and_the_report_says_so(swept):

@@ -54,11 +54,11 @@ def run_batched(spec, items, auto=False):
         key, built = _built(spec, item, trajectories)
         groups.setdefault(key, []).append(built)
     rows = {}
-    for (_, period_ns, duration_ns, *_, delayed), members in groups.items():
-        if delayed and not auto:
+    for (_, period_ns, duration_ns, *_, unbatchable), members in groups.items():
+        if unbatchable and not auto:
             raise ValueError("command_type float64_multi_array (one period of command delay) and plant.engine mujoco "
                              "have no batched form; use --engine single")
-        if delayed or (auto and len(members) < MIN_BATCH):
+        if unbatchable or (auto and len(members) < MIN_BATCH):
             rows.update((member[0].scenario_id, run_single(spec, member[0])) for member in members)
             continue
         steps = int(duration_ns // period_ns)
