@@ -18,7 +18,7 @@ import warnings
 from robust_pid_control.analysis.tables import format_summary
 from robust_pid_control.bag.writer import COMPRESSIONS, DEFAULT_COMPRESSION, compression_problem
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
-from robust_pid_control.core.config import loop_parameters
+from robust_pid_control.core.config import PLANT_ENGINES, loop_parameters
 from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
@@ -42,6 +42,10 @@ def parser():
                    "config's, 0)")
     p.add_argument("--delay-compensation", choices=COMPENSATIONS, help="the controller's delay_compensation "
                    "(default: the config's, predict)")
+    p.add_argument("--plant", choices=PLANT_ENGINES, help="arm_sim's plant.engine: model (eq. (1) of the plant "
+                   "model by RK4) or mujoco (MuJoCo with the mujoco.* joint effects; default: the config's, model)")
+    p.add_argument("--render", metavar="FILE.mp4|FILE.gif", help="also render the arm following the reference "
+                   "(a translucent ghost at q_d, time and law in a corner) to this video, offscreen (needs mujoco)")
     p.add_argument("--config", action="append", default=[], metavar="YAML",
                    help="parameter file(s) in --params-file layout, applied in order")
     p.add_argument("--transient", type=float, default=DEFAULT_TRANSIENT_S,
@@ -60,17 +64,22 @@ def simulate(argv):
         raise CliError(f"--duration {args.duration}: must be > 0 s")
     if not args.transient >= 0:
         raise CliError(f"--transient {args.transient}: must be >= 0 s")
+    if args.render and not args.render.lower().endswith((".mp4", ".gif")):
+        raise CliError(f"--render {args.render}: must end in .mp4 or .gif")
     problem = compression_problem(args.compression) if args.output else ""
     if problem:   # before the run, not after it
         raise CliError(f"--compression {args.compression}: {problem}")
     parameters = loop_parameters(experiment_parameters(args.law, args.config, args.duration, args.control_rate,
-                                                       args.robot, args.command_delay, args.delay_compensation))
+                                                       args.robot, args.command_delay, args.delay_compensation,
+                                                       args.plant))
     try:
         log = run_offline(parameters, warn=lambda message: print(f"simulate: warning: {message}",
                                                                   file=sys.stderr, flush=True))
     except DivergenceError as error:
         raise CliError(str(error), status=1) from None
     summary = summarize(log, args.transient)
+    if args.render:
+        summary["render"] = render(log, parameters, args.render)
     if args.output:
         from robust_pid_control.bag.export import write_simulation_bag
 
@@ -83,7 +92,20 @@ def simulate(argv):
         print(format_summary(summary))
         if args.output:
             print(f"bag: {summary['bag']}")
+        if args.render:
+            print(f"render: {summary['render']}")
     return 0
+
+
+def render(log, parameters, path):
+    """Render the run to ``path`` (the plant's arm, its URDF; the paper arm's for robot ''); the path."""
+    from robust_pid_control.analysis.render import RenderError, plant_arm, render_run
+
+    try:
+        render_run(plant_arm(parameters["arm_sim"]), log.t, log.q, log.q_d, log.law, path)
+    except (RenderError, ValueError) as error:
+        raise CliError(str(error)) from None
+    return str(path)
 
 
 def main(argv=None):
