@@ -262,14 +262,29 @@ class ArmSimNode(Node):
 
     def _pump(self):
         """Lockstep with delay: step while the command due at the current tick is there (zero
-        torque before D·T, once the controller has answered state 0)."""
+        torque before D·T, once the controller has answered state 0).
+
+        A command for a later tick while the current tick's is missing means a controller that
+        (re)joined the loop: one writer delivers in order, so the answers for the ticks before it
+        were lost with the controller that sent them. Those ticks hold the torque applied now — what
+        the joining controller took for its commands in flight (the effort of the state it answered)."""
         while not self.finished and self._answered:
             if self.t_ns < self._delay_ns:
                 tau = self._zero
             else:
                 tau = self._due.pop(self.t_ns, None)
                 if tau is None:
-                    return
+                    if not self._due:
+                        return
+                    first = min(self._due)
+                    held = np.array(self._applied)
+                    self.get_logger().info(
+                        f"controller joined the loop at sim time {self.t_ns * 1e-9:.4f} s: its first command is "
+                        f"for {first * 1e-9:.4f} s; the {(first - self.t_ns) // self._period_ns} ticks before hold the "
+                        f"applied torque {self._applied} N·m (their answers were lost)")
+                    while self.t_ns < first and not self.finished:
+                        self._advance(held)
+                    continue
             self._advance(tau)
 
     def _queue(self, stamp_ns, tau):

@@ -253,7 +253,11 @@ class ControllerNode(Node):
         self._last_t_ns = t_ns
         if step is not self._step_of(step) and step.last_t_ns is None:
             _, efforts, _ = self._efforts.read(cdr)     # joining a loop: what the plant holds
-            step.observe_applied(efforts[0] if efforts else np.zeros(len(q)))
+            applied = efforts[0] if efforts else [0.0] * len(q)
+            step.observe_applied(applied)
+            self.get_logger().info(f"first state at sim time {state_ns * 1e-9:.4f} s: the {step.delay_periods} "
+                                   f"commands in flight are taken as the applied torque {list(applied)} N·m "
+                                   f"({'its effort' if efforts else 'no effort in it: zero'})")
         try:
             tau = step.command(t_ns, q, qd)
         except DivergenceError as error:
