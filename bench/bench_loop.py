@@ -142,11 +142,14 @@ def cpu_seconds(process):
     return usage.ru_utime + usage.ru_stime
 
 
-def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=(), controller=(), robot=None):
+def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", recorder=(), controller=(), robot=None,
+                  delay=0):
     """One run of the loop (recorded with ``recorder`` parameters when ``record_directory``;
-    ``controller``: more controller parameters; ``robot``: a shipped robot's config/robots files):
-    (steps/s, {process: CPU s})."""
+    ``controller``: more controller parameters; ``robot``: a shipped robot's config/robots files;
+    ``delay``: both nodes' command_delay_periods): (steps/s, {process: CPU s})."""
     duration = f"duration:={float(sim_seconds)}"
+    delayed = (f"command_delay_periods:={delay}",) if delay else ()
+    controller = (*controller, *delayed)
     listeners = 2 if record_directory else 1
     sim = [ROBOTS / robot / "sim.yaml"] if robot else []
     laws = [*sim, ROBOTS / robot / f"{law}.yaml"] if robot else []
@@ -160,7 +163,7 @@ def lockstep_loop(sim_seconds, law, env, record_directory=None, name="bench", re
         env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cpu = {}
     try:
-        arm = subprocess.Popen(node_command("arm_sim", duration, f"min_subscribers:={listeners}", files=sim),
+        arm = subprocess.Popen(node_command("arm_sim", duration, f"min_subscribers:={listeners}", *delayed, files=sim),
                                env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         output = arm.stderr.read()
         cpu["arm_sim"] = cpu_seconds(arm)
@@ -215,6 +218,9 @@ def main():
                         "(config/robots/NAME: sim.yaml and the law's file), interleaved: issue 13's UR5 ratio")
     parser.add_argument("--variant", nargs="+", metavar="NAME:=VALUE", help="also run this code with these "
                         "controller parameters, interleaved (e.g. internals_decimation:=10)")
+    parser.add_argument("--delay", type=int, default=0, metavar="D", help="also run the loop with D periods of "
+                        "command delay on both nodes (the pipelined lockstep loop), interleaved: issue 20's D = 2 / "
+                        "D = 0 steps/s ratio (goal >= 1.5) and the controller's CPU per step with prediction")
     parser.add_argument("--nice", type=int, default=0, help="run the bench and every process it starts at this "
                         "niceness (e.g. -10, needs CAP_SYS_NICE): on a machine loaded by others the loops then get "
                         "the CPU share they ask for, and the numbers measure the code more than the load")
@@ -236,6 +242,9 @@ def main():
         codes["variant"] = (env, tuple(options.variant), None)
     if options.robot:
         codes["robot"] = (env, (), options.robot)
+    if options.delay:
+        codes["delay"] = (env, (), None)
+    options.recorders["delay"] = ours
     start = time.monotonic()
     pings, raw_pings = [], []
     results = {label: ([], [], [], []) for label in codes}   # plain, recorded and their CPU times
@@ -246,12 +255,13 @@ def main():
             raw_pings.append(ping_pong(options.pingpong_seconds, env, RAW_PING_PONG))
             for index, (label, (code_env, controller, robot)) in enumerate(codes.items()):
                 plain, recorded, plain_cpu, recorded_cpu = results[label]
+                delay = options.delay if label == "delay" else 0
                 steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, controller=controller,
-                                           robot=robot)
+                                           robot=robot, delay=delay)
                 plain.append(steps)
                 plain_cpu.append(cpu)
                 steps, cpu = lockstep_loop(options.sim_seconds, options.law, code_env, directory, f"run{run}_{index}",
-                                           options.recorders[label], controller, robot)
+                                           options.recorders[label], controller, robot, delay)
                 recorded.append(steps)
                 recorded_cpu.append(cpu)
     print(f"naive rclpy JointState ping-pong (2 processes): {_summary(pings)} round trips/s")
@@ -259,14 +269,21 @@ def main():
           f"{_summary(raw_pings)} round trips/s = {statistics.median(raw_pings) / statistics.median(pings):.2f}x "
           "naive, the ceiling of a lockstep loop's ratio")
     for label, measured in results.items():
-        shown = {"variant": f"variant ({' '.join(options.variant or ())})", "robot": f"robot {options.robot}"}.get(
-            label, label)
+        shown = {"variant": f"variant ({' '.join(options.variant or ())})", "robot": f"robot {options.robot}",
+                 "delay": f"D = {options.delay}"}.get(label, label)
         _report(shown, *measured, statistics.median(pings), options, label)
     if options.robot:
         ours, robot = results["this code"], results["robot"]
         plain, recorded = (statistics.median(robot[i]) / statistics.median(ours[i]) for i in (0, 1))
         print(f"robot {options.robot} / paper arm, steps/s: loop {plain:.2f}, recorded {recorded:.2f} "
               "(issue 13 goal >= 0.5)")
+    if options.delay:
+        ours, delayed = results["this code"], results["delay"]
+        plain, recorded = (statistics.median(delayed[i]) / statistics.median(ours[i]) for i in (0, 1))
+        cpu = [statistics.median(cpu["controller"] for cpu in runs[2]) for runs in (ours, delayed)]
+        print(f"D = {options.delay} / D = 0, steps/s: loop {plain:.2f}, recorded {recorded:.2f} (issue 20 goal "
+              f">= 1.5); controller CPU per run {cpu[0]:.2f} -> {cpu[1]:.2f} s ({cpu[1] / cpu[0]:.2f}x: the "
+              "prediction, and the faster loop's share of start-up)")
     print(f"(bench took {time.monotonic() - start:.0f} s)")
 
 

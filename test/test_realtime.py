@@ -4,6 +4,7 @@ accept "holds" or "fails loudly" — never exit 0 with an arm that is not tracki
 
 import json
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -14,20 +15,36 @@ import pytest
 
 from robust_pid_control.analysis.run import load_run, summarize_run
 from robust_pid_control.core.offline import experiment_parameters, run_offline, summarize
-from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
+from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings, choose_delay
 
 BIN = Path(sys.executable).parent
 PERIOD_NS = 500_000
 LAW = "adaptive_pd_known"
 
 
-def test_a_step_is_late_when_it_wakes_half_a_period_late_or_applies_an_old_command():
+def test_a_step_is_late_when_it_applies_an_old_command_and_a_late_wake_up_is_counted_apart():
     log = TimingLog(PERIOD_NS, max_late_fraction=0.0)
     for lateness, age in [(0, 0), (PERIOD_NS // 2, 0), (PERIOD_NS // 2 + 1, 0), (0, 1), (0, None), (10, 3)]:
         assert log.step(lateness, age) is None          # fraction 0: never stops
-    assert (log.steps, log.late_steps) == (6, 4)
-    assert "4 late steps of 6 (66.67 %)" in log.summary()
-    assert "3 answering the previous state, 2 older, 1 steps without a command" in log.summary()
+    assert (log.steps, log.late_steps, log.woke_late) == (6, 3, 1)
+    assert "3 late steps of 6 (50.00 %)" in log.summary() and "1 wake-ups over half a period late" in log.summary()
+    assert "3 for their tick, 2 older, 1 steps without a command" in log.summary()
+
+
+def test_a_wake_up_within_its_period_is_jitter_one_a_period_late_is_a_slow_step():
+    log = TimingLog(PERIOD_NS, max_late_fraction=0.001)    # at most 1 slow step in 1000
+    assert [log.step(PERIOD_NS - 1, 0) for _ in range(50)] == [None] * 50
+    assert log.step(PERIOD_NS, 0) is None and log.step(PERIOD_NS, 0).startswith("real-time mode cannot hold")
+
+
+@pytest.mark.parametrize(("latencies_us", "cap", "expected"), [
+    ([100] * 999 + [499], 8, (1, 1)),        # p99.9 within one period: D = 1
+    ([100] * 998 + [2100] * 2, 8, (5, 5)),   # 2.1 ms: 5 periods
+    ([100] * 998 + [9000] * 2, 8, (8, 18)),  # capped: says what it needed
+])
+def test_the_chosen_delay_covers_the_p999_latency_in_whole_periods(latencies_us, cap, expected):
+    delay, p999, needed = choose_delay([value * 1000 for value in latencies_us], PERIOD_NS, cap)
+    assert (delay, needed) == expected and delay * PERIOD_NS >= min(p999, cap * PERIOD_NS)
 
 
 def slow_step(log, k):
@@ -111,39 +128,76 @@ def _burners(count):
     return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(count)]
 
 
-@pytest.mark.parametrize("burners", [0, 2], ids=["idle", "two CPU burners"])
-def test_realtime_experiment_holds_or_fails_loudly(tmp_path, burners):
-    """Holding means what lockstep means: tracking within 25 % of the lockstep (= offline) run."""
-    lockstep = summarize(run_offline(experiment_parameters(law=LAW, duration_s=3)))
+def run_experiment(tmp_path, *options, burners=0, duration=2):
     hogs = _burners(burners)
     try:
-        result = subprocess.run([str(BIN / "experiment"), "--law", LAW, "--duration", "3", "--mode", "realtime",
-                                 "--output", str(tmp_path / "runs"), "--no-plots"],
-                                capture_output=True, text=True, timeout=240)
+        return subprocess.run([str(BIN / "experiment"), "--law", LAW, "--duration", str(duration), "--mode", "realtime",
+                               "--output", str(tmp_path / "runs"), "--no-plots", *options],
+                              capture_output=True, text=True, timeout=240)
     finally:
         for hog in hogs:
             hog.kill()
             hog.wait()
-    assert "Traceback" not in result.stderr
+
+
+def the_error(result):
+    """The experiment's one error line (exit 1)."""
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stdout + result.stderr
+    errors = [line for line in result.stderr.splitlines() if line.startswith("experiment: error:")]
+    assert len(errors) == 1, result.stderr
+    return errors[0]
+
+
+FAILURES = ("real-time mode cannot hold 2000 Hz", "safety envelope broken", "did not track like lockstep",
+            "real time did not hold")
+
+
+@pytest.mark.parametrize("burners", [0, 2], ids=["idle", "two CPU burners"])
+def test_realtime_experiment_holds_or_fails_loudly(tmp_path, burners):
+    """Holding means what lockstep means: tracking within 25 % of the lockstep (= offline) run,
+    with the command delay arm_sim chose and the controller followed."""
+    lockstep = summarize(run_offline(experiment_parameters(law=LAW, duration_s=2)))
+    result = run_experiment(tmp_path, burners=burners)
     if result.returncode == 0:
+        assert "Traceback" not in result.stderr
         measured = json.loads((tmp_path / "runs" / "report.json").read_text())["runs"][LAW]["metrics"]
         for joint, (rms, reference) in enumerate(zip(measured["rms_error_after_transient"],
                                                      lockstep["metrics"]["rms_error_after_transient"], strict=True)):
             assert rms <= 1.25 * reference, f"exit 0 but joint {joint + 1} tracks at {rms} rad vs {reference}"
-        # And it held its rate: the bag's late steps (an applied torque that is not the answer to the
-        # state just before, exact from the message contents) within max_late_fraction = 0.1 % of
-        # every 0.5 s window — at most one in each 1000 steps.
+        # And it held its rate: the bag's late steps (an applied torque that is not the command for its
+        # tick, exact from the message contents) within max_late_fraction = 0.1 %.
         timing = summarize_run(load_run(tmp_path / "runs" / LAW))["timing"]
         assert timing["late_steps"] <= 0.001 * timing["steps"] + 1, timing
+        log = (tmp_path / "runs" / "logs" / LAW / "arm_sim.log").read_text()
+        chosen = re.search(r"command delay (\d+) periods, chosen from 1000 warm-up round trips", log)
+        assert chosen, log
+        controller = (tmp_path / "runs" / "logs" / LAW / "controller.log").read_text()
+        assert f"command_delay_periods 0 → {chosen.group(1)}" in controller, "the controller follows arm_sim's D"
     else:
-        assert result.returncode == 1, result.stdout + result.stderr
-        reasons = [line for line in result.stderr.splitlines() if line.strip().startswith("arm_sim: error:")]
-        assert len(reasons) == 1, result.stderr
-        assert "real-time mode cannot hold 2000 Hz" in reasons[0] or "safety envelope broken" in reasons[0]
-        assert not (tmp_path / "runs" / "report.md").exists()
+        assert any(reason in the_error(result) for reason in FAILURES), result.stderr
+        assert not (tmp_path / "runs" / "report.md").exists() or "did not track" in result.stderr \
+            or "did not hold" in result.stderr
     # Either way the bag was closed, and it carries the run's timing (wall-clock receive times).
     timing = summarize_run(load_run(tmp_path / "runs" / LAW))["timing"]
     assert timing["states"] >= 2 and sum(timing["command_age"].values()) == timing["steps"]
+
+
+def test_a_diverging_realtime_run_never_exits_0(tmp_path):
+    """Two periods of delay without prediction lose the paper's gains within 20 ms (docs/results.md
+    §7) on any machine: the run ends with exit 1 and one line, whichever rule sees it first."""
+    result = run_experiment(tmp_path, "--command-delay", "2", "--delay-compensation", "none")
+    assert any(reason in the_error(result) for reason in FAILURES), result.stderr
+
+
+def test_a_realtime_run_that_ends_without_tracking_is_a_failure(tmp_path):
+    """arm_sim's rules off (no envelope, no late-step rule): the uncompensated delayed loop rides the
+    effort limit to the end and arm_sim exits 0 — the experiment's comparison with lockstep says so."""
+    config = tmp_path / "rules_off.yaml"
+    config.write_text("arm_sim:\n  ros__parameters:\n    max_tracking_error: 0.0\n    max_velocity: 0.0\n"
+                      "    max_saturated_time: 0.0\n    realtime: {max_late_fraction: 0.0}\n")
+    result = run_experiment(tmp_path, "--command-delay", "2", "--delay-compensation", "none", "--config",
+                            str(config), duration=1.5)
+    assert "the real-time run did not track like lockstep: RMS e after 1 s joint" in the_error(result), result.stderr
 
 
 def test_whole_process_priority_reaches_every_thread_or_is_one_warning():

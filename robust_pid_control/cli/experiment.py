@@ -30,10 +30,10 @@ import yaml
 from robust_pid_control import interface
 from robust_pid_control.cli.common import EXIT_INTERRUPTED, CliError, require_plotting, run_cli
 from robust_pid_control.cli.processes import NodeProcess
-from robust_pid_control.core.config import loop_parameters, nested_parameters
+from robust_pid_control.core.config import control_period_ns, loop_parameters, nested_parameters
 from robust_pid_control.core.delay import COMPENSATIONS
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS
-from robust_pid_control.core.offline import build_loop, experiment_parameters
+from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline, summarize
 from robust_pid_control.core.robots import ROBOTS
 from robust_pid_control.ros_env import apply_ros_defaults, experiment_domain_id
 
@@ -297,6 +297,45 @@ def experiment(argv):
         print(f"\nreport: {report.markdown_path}")
         if status == 0:
             status = _check_complete(report.summaries)
+        if status == 0 and args.mode == "realtime":
+            status = _check_realtime(report.summaries, runs, args.transient)
+    return status
+
+
+# A real-time run that held its rate is the lockstep run with the same command delay, which with
+# prediction tracks like the undelayed one (docs/results.md §7: within 2 %); the issue's bar is 25 %.
+REALTIME_TRACKING_TOLERANCE = 1.25
+
+
+def _check_realtime(summaries, runs, transient_s):
+    """1 (and one line per law) when a real-time run that ended normally did not hold: more late
+    steps than ``realtime.max_late_fraction`` over the run (the bag's command ages, exact), or RMS
+    e after the transient beyond ``REALTIME_TRACKING_TOLERANCE`` × the undelayed lockstep run's (=
+    offline). arm_sim's own rules stop a run in a window of 0.5 s; these judge the whole run."""
+    status = 0
+    for law, summary in summaries.items():
+        timing, arm = summary.get("timing"), runs[law]["arm_sim"]
+        allowed = float(arm["realtime.max_late_fraction"])
+        if timing and timing["steps"] and allowed and timing["late_steps"] > allowed * timing["steps"] + 1:
+            status = 1
+            print(f"experiment: error: {law}: {timing['late_steps']} of {timing['steps']} steps applied a command "
+                  f"not meant for their tick (> realtime.max_late_fraction = {allowed:g}): real time did not hold "
+                  f"{1e9 / control_period_ns(arm):g} Hz", file=sys.stderr)
+            continue
+        undelayed = {node: dict(values) for node, values in runs[law].items()}
+        for node in ("arm_sim", "controller"):
+            undelayed[node]["command_delay_periods"] = 0
+        undelayed["arm_sim"]["mode"] = "lockstep"
+        reference = summarize(run_offline(undelayed, warn=False), transient_s)["metrics"]["rms_error_after_transient"]
+        measured = summary["metrics"]["rms_error_after_transient"]
+        worse = [j for j, (m, r) in enumerate(zip(measured, reference, strict=True))
+                 if not m <= REALTIME_TRACKING_TOLERANCE * r]
+        if worse:
+            status = 1
+            shown = ", ".join(f"joint {j + 1} {measured[j]:.4g} vs {reference[j]:.4g} rad" for j in worse)
+            print(f"experiment: error: {law}: the real-time run did not track like lockstep: RMS e after "
+                  f"{transient_s:g} s {shown} (> {REALTIME_TRACKING_TOLERANCE:g}× the undelayed lockstep run)",
+                  file=sys.stderr)
     return status
 
 

@@ -107,12 +107,17 @@ ARM_SIM = (
     Param("command_timeout", 0.01, "realtime: a command received this long ago (s), or answering a state "
           "this much older than the step, means zero torque"),
     Param("realtime.max_late_fraction", 0.001, "realtime: stop the run (exit 1) when more than this fraction "
-          "of the steps in 0.5 s are late — woke over half a period after the deadline, or the controller's "
-          "answer came after it (0 = off)"),
+          "of the steps in 0.5 s are slow — the controller's answer came after the tick it was for, or the step "
+          "woke a whole period or more after its deadline (0 = off)"),
     Param("realtime.spin_wait", 0.0002, "realtime: wait out the last this-many seconds before each deadline "
           "spinning instead of sleeping, s"),
-    Param("realtime.priority", 0, "realtime: SCHED_FIFO priority 1..99 of the node's threads (0 = normal "
-          "scheduling; a refusal by the OS is a warning)"),
+    Param("realtime.priority", 50, "realtime: SCHED_FIFO priority 1..99 of the node's threads, the stepping "
+          "thread one above (0 = normal scheduling; a refusal by the OS is one warning saying what to set)"),
+    Param("realtime.max_auto_delay", 8, "realtime with command_delay_periods 0: choose D at start-up from the "
+          "warm-up round trips — the smallest D whose budget, D periods, covers p99.9 of the measured "
+          "state→command latency (one more period is the margin) — at most this many periods (1.."
+          f"{MAX_DELAY_PERIODS}); 0 = off (D = command_delay_periods). The controller follows the D arm_sim "
+          "announces on joint_command/delay_periods"),
     Param("realtime.lock_memory", False, "realtime: mlockall the process's memory (a refusal is a warning)"),
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
     Param("max_tracking_error", 3.0, "safety envelope: stop the run (exit 1) when any joint's |q − q_d| "
@@ -191,8 +196,10 @@ CONTROLLER = (
     Param("command_subscriber_nodes", [], "node only: and once each of these nodes subscribes to it "
           "(relative names, or /ns/name) and every subscription is matched (see arm_sim's subscriber_nodes)",
           element=""),
-    Param("realtime.priority", 0, "node only: SCHED_FIFO priority 1..99 of the node's threads, for arm_sim's "
-          "real-time mode (0 = normal scheduling; a refusal by the OS is a warning)"),
+    Param("realtime.priority", 50, "node only: SCHED_FIFO priority 1..99 of the node's threads in a real-time "
+          "loop — from the moment a real-time arm_sim announces its command delay, or from the start with "
+          "command_type float64_multi_array (0 = normal scheduling; a refusal by the OS is one warning saying what "
+          "to set)"),
     *COMMAND_OUTPUT,
     Param("command_delay_periods", 0, f"control periods (0..{MAX_DELAY_PERIODS}) between a state and the "
           "application of its command, beyond the one period command_type float64_multi_array adds; the command "

@@ -59,18 +59,21 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMessage
 from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt32
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from robust_pid_control import interface
 from robust_pid_control.bag.messages import FixedJointState, clock_cdr
 from robust_pid_control.core import config
+from robust_pid_control.core.delay import MAX_DELAY_PERIODS, delay_periods_from
 from robust_pid_control.core.disturbance import AffineDisturbance
 from robust_pid_control.core.simulation import ArmPlant, DivergenceError
 from robust_pid_control.nodes import parameters as params
 from robust_pid_control.nodes import subscribers
 from robust_pid_control.nodes.config_publisher import ConfigPublisher
 from robust_pid_control.nodes.conversions import (
+    LATCHED_QOS,
     LATCHED_SUBSCRIPTION_QOS,
     LOOP_PUBLISHER_QOS,
     LOOP_SUBSCRIPTION_QOS,
@@ -79,7 +82,14 @@ from robust_pid_control.nodes.conversions import (
     ShiftedTrajectory,
     trajectory_from_message,
 )
-from robust_pid_control.nodes.realtime import DeadlineStepper, TimingLog, apply_os_settings
+from robust_pid_control.nodes.realtime import (
+    COMMAND_DELAY_TOPIC,
+    DeadlineStepper,
+    TimingLog,
+    apply_os_settings,
+    choose_delay,
+    percentiles_us,
+)
 from robust_pid_control.nodes.robot_description import with_robot_description
 from robust_pid_control.nodes.runtime import ParameterError, flush, run_node
 
@@ -89,7 +99,9 @@ REPUBLISH_AFTER_S = 0.1
 WAIT_LOG_PERIOD_S = 3.0
 RTF_LOG_PERIOD_S = 5.0
 LOG_THROTTLE_S = 2.0
-WARMUP_ROUND_TRIPS = 200    # realtime: state 0 answered this many times before the clock starts
+WARMUP_ROUND_TRIPS = 200    # realtime: state 0 answered this many times before the clock starts ...
+LATENCY_ROUND_TRIPS = 1000  # ... and then this many, whose latencies choose the command delay
+FOLLOW_TIMEOUT_S = 2.0      # a controller whose answers keep another delay this long sets it
 
 
 class ArmSimNode(Node):
@@ -132,7 +144,17 @@ class ArmSimNode(Node):
         # the controller has answered state 0 (state 0 is republished until then, as in lockstep)
         self._held = None
         self._awaiting_first = not self._lockstep
-        self._warmup_left = WARMUP_ROUND_TRIPS
+        self._warmup_left = WARMUP_ROUND_TRIPS + LATENCY_ROUND_TRIPS
+        self._warmup_latency_ns = []
+        self._state0_sent_ns = 0
+        self._delay_settled = False     # realtime: D chosen (or given) and announced
+        try:
+            self._max_auto_delay = delay_periods_from("realtime.max_auto_delay",
+                                                      self.values["realtime.max_auto_delay"])
+        except ValueError as error:
+            raise ParameterError(str(error)) from None
+        # realtime with command_delay_periods 0: D is chosen from the warm-up's latencies
+        self._auto_delay = not self._lockstep and not self._delay_ns and self._max_auto_delay > 0
         self._command_timeout_ns = setup.command_timeout_s * 1e9   # compared with ns each real-time step
         self._timing = TimingLog(self._period_ns, setup.realtime.max_late_fraction)
         self.timeout_steps = 0
@@ -158,13 +180,22 @@ class ArmSimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
         self._stepper = None
+        self._delay_publisher = None
         if not self._lockstep:
+            self._delay_publisher = self.create_publisher(UInt32, COMMAND_DELAY_TOPIC, LATCHED_QOS)
             # Before t = 0, the stepping thread too: mlockall faults every page in and a new thread
             # takes its time (milliseconds), which at the clock's start made the first steps late.
             # DDS's threads exist already; later ones inherit the priority.
-            apply_os_settings(setup.realtime.priority, setup.realtime.lock_memory, self.get_logger().warning,
-                              whole_process=True)
-            self._stepper = DeadlineStepper(self._period_ns, setup.realtime.spin_wait_s, self._realtime_step)
+            if apply_os_settings(setup.realtime.priority, setup.realtime.lock_memory, self.get_logger().warning,
+                                 whole_process=True):
+                self.get_logger().info(f"SCHED_FIFO priority {setup.realtime.priority} for this node's threads, "
+                                       f"{min(setup.realtime.priority + 1, 99)} for the stepping thread "
+                                       "(realtime.priority: 0 turns it off)")
+            # The stepping thread one priority above the rest (DDS's threads, the executor): under
+            # SCHED_FIFO a thread of equal priority keeps its CPU, and the deadline must not wait for it.
+            priority = setup.realtime.priority and min(setup.realtime.priority + 1, 99)
+            self._stepper = DeadlineStepper(self._period_ns, setup.realtime.spin_wait_s, self._realtime_step,
+                                            setup=lambda: apply_os_settings(priority, False, lambda _: None))
             self._stepper.prepare()
         ConfigPublisher(self).publish(self.values)
         self.get_logger().info(f"{setup.mode} mode, control period {setup.period_ns * 1e-9:g} s, "
@@ -218,12 +249,15 @@ class ArmSimNode(Node):
         if not self.started:
             return
         stamp_ns, values, problem = self._commands.read(cdr)
-        if stamp_ns is None or (self._delay_ns and not self._lockstep and not self._awaiting_first):
+        if self._awaiting_first:
+            self._warm_up(stamp_ns, values, problem)
+            return
+        if stamp_ns is None or (self._delay_ns and not self._lockstep):
             pass    # unreadable (said below); realtime with delay: checked by _queue
-        elif self._delay_ns and self._lockstep:
+        elif self._delay_ns:
             if stamp_ns < max(self.t_ns, self._delay_ns) or stamp_ns in self._due:
                 return  # answers an earlier (republished) state, or a tick already stepped: never twice
-        elif (self._lockstep or self._awaiting_first) and stamp_ns != self.t_ns + self._delay_ns:
+        elif self._lockstep and stamp_ns != self.t_ns:
             return  # answers an earlier (republished) state: never step twice
         if problem is not None:
             rule = "still waiting for a valid command" if self._lockstep else "holding the last valid command"
@@ -235,30 +269,86 @@ class ArmSimNode(Node):
             self._due[stamp_ns] = tau
             self._answered = True
             self._pump()
-            return
-        if self._lockstep:
+        elif self._lockstep:
             self._advance(tau)
-            return
-        if self._delay_ns and not self._awaiting_first:
+        elif self._delay_ns:
             self._queue(stamp_ns, tau)
+        else:
+            held, now = self._held, time.monotonic_ns()
+            if held is not None and stamp_ns < held[1]:
+                return  # overtaken by a newer answer
+            self._held = (tau, stamp_ns, now)
+            self._timing.answered(stamp_ns, now, self.t_ns)
+
+    # -- real-time start-up -----------------------------------------------------------------
+    def _warm_up(self, stamp_ns, values, problem):
+        """Realtime, before the clock: answers to state 0, whatever delay the controller assumes
+        yet. The first ``WARMUP_ROUND_TRIPS`` warm the path up (the first messages on a path take
+        milliseconds: measured 0.7-1.7 ms late even under SCHED_FIFO), the next ``LATENCY_ROUND_TRIPS``
+        are measured and settle D; the clock starts with the first answer stamped D·T after it."""
+        offset = -1 if stamp_ns is None else stamp_ns - self.t_ns        # D·T of the controller's D
+        if problem is not None or not 0 <= offset <= MAX_DELAY_PERIODS * self._period_ns or offset % self._period_ns:
+            if problem is not None:
+                self.get_logger().warning(f"ignored command on {self._command_topic}: {problem}",
+                                          throttle_duration_sec=LOG_THROTTLE_S)
             return
-        held, now = self._held, time.monotonic_ns()
-        if held is not None and stamp_ns < held[1]:
-            return  # overtaken by a newer answer
-        if self._awaiting_first and self._warmup_left:
-            # Round trips of state 0 before the clock starts: the first messages on a path take
-            # milliseconds (measured: the first steps' answers 0.7-1.7 ms late even under SCHED_FIFO).
+        now = time.monotonic_ns()
+        if self._warmup_left:
             self._warmup_left -= 1
-            self._state_publisher.publish(self._state_bytes)
-            self._timing.published(self.t_ns, time.monotonic_ns())   # state 0's latency: from its last publication
-            self._last_publish_wall = time.monotonic()
+            if self._warmup_left < LATENCY_ROUND_TRIPS:
+                self._warmup_latency_ns.append(now - self._state0_sent_ns)
+            if not self._warmup_left:
+                self._settle_delay()
+            self._republish_state_0()
             return
-        self._held = (tau, stamp_ns, now)
-        self._timing.answered(stamp_ns - self._delay_ns, now, self.t_ns)
-        if self._awaiting_first:
-            if self._delay_ns:
-                self._queue(stamp_ns, tau)
-            self._start_clock()
+        if offset != self._delay_ns:
+            if time.monotonic() - self._settled_wall < FOLLOW_TIMEOUT_S:
+                self._republish_state_0()    # the controller has not taken the announced D yet
+                return
+            # Not ours, or not listening to the announcement: its stamps say when it wants each command.
+            self.get_logger().warning(
+                f"the controller on {self._command_topic} does not follow the announced "
+                f"{self._delay_ns // self._period_ns} periods of command delay within {FOLLOW_TIMEOUT_S:g} s: its "
+                f"answers to state 0 are stamped for tick {offset * 1e-9:g} s; running with its "
+                f"{offset // self._period_ns} periods")
+            self._delay_ns = offset
+            self._delay_publisher.publish(UInt32(data=offset // self._period_ns))
+        tau = np.array(values[0])
+        if self._delay_ns:
+            self._queue(stamp_ns, tau)
+        else:
+            self._held = (tau, stamp_ns, now)
+            self._timing.answered(stamp_ns, now, self.t_ns)
+        self._start_clock()
+
+    def _republish_state_0(self):
+        self._state_publisher.publish(self._state_bytes)
+        self._state0_sent_ns = time.monotonic_ns()
+        self._timing.published(self.t_ns, self._state0_sent_ns)   # state 0's latency: from its last publication
+        self._last_publish_wall = time.monotonic()
+
+    def _settle_delay(self):
+        """Choose D from the warm-up's latencies (unless given), say which and why, announce it."""
+        period_ns, latencies = self._period_ns, self._warmup_latency_ns
+        chosen, p999, needed = choose_delay(latencies, period_ns, self._max_auto_delay or MAX_DELAY_PERIODS)
+        p50 = percentiles_us(latencies)[0]
+        measured = (f"{len(latencies)} warm-up round trips: state→command latency p50 {p50:.0f} µs, p99.9 "
+                    f"{p999 * 1e-3:.0f} µs")
+        if self._auto_delay:
+            self._delay_ns = chosen * period_ns
+            why = (f"the smallest D whose {chosen} periods ({chosen * period_ns * 1e-6:g} ms) cover the p99.9, one "
+                   "more period is the margin" if chosen == needed else
+                   f"capped at realtime.max_auto_delay = {self._max_auto_delay}: the p99.9 needs {needed}, expect "
+                   "late steps")
+            self.get_logger().info(f"command delay {chosen} periods, chosen from {measured}: {why}")
+        else:
+            given = self._delay_ns // period_ns
+            source = "command_delay_periods" if given else "command_delay_periods, realtime.max_auto_delay 0"
+            short = f"; the p99.9 needs D >= {needed}: expect late steps" if needed > given else ""
+            self.get_logger().info(f"command delay {given} periods ({source}); {measured}{short}")
+        self._delay_publisher.publish(UInt32(data=self._delay_ns // period_ns))
+        self._delay_settled = True
+        self._settled_wall = time.monotonic()
 
     def _pump(self):
         """Lockstep with delay: step while the command due at the current tick is there (zero
@@ -395,12 +485,18 @@ class ArmSimNode(Node):
             return
         waiting = self._lockstep or self._awaiting_first
         if waiting and not self.finished and now - self._last_publish_wall >= REPUBLISH_AFTER_S:
-            self._state_publisher.publish(self._state_bytes)
-            self._last_publish_wall = now
+            if self._awaiting_first:
+                self._republish_state_0()
+            else:
+                self._state_publisher.publish(self._state_bytes)
+                self._last_publish_wall = now
             if now - self._last_step_wall >= WAIT_LOG_PERIOD_S and now - self._last_wait_log >= WAIT_LOG_PERIOD_S:
                 self._last_wait_log = now
+                expected = (f": an answer to state 0 stamped {self._delay_ns * 1e-9:g} s, the announced "
+                            f"{self._delay_ns // self._period_ns} periods of delay"
+                            if self._awaiting_first and self._delay_settled else "")
                 self.get_logger().info(f"waiting for controller on {self._command_topic} "
-                                       f"(sim time {self.t_ns * 1e-9:.4f} s)")
+                                       f"(sim time {self.t_ns * 1e-9:.4f} s){expected}")
         if now - self._last_rtf_log >= RTF_LOG_PERIOD_S:
             self._last_rtf_log = now
             self.get_logger().info(self.report())

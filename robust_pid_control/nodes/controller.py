@@ -46,7 +46,9 @@ from dataclasses import dataclass
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt32
 from trajectory_msgs.msg import JointTrajectory
 
 from robust_pid_control import interface
@@ -66,7 +68,7 @@ from robust_pid_control.nodes.conversions import (
     JointStateInput,
     trajectory_from_message,
 )
-from robust_pid_control.nodes.realtime import apply_os_settings
+from robust_pid_control.nodes.realtime import COMMAND_DELAY_TOPIC, apply_os_settings
 from robust_pid_control.nodes.robot_description import with_robot_description
 from robust_pid_control.nodes.runtime import ParameterError, flush, run_node
 
@@ -135,10 +137,15 @@ class ControllerNode(Node):
         params.ParameterGuard(self, config.CONTROLLER, self.values, self._build, self._apply)
         self.create_timer(STATE_WATCH_PERIOD_S, self._watch_states, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._log_sampling()
-        priority = int(self.values["realtime.priority"])
-        if not 0 <= priority <= 99:
-            raise ParameterError(f"realtime.priority = {priority}: must be 0 (off) or a SCHED_FIFO priority 1..99")
-        apply_os_settings(priority, False, self.get_logger().warning, whole_process=True)
+        self._priority = int(self.values["realtime.priority"])
+        if not 0 <= self._priority <= 99:
+            raise ParameterError(f"realtime.priority = {self._priority}: must be 0 (off) or a SCHED_FIFO priority "
+                                 "1..99")
+        self._real_time = False
+        if built.command.command_type == command_output.FLOAT64_MULTI_ARRAY:
+            self._enter_real_time("ros2_control's loop")     # the hardware's clock: a real-time loop
+        else:   # a real-time arm_sim says so, with the delay it applies
+            self.create_subscription(UInt32, COMMAND_DELAY_TOPIC, self._on_plant_delay, LATCHED_SUBSCRIPTION_QOS)
         self._config_publisher.publish(self.values)
         # The resolved name: /arm1/joint_trajectory under a namespace.
         self.get_logger().info(f"law {self.law.name}; waiting for {self._trajectory_topic}")
@@ -199,6 +206,36 @@ class ControllerNode(Node):
         if not built.delay_periods:
             return step
         return DelayCompensator(step, built.delay_periods, built.compensation, built.period_ns)
+
+    def _enter_real_time(self, why):
+        if not self._real_time:
+            self._real_time = True
+            if self._priority and apply_os_settings(self._priority, False, self.get_logger().warning,
+                                                    whole_process=True):
+                self.get_logger().info(f"SCHED_FIFO priority {self._priority} for this node's threads ({why}; "
+                                       "realtime.priority: 0 turns it off)")
+
+    def _on_plant_delay(self, msg):
+        """A real-time arm_sim announces D, the periods between a state and the application of its
+        answer: run at real-time priority, and predict over D (the plant knows; the parameter follows,
+        so ``ros2 param get`` and the bag's config show it). A change restarts the law: its pipeline
+        starts again from the next state's effort."""
+        self._enter_real_time("a real-time arm_sim")
+        delay, was = int(msg.data), int(self.values["command_delay_periods"])
+        if delay == was:
+            self.get_logger().info(f"arm_sim applies each command {delay} periods after its state "
+                                   f"({self.resolve_topic_name(COMMAND_DELAY_TOPIC)}): as configured")
+            return
+        result = self.set_parameters([Parameter("command_delay_periods", value=delay)])[0]
+        if not result.successful:
+            self.get_logger().error(f"arm_sim announces {delay} periods of command delay, refused: {result.reason}")
+            return
+        if self._step is not None:
+            self._step.reset()
+        self._last_t_ns = self._answered_ns = None
+        self.get_logger().info(f"arm_sim applies each command {delay} periods after its state "
+                               f"({self.resolve_topic_name(COMMAND_DELAY_TOPIC)}): command_delay_periods {was} → "
+                               f"{delay}; the law starts again at the next state")
 
     # -- reference ------------------------------------------------------------------------
     def _on_trajectory(self, msg):

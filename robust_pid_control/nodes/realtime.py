@@ -7,28 +7,38 @@ the command held at that moment. A deadline missed by a whole period is skipped 
 falls behind the wall clock: the real-time factor shows it).
 
 Why every period matters: with the paper's gains at 2 kHz, applying each command one period late
-makes all four laws diverge within 0.43 s (issue 11; NOTES.md "Sampling matters"). A step is
-**late** when it woke more than half a period after its deadline, or when the command it applies
-does not answer the state just before it (age ≥ 1 period: the controller's answer came too late,
-or none came). When the applied command answers the previous state at every step, the run is the
-lockstep run, bit for bit. More than ``max_late_fraction`` late steps in a window of
-``LATE_WINDOW_S`` of sim time stop the run with one line (exit 1); a step counts as late for this
-rule when it woke late or an answer arrived after its state was already stepped past — a slow
-loop. A controller that stopped answering is another fault: its last command is held until
-``command_timeout``, then the torque is zero (the safety envelope stops the run if the arm
-leaves it), and a restarted controller resumes.
+makes all four laws diverge within 0.43 s (issue 11; NOTES.md "Sampling matters"). Each command
+says which tick it is for (the answered state's stamp + D·T, ``command_delay_periods``); a step is
+**late** when the command it applies is not the one for its tick (age ≥ 1 period: the answer came
+too late and an older one is held, or none came). When no step is late, the run is the lockstep
+run with the same D, bit for bit — whenever within its period each step woke. More than
+``max_late_fraction`` slow steps in a window of ``LATE_WINDOW_S`` of sim time stop the run with
+one line (exit 1); a step is slow when an answer arrived after the tick it was for, or when the
+step woke a whole period or more after its deadline (sim time falls behind the wall clock) — a
+slow loop. Waking up later than half a period but within it is jitter: counted and reported,
+harmless to the result (the command for the tick is applied either way; what it delays, the
+answers, the first rule judges). A controller that stopped answering is another fault: its last
+command is held until ``command_timeout``, then the torque is zero (the safety envelope stops the
+run if the arm leaves it), and a restarted controller resumes.
 
 Measured per run and reported at the end: late steps, wake-up lateness (period jitter)
 p50/p99/max, state→command latency p50/p99/max (a state's publication to the arrival of the
 command answering it) and the age of the commands applied.
 
-Optional, behind parameters (arm_sim and the controller): SCHED_FIFO priority for all threads of
-the node — DDS's receive threads too, the stepping thread inherits it — and mlockall; when the OS
-refuses either, one warning line and the run goes on without it.
+Start-up: 200 round trips of state 0 warm the path up, 1000 more are measured, and with
+``command_delay_periods`` 0 they choose D (``choose_delay``: the smallest D whose D periods cover
+the p99.9 latency; one more period is the margin); arm_sim announces the D it applies on
+``COMMAND_DELAY_TOPIC`` (latched) and the controller follows it, so both agree without being told.
+
+SCHED_FIFO priority (``realtime.priority``, 50 by default; 0 = off) for all threads of arm_sim and
+the controller — DDS's receive threads too — and one above for the stepping thread; optional
+mlockall. When the OS refuses either, one warning line saying what to set, and the run goes on
+without it.
 """
 
 import collections
 import ctypes
+import math
 import os
 import sys
 import threading
@@ -37,6 +47,9 @@ import time
 import numpy as np
 
 LATE_WINDOW_S = 0.5
+# A real-time arm_sim announces the command delay it applies here (std_msgs/UInt32, reliable +
+# transient local, relative: a namespace moves it with the loop); the controller follows it.
+COMMAND_DELAY_TOPIC = "joint_command/delay_periods"
 MCL_CURRENT, MCL_FUTURE = 1, 2          # <sys/mman.h> on Linux
 SWITCH_INTERVAL_S = 0.0001              # the stepping thread gets the GIL within ~0.1 ms
 PUBLISH_HISTORY = 64                    # states whose publication times are kept for the latency
@@ -53,15 +66,19 @@ def _thread_ids():
 def apply_os_settings(priority, lock_memory, warn, whole_process=False):
     """SCHED_FIFO ``priority`` (0 = leave the scheduling alone) for the calling thread — or every
     thread of the process; threads started later inherit it — and mlockall; a refusal is one
-    ``warn`` line, never an exception."""
+    ``warn`` line, never an exception. True when the priority was granted."""
+    granted = False
     if priority:
         try:
             for thread in _thread_ids() if whole_process else [0]:
                 os.sched_setscheduler(thread, os.SCHED_FIFO, os.sched_param(priority))
+            granted = True
         except (OSError, AttributeError) as error:
             reason = getattr(error, "strerror", None) or str(error)
-            warn(f"realtime.priority = {priority}: SCHED_FIFO refused by the OS ({reason}; it needs "
-                 "CAP_SYS_NICE or an rtprio limit); stepping with normal scheduling")
+            warn(f"realtime.priority = {priority}: SCHED_FIFO refused by the OS ({reason}); running with normal "
+                 "scheduling. To grant it: an rtprio limit for the user (a line '<user> - rtprio 99' in "
+                 "/etc/security/limits.conf, then log in again) or CAP_SYS_NICE for the process; "
+                 "realtime.priority: 0 turns the request off")
     if lock_memory:
         try:
             libc = ctypes.CDLL(None, use_errno=True)
@@ -72,15 +89,26 @@ def apply_os_settings(priority, lock_memory, warn, whole_process=False):
         if failed:
             warn(f"realtime.lock_memory: mlockall refused by the OS ({reason}; raise RLIMIT_MEMLOCK or run "
                  "with CAP_IPC_LOCK); memory stays pageable")
+    return granted
+
+
+def choose_delay(latencies_ns, period_ns, cap):
+    """(D, p99.9 ns, needed D) for the measured state→command latencies: the smallest D whose
+    budget of D periods covers their p99.9 — a command answering state k is due at tick k + D and
+    applied at the deadline after it, so the (D + 1)-th period is the margin for the wake-up and the
+    step — at least 1 and at most ``cap``."""
+    p999 = float(np.percentile(np.asarray(latencies_ns, dtype=float), 99.9))
+    needed = max(1, math.ceil(p999 / period_ns))
+    return min(needed, cap), p999, needed
 
 
 def percentiles_us(values_ns):
-    """(p50, p99, max) of nanosecond samples, in µs (NaN when there are none)."""
+    """(p50, p99, p99.9, max) of nanosecond samples, in µs (NaN when there are none)."""
     if not values_ns:
-        return (float("nan"),) * 3
+        return (float("nan"),) * 4
     array = np.asarray(values_ns, dtype=float) * 1e-3
-    p50, p99 = np.percentile(array, [50, 99])
-    return float(p50), float(p99), float(array.max())
+    p50, p99, p999 = np.percentile(array, [50, 99, 99.9])
+    return float(p50), float(p99), float(p999), float(array.max())
 
 
 class TimingLog:
@@ -94,7 +122,7 @@ class TimingLog:
         self.late_in_window = 0
         self.lateness_ns, self.latency_ns = [], []
         self.ages = collections.Counter()      # periods -> steps (None: no command at all)
-        self.steps = self.late_steps = self.late_answers = self.skipped_deadlines = 0
+        self.steps = self.late_steps = self.late_answers = self.skipped_deadlines = self.woke_late = 0
         self._late_answer = False          # an answer came after its state was stepped past
         self._published = collections.OrderedDict()   # state stamp -> wall ns of its publication
         self._lock = threading.Lock()      # published: stepping thread; answered: executor thread
@@ -119,12 +147,12 @@ class TimingLog:
     def step(self, lateness_ns, age_periods):
         """Record one step (``age_periods``: of the applied command, None without one); returns
         the stop reason when the slow steps exceed the limit."""
-        woke_late = lateness_ns > self.period_ns // 2
         self.steps += 1
-        self.late_steps += woke_late or age_periods is None or age_periods >= 1
+        self.woke_late += lateness_ns > self.period_ns // 2
+        self.late_steps += age_periods is None or age_periods >= 1
         self.lateness_ns.append(lateness_ns)
         self.ages[age_periods] += 1
-        slow, self._late_answer = woke_late or self._late_answer, False
+        slow, self._late_answer = lateness_ns >= self.period_ns or self._late_answer, False
         if len(self.window) == self.window.maxlen:
             self.late_in_window -= self.window[0]
         self.window.append(slow)
@@ -132,9 +160,9 @@ class TimingLog:
         # Judged on a full window's size from the first step: the count in a filling window only grows.
         if self.max_late_fraction and self.late_in_window > self.max_late_fraction * self.window.maxlen:
             return (f"real-time mode cannot hold {1e9 / self.period_ns:g} Hz: {self.late_in_window} of the last "
-                    f"{self.window.maxlen} steps were late (> max_late_fraction = {self.max_late_fraction:g}: woke "
-                    "over half a period after the deadline, or the controller's answer came after it) — stopping "
-                    "the run")
+                    f"{self.window.maxlen} steps were late (> max_late_fraction = {self.max_late_fraction:g}: the "
+                    "controller's answer came after the tick it was for, or the step woke a period or more after its "
+                    "deadline) — stopping the run")
         return None
 
     def summary(self):
@@ -145,11 +173,11 @@ class TimingLog:
         jitter, latency = percentiles_us(self.lateness_ns), percentiles_us(self.latency_ns)
         share = 100.0 * self.late_steps / self.steps if self.steps else 0.0
         return (f"timing: {self.late_steps} late steps of {self.steps} ({share:.2f} %), {self.late_answers} "
-                f"answers after their deadline, {self.skipped_deadlines} deadlines skipped; wake-up lateness "
-                "p50/p99/max "
-                f"{jitter[0]:.0f}/{jitter[1]:.0f}/{jitter[2]:.0f} µs; state→command latency p50/p99/max "
-                f"{latency[0]:.0f}/{latency[1]:.0f}/{latency[2]:.0f} µs; commands applied: {fresh} answering "
-                f"the previous state, {stale} older, {missing} steps without a command")
+                f"answers after their deadline, {self.skipped_deadlines} deadlines skipped, {self.woke_late} "
+                "wake-ups over half a period late; wake-up lateness p50/p99/max "
+                f"{jitter[0]:.0f}/{jitter[1]:.0f}/{jitter[3]:.0f} µs; state→command latency p50/p99/p99.9/max "
+                f"{latency[0]:.0f}/{latency[1]:.0f}/{latency[2]:.0f}/{latency[3]:.0f} µs; commands applied: {fresh} "
+                f"for their tick, {stale} older, {missing} steps without a command")
 
 
 class DeadlineStepper:
