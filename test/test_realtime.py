@@ -35,6 +35,8 @@ def test_a_wake_up_within_its_period_is_jitter_one_a_period_late_is_a_slow_step(
     log = TimingLog(PERIOD_NS, max_late_fraction=0.001)    # at most 1 slow step in 1000
     assert [log.step(PERIOD_NS - 1, 0) for _ in range(50)] == [None] * 50
     assert log.step(PERIOD_NS, 0) is None and log.step(PERIOD_NS, 0).startswith("real-time mode cannot hold")
+    skipping = TimingLog(PERIOD_NS, max_late_fraction=0.001)   # a step that overran skipped deadlines
+    assert [skipping.step(0, 0, skipped) for skipped in (1, 0, 0, 2)][-1].startswith("real-time mode cannot hold")
 
 
 @pytest.mark.parametrize(("latencies_us", "cap", "expected"), [

@@ -19,14 +19,19 @@ Modes:
   command). While waiting, state k is republished every 0.1 s wall (so a controller that joins
   late, or a lost sample, cannot deadlock the loop; consumers dedupe by stamp) and "waiting for
   controller on /joint_command" is logged every few seconds.
-* ``realtime``: state 0 is published (and republished) until the controller answers it, then
-  at once again on each answer for ``WARMUP_ROUND_TRIPS`` answers (a warm-up: the first round
-  trips on a path are slow); from then a stepping thread steps at absolute wall-clock deadlines
-  (``nodes/realtime.py``) with the newest valid command held; a command older than
-  ``command_timeout`` (received that long ago, or answering a state that much older than the
-  step) means zero torque and a throttled warning. Late steps, jitter, state→command latency and
+* ``realtime``: state 0 is published (and republished) until the controller answers it, then at
+  once again on each answer for ``WARMUP_ROUND_TRIPS`` + ``LATENCY_ROUND_TRIPS`` answers: the
+  first warm the path up, the rest are measured and, with ``command_delay_periods`` 0, choose D
+  (``realtime.choose_delay``; ``realtime.max_auto_delay`` caps it, 0 = off). The D applied is
+  announced on ``joint_command/delay_periods`` (latched; the controller follows it) and the clock
+  starts with the first answer to state 0 stamped D·T. From then a stepping thread steps at
+  absolute wall-clock deadlines (``nodes/realtime.py``) with the command stamped for each tick;
+  a command older than ``command_timeout`` (received that long ago, or for a tick that much older)
+  means zero torque and a throttled warning. Late steps, jitter, state→command latency and
   command ages are measured and reported; more than ``realtime.max_late_fraction`` slow steps in
   0.5 s stop the run (exit 1).
+* lockstep with delay: pipelined, up to D round trips in flight; a controller (re)joining the
+  loop answers the current state, and the ticks before its first command hold the applied torque.
 
 The safety envelope (``max_tracking_error``, ``max_velocity``, ``max_saturated_time``; 0 = off)
 is checked on every state in both modes; a broken one stops the run with one line and exit 1.
@@ -180,6 +185,7 @@ class ArmSimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(HOUSEKEEPING_PERIOD_S, self._housekeeping, clock=self._steady)
         self._stepper = None
+        self._skipped_seen = 0          # the stepper's skipped deadlines the timing log has counted
         self._delay_publisher = None
         if not self._lockstep:
             self._delay_publisher = self.create_publisher(UInt32, COMMAND_DELAY_TOPIC, LATCHED_QOS)
@@ -423,7 +429,8 @@ class ArmSimNode(Node):
         else:
             tau, age = held[0], (self.t_ns - held[1]) // self._period_ns
         self._advance(tau)
-        late = self._timing.step(lateness_ns, age)
+        skipped, self._skipped_seen = self._stepper.skipped - self._skipped_seen, self._stepper.skipped
+        late = self._timing.step(lateness_ns, age, skipped)
         if late and not self.finished:
             self.failure, self.finished = late, True
         return not self.finished

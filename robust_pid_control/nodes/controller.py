@@ -25,6 +25,10 @@ Rules:
   (``delay_compensation: predict``) — the law at the state the nominal model predicts for
   t + D·T over the commands in flight. Its first state's effort (the torque the plant holds)
   stands for the commands in flight of a controller started into a running loop.
+* Real time: a real-time arm_sim announces the D it applies on ``joint_command/delay_periods``
+  (std_msgs/UInt32, latched); the controller sets its ``command_delay_periods`` to it (a change
+  restarts the law at the next state, its commands in flight taken from that state's effort) and
+  runs its threads at ``realtime.priority`` from then on (from the start with float64_multi_array).
 * No new state for 2 s after the first (arm_sim stopped or killed): one warning saying so, and
   an info line when states come again; the controller keeps running and answers them.
 * Trajectories are validated like joint_trajectory_controller (see ``conversions``); a rejected

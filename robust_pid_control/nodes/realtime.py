@@ -14,15 +14,15 @@ too late and an older one is held, or none came). When no step is late, the run 
 run with the same D, bit for bit — whenever within its period each step woke. More than
 ``max_late_fraction`` slow steps in a window of ``LATE_WINDOW_S`` of sim time stop the run with
 one line (exit 1); a step is slow when an answer arrived after the tick it was for, or when the
-step woke a whole period or more after its deadline (sim time falls behind the wall clock) — a
-slow loop. Waking up later than half a period but within it is jitter: counted and reported,
-harmless to the result (the command for the tick is applied either way; what it delays, the
-answers, the first rule judges). A controller that stopped answering is another fault: its last
+step woke a whole period or more after its deadline or deadlines were skipped before it (sim time
+falls behind the wall clock) — a slow loop. Waking up later than half a period but within it is
+jitter: counted and reported, harmless to the result (the command for the tick is applied either
+way; what it delays, the answers, the first rule judges). A controller that stopped answering is another fault: its last
 command is held until ``command_timeout``, then the torque is zero (the safety envelope stops the
 run if the arm leaves it), and a restarted controller resumes.
 
 Measured per run and reported at the end: late steps, wake-up lateness (period jitter)
-p50/p99/max, state→command latency p50/p99/max (a state's publication to the arrival of the
+p50/p99/max, state→command latency p50/p99/p99.9/max (a state's publication to the arrival of the
 command answering it) and the age of the commands applied.
 
 Start-up: 200 round trips of state 0 warm the path up, 1000 more are measured, and with
@@ -144,15 +144,16 @@ class TimingLog:
                 self.late_answers += 1
                 self._late_answer = True
 
-    def step(self, lateness_ns, age_periods):
-        """Record one step (``age_periods``: of the applied command, None without one); returns
-        the stop reason when the slow steps exceed the limit."""
+    def step(self, lateness_ns, age_periods, skipped=0):
+        """Record one step (``age_periods``: of the applied command, None without one; ``skipped``:
+        deadlines skipped since the last step, the previous one having overrun); returns the stop
+        reason when the slow steps exceed the limit."""
         self.steps += 1
         self.woke_late += lateness_ns > self.period_ns // 2
         self.late_steps += age_periods is None or age_periods >= 1
         self.lateness_ns.append(lateness_ns)
         self.ages[age_periods] += 1
-        slow, self._late_answer = lateness_ns >= self.period_ns or self._late_answer, False
+        slow, self._late_answer = lateness_ns >= self.period_ns or skipped > 0 or self._late_answer, False
         if len(self.window) == self.window.maxlen:
             self.late_in_window -= self.window[0]
         self.window.append(slow)
@@ -161,8 +162,8 @@ class TimingLog:
         if self.max_late_fraction and self.late_in_window > self.max_late_fraction * self.window.maxlen:
             return (f"real-time mode cannot hold {1e9 / self.period_ns:g} Hz: {self.late_in_window} of the last "
                     f"{self.window.maxlen} steps were late (> max_late_fraction = {self.max_late_fraction:g}: the "
-                    "controller's answer came after the tick it was for, or the step woke a period or more after its "
-                    "deadline) — stopping the run")
+                    "controller's answer came after the tick it was for, or a deadline passed by a whole period) — "
+                    "stopping the run")
         return None
 
     def summary(self):
