@@ -221,3 +221,14 @@ print("fifo" if policies == {os.SCHED_FIFO} and not warnings else "refused" if r
 """
     result = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=30)
     assert result.stdout.strip() in ("fifo", "refused"), result.stdout + result.stderr
+
+
+def test_experiment_runs_a_real_time_arm_sim_with_asynchronous_publication_unless_the_user_chose():
+    from robust_pid_control.cli.experiment import node_environment
+
+    env = {"ROS_DOMAIN_ID": "7"}
+    assert node_environment("arm_sim", "realtime", env) == {**env, "RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"}
+    assert node_environment("controller", "realtime", env) == env
+    assert node_environment("arm_sim", "lockstep", env) == env      # lockstep's speed is measured synchronous
+    chosen = {**env, "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS"}
+    assert node_environment("arm_sim", "realtime", chosen) == chosen

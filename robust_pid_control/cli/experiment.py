@@ -58,6 +58,22 @@ def recorder_parameters(mode):
     return {"log_time": "stamp" if mode == "lockstep" else "receive", "topics": list(RECORDED_TOPICS)}
 
 
+# Real time: Fast DDS publishes synchronously by default (rmw_fastrtps, Jazzy), in the calling
+# thread, and a publish of arm_sim's state now and then took 1.3-3.7 ms there (the writer waits
+# on the transport): the stepping thread then missed whole deadlines (19 skipped in 6000 steps,
+# under load). Asynchronously the stepping thread only queues the sample for Fast DDS's own
+# thread: publish at most 0.45 ms and 1 deadline skipped in the same run (docs/results.md §6).
+REALTIME_PUBLICATION_MODE = {"arm_sim": "ASYNCHRONOUS"}
+
+
+def node_environment(name, mode, env):
+    """The environment of node ``name`` in a run of ``mode`` (the user's RMW_FASTRTPS_PUBLICATION_MODE wins)."""
+    publication = REALTIME_PUBLICATION_MODE.get(name) if mode == "realtime" else None
+    if publication is None or "RMW_FASTRTPS_PUBLICATION_MODE" in env:
+        return env
+    return {**env, "RMW_FASTRTPS_PUBLICATION_MODE": publication}
+
+
 class Interrupted(Exception):
     """SIGINT/SIGTERM reached the experiment."""
 
@@ -173,8 +189,8 @@ def run_law(law, parameters, output, env, interrupted, overwrite=False):
     nodes = {}
 
     def start(name, extra=()):
-        nodes[name] = NodeProcess(name, name, ["--params-file", str(params_file), *extra], env,
-                                  logs / f"{name}.log")
+        nodes[name] = NodeProcess(name, name, ["--params-file", str(params_file), *extra],
+                                  node_environment(name, parameters["arm_sim"].get("mode"), env), logs / f"{name}.log")
         return nodes[name]
 
     def check_alive(names):
