@@ -40,13 +40,14 @@ def test_a_wake_up_within_its_period_is_jitter_one_a_period_late_is_a_slow_step(
 
 
 @pytest.mark.parametrize(("latencies_us", "cap", "expected"), [
-    ([100] * 999 + [499], 8, (1, 1)),        # p99.9 within one period: D = 1
-    ([100] * 998 + [2100] * 2, 8, (5, 5)),   # 2.1 ms: 5 periods
-    ([100] * 998 + [9000] * 2, 8, (8, 18)),  # capped: says what it needed
+    ([100] * 1000, 8, (2, 2)),               # p99.9 within one period: 2 with the margin
+    ([1000] * 1000, 8, (3, 3)),              # exactly 2 periods + the margin: 3
+    ([100] * 998 + [2100] * 2, 8, (6, 6)),   # 2.1 ms + 0.5 ms: 6 periods
+    ([100] * 998 + [9000] * 2, 8, (8, 19)),  # capped: says what it needed
 ])
-def test_the_chosen_delay_covers_the_p999_latency_in_whole_periods(latencies_us, cap, expected):
+def test_the_chosen_delay_covers_the_p999_latency_and_a_period_in_whole_periods(latencies_us, cap, expected):
     delay, p999, needed = choose_delay([value * 1000 for value in latencies_us], PERIOD_NS, cap)
-    assert (delay, needed) == expected and delay * PERIOD_NS >= min(p999, cap * PERIOD_NS)
+    assert (delay, needed) == expected and delay * PERIOD_NS >= min(p999 + PERIOD_NS, cap * PERIOD_NS)
 
 
 def slow_step(log, k):

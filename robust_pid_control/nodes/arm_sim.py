@@ -342,8 +342,8 @@ class ArmSimNode(Node):
                     f"{p999 * 1e-3:.0f} µs")
         if self._auto_delay:
             self._delay_ns = chosen * period_ns
-            why = (f"the smallest D whose {chosen} periods ({chosen * period_ns * 1e-6:g} ms) cover the p99.9, one "
-                   "more period is the margin" if chosen == needed else
+            why = (f"the smallest D whose {chosen} periods ({chosen * period_ns * 1e-6:g} ms) cover the p99.9 plus "
+                   "one period of margin" if chosen == needed else
                    f"capped at realtime.max_auto_delay = {self._max_auto_delay}: the p99.9 needs {needed}, expect "
                    "late steps")
             self.get_logger().info(f"command delay {chosen} periods, chosen from {measured}: {why}")
