@@ -42,7 +42,8 @@ def run(law, duration, config, output, env):
     log = log_path.read_text() if log_path.exists() else ""
     errors = [line.split("error: ", 1)[1] for line in result.stderr.splitlines()
               if line.startswith("experiment: error:")]
-    measured = {"exit": result.returncode, "reason": errors[0][:160] if errors else ""}
+    reason = re.sub(r"^node arm_sim exited with status 1 during the \S+ run: ", "", errors[0]) if errors else ""
+    measured = {"exit": result.returncode, "reason": reason.split("(> max_late_fraction = 0.001; ")[-1][:200]}
     chosen = CHOSEN.findall(log)
     measured["delay"] = chosen[-1] if chosen else "?"
     timing = TIMING.findall(log)

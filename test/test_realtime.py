@@ -65,7 +65,10 @@ def test_slow_steps_beyond_the_fraction_of_half_a_second_stop_the_run():
     results = [slow_step(log, 5000 + k) for k in range(2)]
     assert results[0] is None and results[1].startswith("real-time mode cannot hold 2000 Hz: 11 of the last 1000")
     early = TimingLog(PERIOD_NS, max_late_fraction=0.01)   # no need to wait for a full window
-    assert [early.step(PERIOD_NS, 0) for _ in range(11)][-2:] == [None, results[1]]
+    stopped = [early.step(PERIOD_NS, 0) for _ in range(11)]
+    assert stopped[-2] is None and stopped[-1].startswith(results[1].split("; so far")[0])
+    assert "so far 0 answers came after the tick they were for, 11 deadlines were passed" in stopped[-1]
+    assert "so far 52 answers came after the tick they were for, 0 deadlines" in results[1]
 
 
 def test_a_controller_that_stopped_answering_is_not_a_slow_loop():

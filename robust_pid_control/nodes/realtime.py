@@ -123,6 +123,7 @@ class TimingLog:
         self.lateness_ns, self.latency_ns = [], []
         self.ages = collections.Counter()      # periods -> steps (None: no command at all)
         self.steps = self.late_steps = self.late_answers = self.skipped_deadlines = self.woke_late = 0
+        self.passed_deadlines = 0          # deadlines passed by a whole period: skipped, or woken that late
         self._late_answer = False          # an answer came after its state was stepped past
         self._published = collections.OrderedDict()   # state stamp -> wall ns of its publication
         self._lock = threading.Lock()      # published: stepping thread; answered: executor thread
@@ -153,6 +154,7 @@ class TimingLog:
         self.late_steps += age_periods is None or age_periods >= 1
         self.lateness_ns.append(lateness_ns)
         self.ages[age_periods] += 1
+        self.passed_deadlines += skipped + (lateness_ns >= self.period_ns)
         slow, self._late_answer = lateness_ns >= self.period_ns or skipped > 0 or self._late_answer, False
         if len(self.window) == self.window.maxlen:
             self.late_in_window -= self.window[0]
@@ -161,9 +163,9 @@ class TimingLog:
         # Judged on a full window's size from the first step: the count in a filling window only grows.
         if self.max_late_fraction and self.late_in_window > self.max_late_fraction * self.window.maxlen:
             return (f"real-time mode cannot hold {1e9 / self.period_ns:g} Hz: {self.late_in_window} of the last "
-                    f"{self.window.maxlen} steps were late (> max_late_fraction = {self.max_late_fraction:g}: the "
-                    "controller's answer came after the tick it was for, or a deadline passed by a whole period) — "
-                    "stopping the run")
+                    f"{self.window.maxlen} steps were slow (> max_late_fraction = {self.max_late_fraction:g}; so far "
+                    f"{self.late_answers} answers came after the tick they were for, {self.passed_deadlines} deadlines "
+                    "were passed by a whole period) — stopping the run")
         return None
 
     def summary(self):
