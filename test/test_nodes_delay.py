@@ -41,7 +41,11 @@ def test_the_pipelined_lockstep_loop_with_two_periods_of_delay_is_the_offline_ru
         states = session.collect(JointState, interface.JOINT_STATES_TOPIC, COLLECT_QOS, state_tuple)
         commands = session.collect(JointState, interface.JOINT_COMMAND_TOPIC, COLLECT_QOS, command_tuple)
         with start_node(TRAJECTORY, {"duration": duration}) as trajectory, \
-                start_node(CONTROLLER, {"law": law, "command_delay_periods": delay}) as controller, \
+                start_node(CONTROLLER, {"law": law, "command_delay_periods": delay,
+                                        # arm_sim and this session: answering while only arm_sim listened, a
+                                        # loaded suite's run ended before the session's subscription matched
+                                        # (0 commands seen of the whole run)
+                                        "min_command_subscribers": 2}) as controller, \
                 start_node(ARM_SIM, {"duration": duration, "min_subscribers": 2,
                                      "command_delay_periods": delay}) as arm:
             assert arm.wait(timeout=90) == 0, arm.output()
