@@ -4,16 +4,35 @@ and two classic references, behind a registry keyed by the controller's ``law`` 
 Every law is sampled: ``update(q, qd, reference, dt)`` returns τ_k from the state at sample k
 and then advances the law's internal state (∫e, P̂, b̂, ε) by one control period with forward
 Euler (ε exactly, ε_{k+1} = ε_k e^{−λ₂ dt}). The snapshot holds the values τ_k was computed from.
+The equations are the kernels of ``core.kernels.law_terms`` (one implementation each, for a
+single run and for a sweep's batch alike); a law class holds its parameter schema, validation,
+state, labels and carry-over.
 """
 
 import math
 import warnings
-from operator import mul, sub, truediv
 
 import numpy as np
 
 from robust_pid_control.core.base_parameters import convert_estimate, estimate_coordinates
 from robust_pid_control.core.batch import LawBatch
+from robust_pid_control.core.kernels.law_terms import (
+    BOUND,
+    COMPUTED_TORQUE,
+    DIAGONAL,
+    FLOOR,
+    GAMMA,
+    KNOWN_BOUND,
+    LAMBDA1,
+    LAMBDA2,
+    LAYER,
+    LEAKAGE,
+    PD_GRAVITY,
+    UNKNOWN_BOUND,
+    gains_layout,
+    lyapunov,
+    state_size,
+)
 
 # Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
 PER_JOINT = ("e", "de", "ie", "x", "tau")
@@ -88,14 +107,17 @@ DEFAULT_SETTINGS = {
 
 
 class ControlLaw:
-    """Common state handling. Subclasses set ``name``, ``equations`` and the flags below; the
-    equations of every law in array form are ``core.batch.LawBatch``'s."""
+    """What a law is besides its arithmetic: gains (validated, packed for the kernels), state,
+    labels, snapshot, carry-over on a switch. Subclasses set ``name``, ``equations``, ``kind``
+    (which kernel equations it runs, ``kernels.law_terms``) and the flags below."""
 
     name = ""
     equations = ""
+    kind = None
     adaptive = False      # owns P̂ (eq. 10)
     integral = False      # owns ∫e
     bound_adaptive = False  # owns b̂, ε (eqs. 33, 34)
+    has_lyapunov = False
 
     def __init__(self, model, settings=None, *, truth=None, warn=None, joint_names=None):
         """``model``: the nominal model (its regressor structure for the adaptive laws, all of
@@ -114,13 +136,14 @@ class ControlLaw:
         self.truth = truth
         self.joint_names = list(joint_names or [f"joint{i + 1}" for i in range(self.n)])
         self.settings = merged
-        # (truth, (P true, as a list, true M(q) float closure)) once the Lyapunov value needs it
-        self._truth_cache = (None, None)
-        self._psi_cache = (None, None)      # (model, its regressor_function())
-        self._decay_cache = (None, None, None)  # (λ₂, dt, e^{−λ₂ dt}) of (34)
-        self._batch = None      # the law as a batch of one (core/batch.py): the array form
         self._validate(merged)
+        self.gains = self._packed_gains()
         self.labels = self._labels()
+        # ∫e, P̂, b̂, ε as one row (kernels.law_terms.state_size), changed in place only: a
+        # LawBatch of this law alone works on this very array.
+        self.state = np.zeros((1, state_size(self.n, self.m)))
+        self._batch = None          # (model, truth, the LawBatch of this law alone)
+        self._q = np.zeros(self.n)
         self.reset()
 
     # -- configuration -------------------------------------------------------------------
@@ -128,6 +151,29 @@ class ControlLaw:
         self.kp = _vector(s, "kp", self.n, names=self.joint_names)
         self.kd = _vector(s, "kd", self.n, names=self.joint_names)
         self.gamma = _positive(s, "gamma")
+
+    def _packed_gains(self):
+        """The gains row of ``kernels.law_terms`` (zeros where this law has no such gain)."""
+        n, m = self.n, self.m
+        kp_at, kd_at, ki_at, e_weight_at, ie_weight_at, scalars, phi_at, inverse_at, size = gains_layout(n, m)
+        row = np.zeros(size)
+        row[kp_at:kp_at + n], row[kd_at:kd_at + n] = self.kp, self.kd
+        row[scalars + GAMMA] = self.gamma
+        if self.adaptive:
+            if self.integral:
+                row[ki_at:ki_at + n] = self.ki
+                row[ie_weight_at:ie_weight_at + n] = self.kp + self.gamma * self.ki
+            row[e_weight_at:e_weight_at + n] = self.kp + self.gamma * self.kd
+            row[scalars + BOUND:scalars + BOUND + 4] = self.bound
+            row[scalars + DIAGONAL] = float(np.array_equal(self.phi, np.diag(np.diag(self.phi))))
+            row[phi_at:phi_at + m * m] = self.phi.reshape(-1)
+            row[inverse_at:inverse_at + m * m] = np.linalg.inv(self.phi).reshape(-1)
+            if self.bound_adaptive:
+                row[scalars + LAMBDA1], row[scalars + LAMBDA2] = self.lambda1, self.lambda2
+                row[scalars + FLOOR], row[scalars + LEAKAGE] = self.epsilon_floor, self.bound_leakage
+            else:
+                row[scalars + LAYER] = self.boundary_layer
+        return row[None]
 
     def _labels(self):
         labels = [f"{kind}/{joint}" for kind in PER_JOINT for joint in self.joint_names]
@@ -139,27 +185,23 @@ class ControlLaw:
             labels.append("lyapunov")
         return labels
 
-    has_lyapunov = False
-
     def velocity_gain(self, mass_matrix):
         """Matrix A with v̇ ≈ −A v for the velocity error under this law (sampling estimate)."""
         return np.linalg.solve(mass_matrix, np.diag(self.kd)) + self.gamma * np.eye(self.n)
 
     # -- state ---------------------------------------------------------------------------
-    # ∫e (and P̂ below) are kept as lists of Python floats, the form the 2-joint hot path works
-    # on; the public attributes read as fresh arrays and accept any 1-D sequence.
     @property
     def integral_error(self):
         """∫e (rad·s), (n,) array (a copy: assign to change it)."""
-        return np.array(self._integral_error, dtype=float)
+        return self.state[0, :self.n].copy()
 
     @integral_error.setter
     def integral_error(self, value):
-        self._integral_error = np.asarray(value, dtype=float).tolist()
+        self.state[0, :self.n] = np.asarray(value, dtype=float)
 
     def reset(self):
         """Back to the initial internal state (∫e = 0, P̂ = P̂(0), b̂ = b̂(0), ε = ε(0))."""
-        self._integral_error = [0.0] * self.n
+        self.state[:] = 0.0
         self._snapshot = np.zeros(len(self.labels))
 
     def carry_over_from(self, other):
@@ -169,25 +211,15 @@ class ControlLaw:
 
     def update(self, q, qd, reference, dt):
         """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d) (float sequences); then advance
-        by ``dt`` s."""
-        return self.update_generic(q, qd, reference, dt)
-
-    def update_generic(self, q, qd, reference, dt):
-        """``update`` in n-DOF array form: the law as a batch of one scenario (``core.batch.LawBatch``,
-        the code a sweep's batches run), for any ``ManipulatorModel``."""
-        q, qd = (np.asarray(v, dtype=float).reshape(1, -1) for v in (q, qd))
-        q_d, qd_d, qdd_d = (np.asarray(v, dtype=float).reshape(1, -1) for v in reference)
-        batch = self._batch
-        if batch is None or batch.model.models[0] is not self.model:
-            batch = self._batch = LawBatch([self])
-        else:
-            batch.load([self])
-        tau, e, de, x, pending = batch.torque(q, qd, q_d, qd_d, qdd_d)
+        by ``dt`` s. The law is a batch of one scenario: the kernels a sweep's batches run."""
+        cached = self._batch
+        if cached is None or cached[0] is not self.model or cached[1] is not self.truth:
+            cached = self._batch = (self.model, self.truth, LawBatch([self], share_state=True))
+        q = _row(q)
+        internals = cached[2].step(q, _row(qd), *map(_row, reference), dt)
         self._q = q[0]
-        self._record(e[0], de[0], x[0], tau[0], batch)
-        batch.advance(e, x, pending, dt)
-        batch.store([self])
-        return tau[0]
+        self._snapshot = snapshot = internals[0]
+        return snapshot[4 * self.n:5 * self.n]
 
     def snapshot(self):
         """The law's internals at the last update, a vector ordered like ``labels``."""
@@ -196,19 +228,12 @@ class ControlLaw:
     def snapshot_dict(self):
         return dict(zip(self.labels, self.snapshot().tolist(), strict=True))
 
-    def _record(self, e, de, x, tau, batch):
-        """The snapshot from the values τ was computed from: the state still in ``batch`` (a
-        ``LawBatch`` of this law alone, loaded and not yet advanced)."""
-        if not self.adaptive:
-            self._snapshot = np.concatenate((e, de, np.zeros(self.n), x, tau))
-            return
-        ie, p_hat = batch.integral_error[0], batch.parameter_estimate[0]
-        parts = [e, de, ie, x, tau, p_hat]
-        if self.bound_adaptive:
-            parts.append((self.bound_estimate, self.epsilon))
-        if self.truth is not None:
-            parts.append((self._lyapunov_value(x, e, ie, p_hat, self._q),))
-        self._snapshot = np.concatenate(parts)
+
+def _row(values):
+    """A float sequence as a (1, n) C array (a view of a float array)."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
+        return values[None]
+    return np.asarray(values, dtype=float).reshape(1, -1)
 
 
 class PDGravity(ControlLaw):
@@ -216,6 +241,7 @@ class PDGravity(ControlLaw):
 
     name = "pd_gravity"
     equations = "classic reference (not in the paper)"
+    kind = PD_GRAVITY
 
     def velocity_gain(self, mass_matrix):
         return np.linalg.solve(mass_matrix, np.diag(self.kd))
@@ -229,13 +255,15 @@ class ComputedTorque(ControlLaw):
 
     name = "computed_torque"
     equations = "classic reference (not in the paper)"
+    kind = COMPUTED_TORQUE
 
     def velocity_gain(self, mass_matrix):
         return np.diag(self.kd)
 
 
 class _AdaptiveLaw(ControlLaw):
-    """Shared structure of eqs. (3)–(10), (31)–(34) and their PD analogues ([25], [26])."""
+    """Shared structure of eqs. (3)–(10), (31)–(34) and their PD analogues ([25], [26]); the
+    equations are ``kernels.law_terms``'s."""
 
     adaptive = True
     has_lyapunov = True
@@ -243,13 +271,6 @@ class _AdaptiveLaw(ControlLaw):
     def _validate(self, s):
         super()._validate(s)
         self.phi = _gain_matrix(s, "phi", self.m)
-        self._phi_inverse = np.linalg.inv(self.phi)
-        self._phi_rows, self._phi_inverse_rows = self.phi.tolist(), self._phi_inverse.tolist()
-        diagonal = np.array_equal(self.phi, np.diag(np.diag(self.phi)))
-        self._phi_diagonal = np.diag(self.phi).tolist() if diagonal else None
-        # The 2-joint form unrolls the sums over P̂ for m = 3 (test_laws.py checks it against the
-        # loops it replaces, to the bit).
-        self._three_parameters = self.m == 3
         # An empty p_hat0 is P̂(0) = 0 whatever the number of parameters.
         self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False) if np.size(s["p_hat0"]) else np.zeros(self.m)
         if self.integral:
@@ -266,14 +287,6 @@ class _AdaptiveLaw(ControlLaw):
         if bound.shape != (4,) or not np.all(np.isfinite(bound)) or np.any(bound < 0):
             raise GainError(f"bound = {bound.tolist()}: must be 4 finite numbers b1..b4 >= 0 (C2)")
         self.bound = bound if self.integral else np.append(bound[:3], 0.0)
-        # Float copies for the hot path; the weights of e and ∫e in (12).
-        self._minus_kp, self._kd = (-self.kp).tolist(), self.kd.tolist()
-        self._ki = self.ki.tolist() if self.integral else None
-        self._e_weights = self.kp + self.gamma * self.kd
-        self._ie_weights = self.kp + self.gamma * self.ki if self.integral else None
-        self._e_weight = self._e_weights.tolist()
-        self._ie_weight = self._ie_weights.tolist() if self.integral else None
-        self._phi_inverse_diagonal = 1.0 / np.diag(self.phi) if diagonal else None
         if self.bound_adaptive:
             self.lambda1 = _positive(s, "lambda1")
             self.lambda2 = _positive(s, "lambda2")
@@ -290,15 +303,33 @@ class _AdaptiveLaw(ControlLaw):
     @property
     def parameter_estimate(self):
         """P̂, (m,) array (a copy: assign to change it)."""
-        return np.array(self._parameter_estimate, dtype=float)
+        return self.state[0, self.n:self.n + self.m].copy()
 
     @parameter_estimate.setter
     def parameter_estimate(self, value):
-        self._parameter_estimate = np.asarray(value, dtype=float).tolist()
+        self.state[0, self.n:self.n + self.m] = np.asarray(value, dtype=float)
+
+    @property
+    def bound_estimate(self):
+        """b̂ of (33) (the unknown-bound laws)."""
+        return float(self.state[0, self.n + self.m])
+
+    @bound_estimate.setter
+    def bound_estimate(self, value):
+        self.state[0, self.n + self.m] = value
+
+    @property
+    def epsilon(self):
+        """ε of (34) (the unknown-bound laws)."""
+        return float(self.state[0, self.n + self.m + 1])
+
+    @epsilon.setter
+    def epsilon(self, value):
+        self.state[0, self.n + self.m + 1] = value
 
     def reset(self):
         super().reset()
-        self._parameter_estimate = self.p_hat0.tolist()
+        self.parameter_estimate = self.p_hat0
         if self.bound_adaptive:
             self.bound_estimate = self.b_hat0
             self.epsilon = self.epsilon0
@@ -318,180 +349,28 @@ class _AdaptiveLaw(ControlLaw):
 
     def lyapunov(self, x, e):
         """(12) / (35) with the true model and bound at the last update's state; the PD analogue
-        drops the ∫e terms."""
-        return self._lyapunov_value(np.asarray(x, dtype=float), np.asarray(e, dtype=float), self.integral_error,
-                                    self.parameter_estimate, np.asarray(self._q, dtype=float))
+        drops the ∫e terms (``kernels.law_terms.lyapunov``)."""
+        errors = np.zeros((5, self.n))
+        errors[0], errors[2] = e, x
+        n, m = self.n, self.m
+        state = self.state[0]
+        return lyapunov(self.gains[0], n, m, errors, state[:n], state[n:n + m], true_row(self),
+                        self.truth[0].mass_matrix(self._q), self.integral, self.bound_adaptive,
+                        state[n + m], state[n + m + 1])
 
-    def _lyapunov_value(self, x, e, ie, p_hat, q):
-        """``lyapunov`` from arrays: x, e, ∫e (n,), P̂ (m,) and the state q τ was computed at."""
-        p_tilde = p_hat - self._true_parameters()
-        value = x @ (self.truth[0].mass_matrix(q) @ x) + e @ (self._e_weights * e)
-        inverse = self._phi_inverse_diagonal
-        value += p_tilde @ (p_tilde * inverse if inverse is not None else self._phi_inverse @ p_tilde)
-        if self.integral:
-            value += ie @ (self._ie_weights * ie)
-        return 0.5 * (value + self._bound_lyapunov_terms())
 
-    def _bound_lyapunov_terms(self):
-        """λ1⁻¹ b̃² + λ2⁻¹ ε² of (35) (0 for the known-bound laws)."""
-        if not self.bound_adaptive:
-            return 0.0
-        return (self.truth[1] - self.bound_estimate) ** 2 / self.lambda1 + self.epsilon**2 / self.lambda2
-
-    def _true_parameters(self):
-        cached = self._truth_cache
-        if cached[0] is not self.truth:
-            true_model = self.truth[0]
-            p_true = estimate_coordinates(self.model, true_model)      # base parameters if P̂ is
-            cached = self._truth_cache = (self.truth, (p_true, p_true.tolist(), true_model.mass_function()))
-        return cached[1][0]
-
-    # -- the 2-joint scalar form ---------------------------------------------------------
-    # numpy's per-call overhead on 2-vectors is several times the arithmetic, so for n = 2 the
-    # same equations run on Python floats, in the same operation order as the array form.
-
-    def update(self, q, qd, reference, dt):
-        """As ``ControlLaw.update``. A 2-joint law runs the scalar form below: the same
-        equations on Python floats (test_batch.py checks it against ``update_generic``, to the bit)."""
-        if self.n != 2:
-            return self.update_generic(q, qd, reference, dt)
-        # Sequences other than arrays are unpacked as two floats (ValueError for another length).
-        q1, q2 = q.tolist() if isinstance(q, np.ndarray) else map(float, q)
-        v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else map(float, qd)
-        q_d, qd_d, qdd_d = reference
-        r1, r2 = q_d.tolist() if isinstance(q_d, np.ndarray) else map(float, q_d)
-        rv1, rv2 = qd_d.tolist() if isinstance(qd_d, np.ndarray) else map(float, qd_d)
-        ra1, ra2 = qdd_d.tolist() if isinstance(qdd_d, np.ndarray) else map(float, qdd_d)
-        self._q = q1, q2
-        gamma, (kp1, kp2), (kd1, kd2) = self.gamma, self._minus_kp, self._kd
-        e1, e2, de1, de2 = q1 - r1, q2 - r2, v1 - rv1, v2 - rv2
-        i1, i2 = self._integral_error
-        integral = self.integral
-        if integral:
-            ki1, ki2 = self._ki
-            x1, x2 = de1 + gamma * e1 + i1, de2 + gamma * e2 + i2                   # (3)
-            qdk1, qdk2 = rv1 - gamma * e1 - i1, rv2 - gamma * e2 - i2               # (3)
-            qddk1, qddk2 = ra1 - gamma * de1 - e1, ra2 - gamma * de2 - e2           # d/dt of (3)
-            f1, f2 = kp1 * e1 - kd1 * de1 - ki1 * i1, kp2 * e2 - kd2 * de2 - ki2 * i2
-            ie_norm = math.sqrt(i1 * i1 + i2 * i2)
-        else:
-            x1, x2 = de1 + gamma * e1, de2 + gamma * e2                             # [25], [26]
-            qdk1, qdk2 = rv1 - gamma * e1, rv2 - gamma * e2
-            qddk1, qddk2 = ra1 - gamma * de1, ra2 - gamma * de2
-            f1, f2 = kp1 * e1 - kd1 * de1, kp2 * e2 - kd2 * de2
-            ie_norm = 0.0
-        model, psi = self._psi_cache
-        if model is not self.model:
-            psi = self._regressor_function()
-        psi1, psi2 = psi(q1, q2, v1, v2, qdk1, qdk2, qddk1, qddk2)                 # Ψ of (5)
-        e_norm, de_norm = math.sqrt(e1 * e1 + e2 * e2), math.sqrt(de1 * de1 + de2 * de2)
-        bound_adaptive = self.bound_adaptive
-        if bound_adaptive:      # (32): (b̂ξ)² / ((b̂ξ)‖x‖ + ε²), 0 for 0/0; ξ and ‖x‖ kept for (33)
-            b_hat, epsilon = self.bound_estimate, self.epsilon
-            xi, x_norm = max(1.0, e_norm, de_norm, ie_norm), math.sqrt(x1 * x1 + x2 * x2)
-            bxi = b_hat * xi
-            denominator = bxi * x_norm + epsilon**2
-            factor = 0.0 if denominator == 0.0 else bxi * bxi / denominator
-            u1, u2 = -factor * x1, -factor * x2
-        else:
-            u1, u2 = self._robust_pair(x1, x2, e_norm, de_norm, ie_norm)
-        p_hat = self._parameter_estimate
-        # (7) / (31). ΨP̂ row by row; sum() adds left to right from 0 (in 3.11), so with m = 3
-        # parameters (the 2-link arm, eq. 44) it is unrolled as 0.0 + ψ_i1 P̂_1 + ψ_i2 P̂_2 + ψ_i3 P̂_3.
-        three = self._three_parameters
-        if three:
-            (a1, a2, a3), (b1, b2, b3), (h1, h2, h3) = psi1, psi2, p_hat
-            tau1 = f1 + (0.0 + a1 * h1 + a2 * h2 + a3 * h3) + u1
-            tau2 = f2 + (0.0 + b1 * h1 + b2 * h2 + b3 * h3) + u2
-        else:
-            tau1 = f1 + sum(map(mul, psi1, p_hat)) + u1
-            tau2 = f2 + sum(map(mul, psi2, p_hat)) + u2
-        # The snapshot stays a list of floats on this path (``snapshot()`` makes the array).
-        snapshot = self._snapshot = [e1, e2, de1, de2, i1, i2, x1, x2, tau1, tau2, *p_hat]
-        if bound_adaptive:
-            snapshot += (b_hat, epsilon)
-        if self.truth is not None:
-            snapshot.append(self._lyapunov_two_joint(x1, x2, e1, e2, i1, i2, p_hat, q1, q2))
-        # (10), forward Euler: P̂ ← P̂ − dt Φ Ψᵀ x, Ψᵀx = x1 Ψ_1 + x2 Ψ_2 (rows of Ψ).
-        phi_diagonal = self._phi_diagonal
-        if phi_diagonal is not None and three:      # Φ = diag(φ), as in the paper (45); m = 3
-            phi1, phi2, phi3 = phi_diagonal
-            self._parameter_estimate = [h1 - dt * (phi1 * (x1 * a1 + x2 * b1)), h2 - dt * (phi2 * (x1 * a2 + x2 * b2)),
-                                        h3 - dt * (phi3 * (x1 * a3 + x2 * b3))]
-        elif phi_diagonal is not None:
-            self._parameter_estimate = [p - dt * (phi * (x1 * a + x2 * b))
-                                        for p, phi, a, b in zip(p_hat, phi_diagonal, psi1, psi2, strict=True)]
-        else:
-            psi_t_x = [x1 * a + x2 * b for a, b in zip(psi1, psi2, strict=True)]
-            self._parameter_estimate = [p - dt * sum(map(mul, row, psi_t_x))
-                                        for p, row in zip(p_hat, self._phi_rows, strict=True)]
-        if integral:
-            self._integral_error = [i1 + dt * e1, i2 + dt * e2]
-        if bound_adaptive:      # (33), (34) with ξ, ‖x‖ from above
-            self.bound_estimate = b_hat + dt * (self.lambda1 * xi * x_norm - self.bound_leakage * b_hat)   # (33)
-            # e^{−λ₂ dt} is kept for the last (λ₂, dt): dt is the control period throughout a run.
-            lambda2, (cached_lambda2, cached_dt, decay) = self.lambda2, self._decay_cache
-            if cached_lambda2 != lambda2 or cached_dt != dt:
-                decay = math.exp(-lambda2 * dt)
-                self._decay_cache = (lambda2, dt, decay)
-            self.epsilon = max(epsilon * decay, self.epsilon_floor)                                # (34)
-        return np.array((tau1, tau2))
-
-    def _regressor_function(self):
-        """The model's float Ψ closure (``regressor_function``), kept until ``model`` changes."""
-        self._psi_cache = (self.model, self.model.regressor_function())
-        return self._psi_cache[1]
-
-    def _lyapunov_two_joint(self, x1, x2, e1, e2, i1, i2, p_hat, q1, q2):
-        """``lyapunov`` in scalar form, from the values at the state (q1, q2) τ was computed for."""
-        truth = self.truth
-        cached = self._truth_cache
-        if cached[0] is not truth:
-            self._true_parameters()
-            cached = self._truth_cache
-        p_true, mass = cached[1][1], cached[1][2]
-        (m11, m12), (m21, m22) = mass(q1, q2)
-        w1, w2 = self._e_weight
-        value = x1 * (m11 * x1 + m12 * x2) + x2 * (m21 * x1 + m22 * x2) + w1 * e1 * e1 + w2 * e2 * e2
-        phi_diagonal = self._phi_diagonal
-        if phi_diagonal is not None and self._three_parameters:    # Σ p̃_j² / φ_j, unrolled as sum() adds
-            (h1, h2, h3), (t1, t2, t3), (phi1, phi2, phi3) = p_hat, p_true, phi_diagonal
-            t1, t2, t3 = h1 - t1, h2 - t2, h3 - t3
-            value += 0.0 + t1 * t1 / phi1 + t2 * t2 / phi2 + t3 * t3 / phi3
-        elif phi_diagonal is not None:              # Σ p̃_j² / φ_j
-            p_tilde = list(map(sub, p_hat, p_true))
-            value += sum(map(truediv, map(mul, p_tilde, p_tilde), phi_diagonal))
-        else:
-            p_tilde = list(map(sub, p_hat, p_true))
-            value += sum(map(mul, p_tilde, [sum(map(mul, row, p_tilde)) for row in self._phi_inverse_rows]))
-        if self.integral:
-            w1, w2 = self._ie_weight
-            value += w1 * i1 * i1 + w2 * i2 * i2
-        if self.bound_adaptive:                     # _bound_lyapunov_terms: λ1⁻¹ b̃² + λ2⁻¹ ε² of (35)
-            return 0.5 * (value + ((truth[1] - self.bound_estimate) ** 2 / self.lambda1
-                                   + self.epsilon**2 / self.lambda2))
-        return 0.5 * (value + 0.0)
+def true_row(law):
+    """(P in P̂'s coordinates, b1 + b2 + b3 + b4) of ``law.truth``: the truth row of the kernels."""
+    true_model, bound_sum = law.truth
+    return np.append(estimate_coordinates(law.model, true_model), float(bound_sum))
 
 
 class _KnownBound(_AdaptiveLaw):
-    def _robust_pair(self, x1, x2, e_norm, de_norm, ie_norm):
-        """(9) for two joints on floats (norms ‖e‖, ‖ė‖, ‖∫e‖): v_i = −(b1 + b2‖e‖ + b3‖ė‖ +
-        b4‖∫e‖) sgn(x_i), or sat(x_i/φ) with a boundary layer φ."""
-        b1, b2, b3, b4 = self._bound
-        gain = b1 + b2 * e_norm + b3 * de_norm + b4 * ie_norm
-        if self.boundary_layer > 0:
-            layer = self.boundary_layer
-            return -gain * min(max(x1 / layer, -1.0), 1.0), -gain * min(max(x2 / layer, -1.0), 1.0)
-        # sgn as np.sign: 0 at 0, NaN for NaN.
-        return (-gain * (1.0 if x1 > 0.0 else -1.0 if x1 < 0.0 else x1 * 0.0),
-                -gain * (1.0 if x2 > 0.0 else -1.0 if x2 < 0.0 else x2 * 0.0))
-
-    def _validate(self, s):
-        super()._validate(s)
-        self._bound = self.bound.tolist()
+    kind = KNOWN_BOUND
 
 
 class _UnknownBound(_AdaptiveLaw):
+    kind = UNKNOWN_BOUND
     bound_adaptive = True
 
 

@@ -3,10 +3,11 @@
 Arrays in, arrays out: joint vectors have shape (n,), radians and SI units.
 """
 
-import math
 from abc import ABC, abstractmethod
 
 import numpy as np
+
+from robust_pid_control.core.kernels import two_link
 
 
 class ManipulatorModel(ABC):
@@ -38,32 +39,6 @@ class ManipulatorModel(ABC):
     @abstractmethod
     def parameters(self):
         """The true parameter vector P, (m,)."""
-
-    def mass_rows(self, q):
-        """M(q) as a tuple of row tuples of floats (``q`` a float sequence); subclasses may give
-        a closed form (the laws' Lyapunov value uses it on every step)."""
-        return tuple(map(tuple, self.mass_matrix(np.asarray(q, dtype=float)).tolist()))
-
-    def regressor_rows(self, q, qd, qd_k, qdd_k):
-        """Ψ(q, q̇, q̇k, q̈k) as a tuple of row tuples of floats (arguments float sequences);
-        subclasses may give a closed form (the adaptive laws call it on every step)."""
-        arrays = (np.asarray(a, dtype=float) for a in (q, qd, qd_k, qdd_k))
-        return tuple(map(tuple, self.regressor(*arrays).tolist()))
-
-    def mass_function(self):
-        """A closure ``mass(q1, …, qn)`` → ``mass_rows``; subclasses may bind their constants."""
-        def mass(*q):
-            return self.mass_rows(q)
-        return mass
-
-    def regressor_function(self):
-        """A closure ``psi(q…, q̇…, q̇k…, q̈k…)`` (4n floats) → ``regressor_rows``; subclasses may
-        give one with their constants bound (the adaptive laws call it on every step)."""
-        n = self.n_joints
-
-        def psi(*values):
-            return self.regressor_rows(*(values[i * n:(i + 1) * n] for i in range(4)))
-        return psi
 
     def inverse_dynamics(self, q, qd, qdd):
         """τ without disturbance: M q̈ + C q̇ + G, (n,), N·m."""
@@ -97,124 +72,44 @@ class TwoLinkPlanarArm(ManipulatorModel):
         if not (np.isfinite(g) and g >= 0):
             raise ValueError(f"g = {g!r}: must be a finite number >= 0")
         self.r1, self.r2, self.m1, self.m2, self.g = float(r1), float(r2), float(m1), float(m2), float(g)
-        self._p = tuple(self.parameters().tolist())
-        self._g1, self._g2 = (self.m1 + self.m2) * self.r1, self.m2 * self.r2
-        self._bind()
-
-    _CLOSURES = ("_acceleration", "_mass", "_psi")
-
-    def _bind(self):
-        """The float closed forms with the constants bound (the methods below call these)."""
-        self._acceleration = self.acceleration_function()
-        self._mass = self.mass_function()
-        self._psi = self.regressor_function()
-
-    def __getstate__(self):         # closures do not pickle: rebuilt on load
-        return {k: v for k, v in self.__dict__.items() if k not in self._CLOSURES}
-
-    def __setstate__(self, state):
-        self.__dict__.update(state)
-        self._bind()
+        self.constants = two_link.constants_of(self)
 
     def __repr__(self):
         return f"TwoLinkPlanarArm(r1={self.r1}, r2={self.r2}, m1={self.m1}, m2={self.m2}, g={self.g})"
 
     def parameters(self):
         """P = [(m1+m2) r1², m2 r2², m2 r1 r2] (eq. 44), kg·m²."""
-        return np.array([(self.m1 + self.m2) * self.r1**2, self.m2 * self.r2**2,
-                         self.m2 * self.r1 * self.r2])
+        return self.constants[:3].copy()
 
-    # The matrices below are the closed forms of eqs. (40), (41), (44) on Python floats: the
-    # arrays are built once from the scalar entries (numpy's per-call overhead on 2-vectors
-    # dominates otherwise). The ``*_function`` closures are the float fast paths the laws and
-    # RK4 use (the ``*_rows`` / ``*_entries`` methods call them); test_model.py checks them
-    # against the array forms and against Pinocchio.
-
-    def mass_entries(self, q1, q2):
-        """(M11, M12, M22) of eq. (41) at (q1, q2), floats."""
-        (m11, m12), (_, m22) = self._mass(q1, q2)
-        return m11, m12, m22
-
-    def mass_rows(self, q):
-        return self._mass(q[0], q[1])
+    # The closed forms of eqs. (40), (41), (44) are the kernels of ``core.kernels.two_link``
+    # (one implementation, which the laws and the plant run too); test_model.py checks them
+    # against the written-out equations and against Pinocchio.
 
     def mass_matrix(self, q):
-        return np.array(self.mass_rows((float(q[0]), float(q[1]))))
+        """M(q) of eq. (41)."""
+        m11, m12, m22 = two_link.mass(self.constants, float(q[1]))
+        return np.array(((m11, m12), (m12, m22)))
 
     def coriolis_matrix(self, q, qd):
-        h = self.m2 * self.r1 * self.r2 * np.sin(q[1])
-        return np.array([[-h * qd[1], -h * (qd[0] + qd[1])], [h * qd[0], 0.0]])
+        """C(q, q̇) of eq. (40)."""
+        c11, c12, c21, c22 = two_link.coriolis(self.constants, float(q[1]), float(qd[0]), float(qd[1]))
+        return np.array(((c11, c12), (c21, c22)))
 
     def gravity_vector(self, q):
-        c1, c12 = np.cos(q[0]), np.cos(q[0] + q[1])
-        return self.g * np.array([(self.m1 + self.m2) * self.r1 * c1 + self.m2 * self.r2 * c12,
-                                  self.m2 * self.r2 * c12])
+        """G(q) of eq. (41), cos q₁ in G₁."""
+        return np.array(two_link.gravity(self.constants, float(q[0]), float(q[1])))
 
     def acceleration(self, q1, q2, qd1, qd2, f1, f2):
-        """q̈ = M⁻¹ (f − C q̇ − G) of eq. (1) for the net torque f = τ − u, floats in and out:
-        the 2×2 system solved in closed form (Cramer's rule; the hot path of RK4)."""
-        return self._acceleration(q1, q2, qd1, qd2, f1, f2)
-
-    def acceleration_function(self):
-        """``acceleration`` as a closure over the model's constants (the RK4 of ``ArmPlant``
-        calls it four times per sub-step). The products and sums of constants it binds, e.g.
-        p1 + p2 of p1 + p2 + 2 p3 cos q2, are the first operations Python evaluates in the
-        written-out expression, so binding them changes no bit (test_simulation.py checks it
-        against eqs. (1), (40), (41) written out in evaluation order)."""
-        p1, p2, p3 = self._p
-        p12, two_p3, g, g1, g2 = p1 + p2, 2.0 * p3, self.g, self._g1, self._g2
-        g_g2 = g * g2
-        cos, sin = math.cos, math.sin
-
-        def acceleration(q1, q2, qd1, qd2, f1, f2):
-            c2, s2 = cos(q2), sin(q2)
-            c12 = cos(q1 + q2)
-            h = p3 * s2
-            bias1 = -h * qd2 * qd1 - h * (qd1 + qd2) * qd2 + g * (g1 * cos(q1) + g2 * c12)   # (C q̇ + G)_1
-            bias2 = h * qd1 * qd1 + g_g2 * c12                                               # (C q̇ + G)_2
-            m11, m12 = p12 + two_p3 * c2, p2 + p3 * c2                                       # M of (41)
-            r1, r2 = f1 - bias1, f2 - bias2
-            det = m11 * p2 - m12 * m12
-            return (p2 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-        return acceleration
-
-    def mass_function(self):
-        """``mass_rows`` of eq. (41) as a closure ``mass(q1, q2)`` over P (M11 = (p1 + p2) +
-        (2 p3) cos q2, the constant sums bound as in ``acceleration_function``)."""
-        p1, p2, p3 = self._p
-        p12, two_p3, cos = p1 + p2, 2.0 * p3, math.cos
-
-        def mass(q1, q2):
-            c2 = cos(q2)
-            m12 = p2 + p3 * c2
-            return (p12 + two_p3 * c2, m12), (m12, p2)
-        return mass
-
-    def regressor_function(self):
-        """``regressor_rows`` of eq. (44) (ψ₁₁ with cos q₁, see the class docstring) as a closure
-        on eight floats ``psi(q1, q2, q̇1, q̇2, q̇k1, q̇k2, q̈k1, q̈k2)``, g / r1 bound."""
-        g1, cos, sin = self.g / self.r1, math.cos, math.sin
-
-        def psi(q1, q2, qd1, qd2, qdk1, qdk2, qddk1, qddk2):
-            s2, c2 = sin(q2), cos(q2)
-            gravity_12 = g1 * cos(q1 + q2)
-            psi12 = qddk1 + qddk2
-            return ((qddk1 + g1 * cos(q1), psi12,
-                     (2.0 * qddk1 + qddk2) * c2 - qd2 * qdk1 * s2 - (qd1 + qd2) * qdk2 * s2 + gravity_12),
-                    (0.0, psi12, qd1 * qdk1 * s2 + qddk1 * c2 + gravity_12))
-        return psi
+        """q̈ = M⁻¹ (f − C q̇ − G) of eq. (1) for the net torque f = τ − u, floats in and out."""
+        return two_link.acceleration(self.constants, q1, q2, qd1, qd2, f1, f2)
 
     def forward_dynamics(self, q, qd, net_torque):
-        """q̈ = M⁻¹ (τ − u − C q̇ − G), the 2×2 system solved in closed form (see ``acceleration``)."""
+        """q̈ = M⁻¹ (τ − u − C q̇ − G), the 2×2 system solved in closed form (Cramer's rule)."""
         return np.array(self.acceleration(float(q[0]), float(q[1]), float(qd[0]), float(qd[1]),
                                           float(net_torque[0]), float(net_torque[1])))
 
-    def regressor_rows(self, q, qd, qd_k, qdd_k):
-        """Ψ(q, q̇, q̇k, q̈k) of eq. (44) as two row tuples of floats (ψ₁₁ with cos q₁, see the
-        class docstring); the arguments are float pairs."""
-        (q1, q2), (qd1, qd2), (qdk1, qdk2), (qddk1, qddk2) = q, qd, qd_k, qdd_k
-        return self._psi(q1, q2, qd1, qd2, qdk1, qdk2, qddk1, qddk2)
-
     def regressor(self, q, qd, qd_k, qdd_k):
         """Ψ of eq. (44) (ψ₁₁ with cos q₁, see the class docstring), (2, 3)."""
-        return np.array(self.regressor_rows(*(np.asarray(a, dtype=float).tolist() for a in (q, qd, qd_k, qdd_k))))
+        psi = np.empty((2, 3))
+        two_link.regressor(self.constants, *(float(v) for a in (q, qd, qd_k, qdd_k) for v in a[:2]), psi)
+        return psi

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
-from robust_pid_control.core.batch import DisturbanceBatch, model_batch, rk4_step
+from robust_pid_control.core.batch import DisturbanceBatch, PlantKernel, model_batch, rk4_step
 from robust_pid_control.core.delay import CommandPipeline
 from robust_pid_control.core.reference import NS_PER_S
 
@@ -27,8 +27,11 @@ class DivergenceError(RuntimeError):
         self.t_s = t_s
 
 
-def _floats(a):
-    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+def _row(values):
+    """A float sequence as a (1, n) C array (a view of a float array)."""
+    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
+        return values[None]
+    return np.asarray(values, dtype=float).reshape(1, -1)
 
 
 def clamp_effort(tau, effort_limit):
@@ -91,11 +94,8 @@ class ArmPlant:
         self.command_delay_periods = int(command_delay_periods)
         # ``SensorNoise`` on what is measured (None or inactive: the true state).
         self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
-        # The 2-DOF closed form (TwoLinkPlanarArm.acceleration) runs RK4 on Python floats.
-        self._two_link = model.n_joints == 2 and callable(getattr(model, "acceleration", None))
-        self._rk4 = (None,) * 6       # (model, disturbance, trajectory, substeps, period, RK4)
         self._limit = _EffortLimit()
-        self._batch = None        # (model, disturbance, their batch forms) for step_generic
+        self._kernel = (None,) * 7    # (model, disturbance, substeps, period, their batch forms, PlantKernel)
 
     def measure(self, k, q, qd):
         """The measured (q, q̇) of state k (at t = k·T): the state itself without sensor noise."""
@@ -106,131 +106,26 @@ class ArmPlant:
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
         return tau if self.effort_limit is None else self._limit.clamp(tau, self.effort_limit)
 
-    def _stage_plan(self, period_ns):
-        """[(t0, h, h/2, h/6, t0 + h/2, t0 + h)] of the RK4 sub-steps of one period: stage time
-        offsets in ns from the period's start, step sizes in s (as ``step_generic`` computes them)."""
-        h_ns = period_ns // self.substeps
-        plan = []
-        for i in range(self.substeps):
-            h = (h_ns if i < self.substeps - 1 else period_ns - (self.substeps - 1) * h_ns) * 1e-9
-            plan.append((i * h_ns, h, 0.5 * h, h / 6.0, i * h_ns + round(h * NS_PER_S / 2),
-                         i * h_ns + round(h * NS_PER_S)))
-        return plan
-
-    def _disturbance_evaluator(self):
-        """``evaluate(t, e, ė)`` of the disturbance on floats (array call wrapped if it has none)."""
-        disturbance = self.disturbance
-        evaluate = getattr(disturbance, "evaluate", None)
-        if evaluate is None:
-            def evaluate(t, e, de):
-                arrays = (None, None) if e is None else (np.array(e), np.array(de))
-                return np.asarray(disturbance(t, *arrays)).tolist()
-        return evaluate
-
-    def _two_link_rk4(self, period_ns):
-        """``rk4(t_ns, q1, q2, v1, v2, tau1, tau2)`` → (q1, q2, v1, v2) one period later: ``step``
-        for a 2-DOF model with a float closed form, the RK4 of ``step_generic`` on scalars.
-
-        Built once per (model, disturbance, trajectory, substeps, period) and cached: the nodes
-        may set ``trajectory`` or ``disturbance`` after construction."""
-        model, disturbance, trajectory, cached = self.model, self.disturbance, self.trajectory, self._rk4
-        if (cached[0] is model and cached[1] is disturbance and cached[2] is trajectory
-                and cached[3] == self.substeps and cached[4] == period_ns):
-            return cached[5]
-        # q̈ of eq. (1) on floats, as a closure over the model's constants when it offers one.
-        make_acceleration = getattr(model, "acceleration_function", None)
-        acceleration = model.acceleration if make_acceleration is None else make_acceleration()
-        plan, evaluate = self._stage_plan(period_ns), self._disturbance_evaluator()
-        # ``pair(t s, e1, e2, ė1, ė2)`` → (u1, u2) of eq. (1); ``sample(t ns)`` → the reference's
-        # ([q_d1, q_d2], [q̇_d1, q̇_d2], _) at a stage time, or None when u depends on t alone.
-        if trajectory is not None and getattr(disturbance, "uses_errors", True):
-            sample = getattr(trajectory, "sample_floats_ns", None)
-            if sample is None:
-                def sample(t_ns):
-                    return [a.tolist() for a in trajectory.sample_ns(t_ns)]
-            make_pair = getattr(disturbance, "pair_function", None)
-            pair = getattr(disturbance, "evaluate_pair", None) if make_pair is None else make_pair()
-            if pair is None:
-                def pair(t, e1, e2, de1, de2):
-                    u1, u2 = evaluate(t, (e1, e2), (de1, de2))
-                    return u1, u2
-        else:
-            sample = None
-
-            def pair(t, e1, e2, de1, de2):           # u(t) alone: the errors (against 0) are unused
-                u1, u2 = evaluate(t, None, None)
-                return u1, u2
-
-        def rk4(t_ns, q1, q2, v1, v2, tau1, tau2):
-            for t0, h, half, sixth, t_half, t_end in plan:
-                t0, t_half, t_end = t_ns + t0, t_ns + t_half, t_ns + t_end
-                if sample is None:
-                    r1 = r2 = w1 = w2 = m1 = m2 = n1 = n2 = k1 = k2 = l1 = l2 = 0.0
-                else:
-                    (r1, r2), (w1, w2), _ = sample(t0)
-                    (m1, m2), (n1, n2), _ = sample(t_half)
-                    (k1, k2), (l1, l2), _ = sample(t_end)
-                s_half = t_half * 1e-9
-                # q̈ of eq. (1) at each stage with τ held and u(t, e, ė), the reference (r, w),
-                # (m, n), (k, l) at the stage times; dq/dt = q̇, so the position stages are the
-                # velocity stages of the previous slope.
-                u1, u2 = pair(t0 * 1e-9, q1 - r1, q2 - r2, v1 - w1, v2 - w2)
-                a1, b1 = acceleration(q1, q2, v1, v2, tau1 - u1, tau2 - u2)
-                v21, v22 = v1 + half * a1, v2 + half * b1
-                p1, p2 = q1 + half * v1, q2 + half * v2
-                u1, u2 = pair(s_half, p1 - m1, p2 - m2, v21 - n1, v22 - n2)
-                a2, b2 = acceleration(p1, p2, v21, v22, tau1 - u1, tau2 - u2)
-                v31, v32 = v1 + half * a2, v2 + half * b2
-                p1, p2 = q1 + half * v21, q2 + half * v22
-                u1, u2 = pair(s_half, p1 - m1, p2 - m2, v31 - n1, v32 - n2)
-                a3, b3 = acceleration(p1, p2, v31, v32, tau1 - u1, tau2 - u2)
-                v41, v42 = v1 + h * a3, v2 + h * b3
-                p1, p2 = q1 + h * v31, q2 + h * v32
-                u1, u2 = pair(t_end * 1e-9, p1 - k1, p2 - k2, v41 - l1, v42 - l2)
-                a4, b4 = acceleration(p1, p2, v41, v42, tau1 - u1, tau2 - u2)
-                q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
-                v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
-            return q1, q2, v1, v2
-
-        self._rk4 = (model, disturbance, trajectory, self.substeps, period_ns, rk4)
-        return rk4
-
     def step(self, t_ns, period_ns, q, qd, tau):
-        """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held."""
-        if self._two_link:
-            try:
-                q1, q2 = q.tolist() if isinstance(q, np.ndarray) else _floats(q)
-                v1, v2 = qd.tolist() if isinstance(qd, np.ndarray) else _floats(qd)
-                tau1, tau2 = tau.tolist() if isinstance(tau, np.ndarray) else _floats(tau)
-                cached = self._rk4          # as _two_link_rk4's cache check, without the call
-                if (cached[0] is self.model and cached[1] is self.disturbance and cached[2] is self.trajectory
-                        and cached[3] == self.substeps and cached[4] == period_ns):
-                    rk4 = cached[5]
-                else:
-                    rk4 = self._two_link_rk4(period_ns)
-                q1, q2, v1, v2 = rk4(t_ns, q1, q2, v1, v2, tau1, tau2)
-            except (ValueError, OverflowError):     # math.cos(inf): report it like any divergence
-                self.check_state(t_ns + period_ns, np.full(2, np.nan), np.full(2, np.nan))
-            else:
-                q, qd = np.array((q1, q2)), np.array((v1, v2))
-                limit = self.state_limit
-                # Written so that NaN fails the comparison too.
-                if not (abs(q1) < limit and abs(q2) < limit and abs(v1) < limit and abs(v2) < limit):
-                    self.check_state(t_ns + period_ns, q, qd)
-                return q, qd
-        return self.step_generic(t_ns, period_ns, q, qd, tau)
-
-    def step_generic(self, t_ns, period_ns, q, qd, tau):
-        """``step`` in n-DOF array form: the plant as a batch of one (``core.batch.rk4_step``, the
-        code a sweep's batches run), for any ``ManipulatorModel``."""
-        q, qd, tau = (np.asarray(a, dtype=float)[None] for a in (q, qd, tau))
-        batch = self._batch
-        if batch is None or batch[0] is not self.model or batch[1] is not self.disturbance:
-            batch = self._batch = (self.model, self.disturbance, model_batch([self.model]),
-                                   DisturbanceBatch([self.disturbance], q.shape[1]))
-        q, qd = rk4_step(batch[2], batch[3], self.trajectory, self.substeps, t_ns, period_ns, q, qd, tau)
+        """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held: the
+        plant as a batch of one (``core.batch.rk4_step``, the code a sweep's batches run)."""
+        cached = self._kernel
+        if (cached[0] is not self.model or cached[1] is not self.disturbance or cached[2] != self.substeps
+                or cached[3] != period_ns):
+            model = model_batch([self.model])
+            disturbance = DisturbanceBatch([self.disturbance], self.model.n_joints)
+            cached = self._kernel = (self.model, self.disturbance, self.substeps, period_ns, model, disturbance,
+                                     PlantKernel(model, disturbance, self.substeps, period_ns))
+        try:
+            q, qd = rk4_step(cached[4], cached[5], self.trajectory, self.substeps, t_ns, period_ns, _row(q), _row(qd),
+                             _row(tau), cached[6])
+        except (ValueError, OverflowError):     # math.cos(inf) without JIT: report it like any divergence
+            q = qd = np.full((1, self.model.n_joints), np.nan)
         q, qd = q[0], qd[0]
-        self.check_state(t_ns + period_ns, q, qd)
+        limit = self.state_limit
+        for value in q.tolist() + qd.tolist():
+            if not abs(value) < limit:      # NaN fails the comparison too
+                self.check_state(t_ns + period_ns, q, qd)
         return q, qd
 
     def check_state(self, t_ns, q, qd):
@@ -253,7 +148,7 @@ class ControllerStep:
         self.effort_limit = None if effort_limit is None else np.asarray(effort_limit, dtype=float)
         self.default_period_ns = int(default_period_ns)
         self.last_t_ns = None
-        self._reference = None      # what the last command sampled: float lists (or sample_ns arrays)
+        self._reference = None      # what the last command sampled: sample_ns arrays
         self._limit = _EffortLimit()
 
     @property
@@ -271,13 +166,11 @@ class ControllerStep:
         last_t_ns, law = self.last_t_ns, self.law
         dt_ns = self.default_period_ns if last_t_ns is None else t_ns - last_t_ns
         self.last_t_ns = t_ns
-        # The float form when the trajectory has one and the law works on floats (n = 2); arrays
-        # for the n-joint array form (cached per time, shared with the plant's RK4 stages).
-        sample = getattr(self.trajectory, "sample_floats_ns", None) if law.n == 2 else None
-        reference = self._reference = self.trajectory.sample_ns(t_ns) if sample is None else sample(t_ns)
+        # Arrays cached per time by the trajectory (shared with the plant's RK4 stages).
+        reference = self._reference = self.trajectory.sample_ns(t_ns)
         try:
             tau = law.update(q, qd, reference, dt_ns * 1e-9)
-        except (ValueError, OverflowError):     # math.cos(inf) in a float fast path
+        except (ValueError, OverflowError):     # math.cos(inf) without JIT
             tau = np.full(len(q), np.nan)
         values = tau.tolist()
         if not all(map(math.isfinite, values)):

@@ -1,0 +1,51 @@
+"""The paper's equations as compiled kernels, each written once, over a leading batch axis.
+
+A kernel loops over B scenarios (B = 1: a node's or ``simulate``'s single run; B = thousands: a
+sweep's batch) on plain float arrays: state and gains packed per scenario (``law_terms``'s
+layouts). ``law_terms`` holds the laws' equations (3), (7)/(31), (9), (32), (10), (33), (34),
+(12)/(35); ``two_link`` the paper arm (40)–(44) and the RK4 of eq. (1).
+
+Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
+``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba``
+(``~/.cache/robust_pid_control/numba``) so that a read-only install tree (a colcon install, a
+system package) still caches; set ``NUMBA_CACHE_DIR`` to put it elsewhere. ``NUMBA_DISABLE_JIT=1``
+runs the same source as plain Python (debugging, coverage, mutation tools; slow).
+``warm_up()`` compiles (or loads from the cache) every kernel: the nodes call it at start-up, so
+that no control step pays for compilation.
+"""
+
+import os
+import sys
+from pathlib import Path
+
+
+def default_cache_dir():
+    """Where compiled kernels are cached when ``NUMBA_CACHE_DIR`` is not set."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return str(Path(base) / "robust_pid_control" / "numba")
+
+
+if not os.environ.get("NUMBA_CACHE_DIR"):
+    os.environ["NUMBA_CACHE_DIR"] = default_cache_dir()
+    if "numba" in sys.modules:        # imported before us: make it read the variable again
+        from numba.core import config as _numba_config
+        _numba_config.reload_config()
+
+import numba  # noqa: E402  (after NUMBA_CACHE_DIR is set)
+
+# error_model "numpy": x / 0.0 is ±inf or NaN, as in numpy arrays (a diverged state must reach the
+# divergence checks, not raise inside a kernel).
+njit = numba.njit(cache=True, error_model="numpy")
+
+
+def jit_disabled():
+    """True when ``NUMBA_DISABLE_JIT`` makes the kernels plain Python."""
+    return bool(numba.config.DISABLE_JIT)
+
+
+def warm_up():
+    """Compile (or load from the cache) every kernel the laws and the plant call, with the
+    argument types they are called with; seconds on the first run, milliseconds cached."""
+    from robust_pid_control.core.kernels import law_terms, two_link
+    law_terms.warm_up()
+    two_link.warm_up()

@@ -1,0 +1,165 @@
+"""The paper's 2-link planar arm, eqs. (40)–(44), and RK4 of eq. (1) on it, as kernels.
+
+A model is a row of ``CONSTANTS`` (``constants_of``); a batch of models is a (B, K) array.
+G₁ and ψ₁₁ carry cos q₁ (the paper prints cos q₂: a misprint, NOTES.md). The scalar functions
+take one model's row; the ``*_batch`` kernels loop over B rows. Operation order is fixed (the
+constant products are those ``constants_of`` computes once), so every caller gets the same bits.
+"""
+
+import math
+
+import numpy as np
+
+from robust_pid_control.core.kernels import njit
+
+# p1, p2, p3 of (44); g; (m1 + m2) r1 and m2 r2 of G (41); g / r1 of Ψ (44); m2 r1 r2 of C (40).
+CONSTANTS = ("p1", "p2", "p3", "g", "g1", "g2", "g_over_r1", "h")
+P1, P2, P3, GRAVITY, G1, G2, G_OVER_R1, H = range(len(CONSTANTS))
+
+
+def constants_of(arm):
+    """The (K,) row of ``TwoLinkPlanarArm`` ``arm``."""
+    m1, m2, r1, r2, g = arm.m1, arm.m2, arm.r1, arm.r2, arm.g
+    return np.array(((m1 + m2) * r1**2, m2 * r2**2, m2 * r1 * r2, g, (m1 + m2) * r1, m2 * r2, g / r1,
+                     m2 * r1 * r2))
+
+
+@njit
+def mass(c, q2):
+    """(M11, M12, M22) of (41) at q₂ (M21 = M12)."""
+    c2 = math.cos(q2)
+    return c[P1] + c[P2] + 2.0 * c[P3] * c2, c[P2] + c[P3] * c2, c[P2]
+
+
+@njit
+def coriolis(c, q2, v1, v2):
+    """(C11, C12, C21, C22) of (40): [[−h q̇₂, −h (q̇₁ + q̇₂)], [h q̇₁, 0]], h = m2 r1 r2 sin q₂."""
+    h = c[H] * math.sin(q2)
+    return -h * v2, -h * (v1 + v2), h * v1, 0.0 * h
+
+
+@njit
+def gravity(c, q1, q2):
+    """(G1, G2) of (41), cos q₁ in G1."""
+    c12 = math.cos(q1 + q2)
+    return c[GRAVITY] * (c[G1] * math.cos(q1) + c[G2] * c12), c[GRAVITY] * (c[G2] * c12)
+
+
+@njit
+def regressor(c, q1, q2, v1, v2, k1, k2, a1, a2, psi):
+    """Ψ(q, q̇, q̇k, q̈k) of (44) into ``psi`` (2, 3), ψ₁₁ with cos q₁."""
+    s2, c2 = math.sin(q2), math.cos(q2)
+    g12 = c[G_OVER_R1] * math.cos(q1 + q2)
+    psi12 = a1 + a2
+    psi[0, 0] = a1 + c[G_OVER_R1] * math.cos(q1)
+    psi[0, 1] = psi12
+    psi[0, 2] = (2.0 * a1 + a2) * c2 - v2 * k1 * s2 - (v1 + v2) * k2 * s2 + g12
+    psi[1, 0] = 0.0
+    psi[1, 1] = psi12
+    psi[1, 2] = v1 * k1 * s2 + a1 * c2 + g12
+
+
+@njit
+def acceleration(c, q1, q2, v1, v2, f1, f2):
+    """q̈ = M⁻¹ (f − C q̇ − G) of eq. (1) for the net torque f = τ − u, by Cramer's rule."""
+    c2, s2 = math.cos(q2), math.sin(q2)
+    c12 = math.cos(q1 + q2)
+    h = c[P3] * s2
+    p2, p3 = c[P2], c[P3]
+    bias1 = -h * v2 * v1 - h * (v1 + v2) * v2 + c[GRAVITY] * (c[G1] * math.cos(q1) + c[G2] * c12)  # (C q̇ + G)₁
+    bias2 = h * v1 * v1 + c[GRAVITY] * c[G2] * c12                                                  # (C q̇ + G)₂
+    m11, m12 = c[P1] + p2 + 2.0 * p3 * c2, p2 + p3 * c2                                             # M of (41)
+    r1, r2 = f1 - bias1, f2 - bias2
+    det = m11 * p2 - m12 * m12
+    return (p2 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
+
+
+# -- batch forms ----------------------------------------------------------------------------
+@njit
+def regressor_batch(constants, q, qd, qd_k, qdd_k, psi):
+    """Ψ (B, 2, 3) of (44) for B models (rows of ``constants``) at (B, 2) arguments."""
+    for b in range(q.shape[0]):
+        regressor(constants[b], q[b, 0], q[b, 1], qd[b, 0], qd[b, 1], qd_k[b, 0], qd_k[b, 1], qdd_k[b, 0],
+                  qdd_k[b, 1], psi[b])
+
+
+@njit
+def terms_batch(constants, q, qd, mass_out, coriolis_out, gravity_out):
+    """M (B, 2, 2), C (B, 2, 2), G (B, 2) of (40), (41)."""
+    for b in range(q.shape[0]):
+        c = constants[b]
+        m11, m12, m22 = mass(c, q[b, 1])
+        mass_out[b, 0, 0], mass_out[b, 0, 1], mass_out[b, 1, 0], mass_out[b, 1, 1] = m11, m12, m12, m22
+        c11, c12, c21, c22 = coriolis(c, q[b, 1], qd[b, 0], qd[b, 1])
+        coriolis_out[b, 0, 0], coriolis_out[b, 0, 1], coriolis_out[b, 1, 0], coriolis_out[b, 1, 1] = c11, c12, c21, c22
+        gravity_out[b, 0], gravity_out[b, 1] = gravity(c, q[b, 0], q[b, 1])
+
+
+@njit
+def acceleration_batch(constants, q, qd, net_torque, out):
+    for b in range(q.shape[0]):
+        out[b, 0], out[b, 1] = acceleration(constants[b], q[b, 0], q[b, 1], qd[b, 0], qd[b, 1], net_torque[b, 0],
+                                            net_torque[b, 1])
+
+
+# -- RK4 of eq. (1) with τ held over one period ------------------------------------------------
+TABULATED, AFFINE = 0, 1     # how the kernel gets u: given at the stage times, or u = c + k_e e + k_ė ė
+
+
+@njit
+def _disturbance(kind, table, affine, b, s, stage, e1, e2, de1, de2):
+    """u (u1, u2) of scenario b at stage time ``stage`` (0: t0, 1: t0 + h/2, 2: t0 + h) of sub-step s."""
+    if kind == AFFINE:
+        k_e, k_de = affine[b, 2], affine[b, 3]
+        return affine[b, 0] + k_e * e1 + k_de * de1, affine[b, 1] + k_e * e2 + k_de * de2
+    return table[b, s, stage, 0], table[b, s, stage, 1]
+
+
+@njit
+def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_out):
+    """(q, q̇) (B, 2) one control period later: eq. (1) by RK4 sub-steps with τ held.
+
+    ``steps`` (S, 3): h, h/2, h/6 (s) of each sub-step; ``reference`` (S, 3, 2, 2): (q_d, q̇_d) at
+    the stage times t0, t0 + h/2, t0 + h (the errors of an affine u; zeros when unused); u by
+    ``kind``: AFFINE from ``affine`` (B, 4) = (c1, c2, k_e, k_ė), else TABULATED ``table``
+    (B, S, 3, 2). dq/dt = q̇, so the position stages are the velocity stages of the previous slope."""
+    for b in range(q.shape[0]):
+        c = constants[b]
+        q1, q2, v1, v2 = q[b, 0], q[b, 1], qd[b, 0], qd[b, 1]
+        tau1, tau2 = tau[b, 0], tau[b, 1]
+        for s in range(steps.shape[0]):
+            h, half, sixth = steps[s, 0], steps[s, 1], steps[s, 2]
+            r = reference[s]
+            u1, u2 = _disturbance(kind, table, affine, b, s, 0, q1 - r[0, 0, 0], q2 - r[0, 0, 1],
+                                  v1 - r[0, 1, 0], v2 - r[0, 1, 1])
+            a1, b1 = acceleration(c, q1, q2, v1, v2, tau1 - u1, tau2 - u2)
+            v21, v22 = v1 + half * a1, v2 + half * b1
+            p1, p2 = q1 + half * v1, q2 + half * v2
+            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[1, 0, 0], p2 - r[1, 0, 1],
+                                  v21 - r[1, 1, 0], v22 - r[1, 1, 1])
+            a2, b2 = acceleration(c, p1, p2, v21, v22, tau1 - u1, tau2 - u2)
+            v31, v32 = v1 + half * a2, v2 + half * b2
+            p1, p2 = q1 + half * v21, q2 + half * v22
+            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[1, 0, 0], p2 - r[1, 0, 1],
+                                  v31 - r[1, 1, 0], v32 - r[1, 1, 1])
+            a3, b3 = acceleration(c, p1, p2, v31, v32, tau1 - u1, tau2 - u2)
+            v41, v42 = v1 + h * a3, v2 + h * b3
+            p1, p2 = q1 + h * v31, q2 + h * v32
+            u1, u2 = _disturbance(kind, table, affine, b, s, 2, p1 - r[2, 0, 0], p2 - r[2, 0, 1],
+                                  v41 - r[2, 1, 0], v42 - r[2, 1, 1])
+            a4, b4 = acceleration(c, p1, p2, v41, v42, tau1 - u1, tau2 - u2)
+            q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
+            v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
+        q_out[b, 0], q_out[b, 1], qd_out[b, 0], qd_out[b, 1] = q1, q2, v1, v2
+
+
+def warm_up():
+    c = np.ones((1, len(CONSTANTS)))
+    two = np.zeros((1, 2))
+    regressor_batch(c, two, two, two, two, np.empty((1, 2, 3)))
+    terms_batch(c, two, two, np.empty((1, 2, 2)), np.empty((1, 2, 2)), np.empty((1, 2)))
+    acceleration_batch(c, two, two, two, np.empty((1, 2)))
+    steps = np.array([[1e-3, 5e-4, 1e-3 / 6.0]])
+    for kind in (TABULATED, AFFINE):
+        rk4(c, two, two, two, steps, np.zeros((1, 3, 2, 2)), kind, np.zeros((1, 1, 3, 2)), np.zeros((1, 4)),
+            np.empty((1, 2)), np.empty((1, 2)))
