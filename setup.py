@@ -37,7 +37,8 @@ setup(
     # The ROS 2 wheels (rclpy, message packages) are deliberately absent: a ROS install
     # provides them, and the standalone set-up installs them from requirements-ros.txt.
     # pin (Pinocchio) and example-robot-data: the URDF models (core/urdf_model.py, core/robots.py).
-    install_requires=["setuptools", "numpy", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
+    # numba: the compiled kernels of core/kernels/ (python3-numba on a ROS install).
+    install_requires=["setuptools", "numpy", "numba", "pyyaml", "matplotlib", "mcap", "mcap-ros2-support",
                       "zstandard", "lz4", "pin", "example-robot-data"],
     # sweep writes Parquet (pyarrow); --ray needs ray. Both optional: sweep says how to install them.
     extras_require={"sweep": ["pyarrow"], "ray": ["pyarrow", "ray"],

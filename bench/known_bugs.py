@@ -4,9 +4,10 @@
     .venv/bin/python bench/known_bugs.py test/test_laws.py    # only these test files
 
 Each bug is a textual edit of ``robust_pid_control/core/`` (the four that once survived the
-core tests, in the 2-joint scalar form and in the n-DOF array form separately). The copy is put
-first on PYTHONPATH (and ``python -P`` keeps the checkout off sys.path), so the checkout is
-never modified. Exit status 1 if any bug survives.
+core tests; each equation has one form now, the kernels of core/kernels/law_terms.py, so each
+bug is planted once). The copy is put first on PYTHONPATH (and ``python -P`` keeps the checkout
+off sys.path), so the checkout is never modified; its kernels compile into a cache of its own.
+Exit status 1 if any bug survives.
 """
 
 import os
@@ -19,32 +20,24 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 CORE_TESTS = ["test/test_laws.py", "test/test_laws_terms.py", "test/test_model.py", "test/test_simulation.py"]
-LAWS = "robust_pid_control/core/laws.py"
-BATCH = "robust_pid_control/core/batch.py"      # the array form of the laws (batches and n != 2)
+LAW_TERMS = "robust_pid_control/core/kernels/law_terms.py"      # the laws' equations, one form
 
 # (name, file, text, replacement): the text must occur exactly once.
 BUGS = [
-    ("bound_leakage sign flipped (scalar form)", LAWS,
-     "xi * x_norm - self.bound_leakage * b_hat)", "xi * x_norm + self.bound_leakage * b_hat)"),
-    ("bound_leakage sign flipped (array form)", BATCH,
-     "xi * x_norm - self.bound_leakage * b_hat)", "xi * x_norm + self.bound_leakage * b_hat)"),
-    ("epsilon_floor ignored (scalar form)", LAWS,
-     "self.epsilon = max(epsilon * decay, self.epsilon_floor)", "self.epsilon = epsilon * decay"),
-    ("epsilon_floor ignored (array form)", BATCH,
-     "self.epsilon = np.maximum(self.epsilon * self._decay[1], self.epsilon_floor)",
-     "self.epsilon = self.epsilon * self._decay[1]"),
-    ("xi without the norm of the integral error (scalar form)", LAWS,
-     "max(1.0, e_norm, de_norm, ie_norm)", "max(1.0, e_norm, de_norm)"),
-    ("xi without the norm of the integral error (array form, (32) and (33))", BATCH,
-     "xi = np.maximum(np.maximum(np.maximum(1.0, e_norm), de_norm), ie_norm)",
-     "xi = np.maximum(np.maximum(1.0, e_norm), de_norm)"),
-    ("PD + gravity without G(q) (its only form)", BATCH,
-     "tau = -self.kp * e - self.kd * de + self.model.gravity_vector(q)", "tau = -self.kp * e - self.kd * de"),
+    ("bound_leakage sign flipped", LAW_TERMS,
+     "xi * x_norm - g[scalars + LEAKAGE] * b_hat)", "xi * x_norm + g[scalars + LEAKAGE] * b_hat)"),
+    ("epsilon_floor ignored", LAW_TERMS,
+     "s[n + m + 1] = _larger(decayed, g[scalars + FLOOR])", "s[n + m + 1] = decayed"),
+    ("xi without the norm of the integral error ((32) and (33))", LAW_TERMS,
+     "_larger(_larger(_larger(1.0, e_norm), de_norm), ie_norm)", "_larger(_larger(1.0, e_norm), de_norm)"),
+    ("PD + gravity without G(q)", LAW_TERMS,
+     "out[4 * n + i] = -g[i] * e[i] - g[n + i] * de[i] + gravity[b, i]",
+     "out[4 * n + i] = -g[i] * e[i] - g[n + i] * de[i]"),
 ]
 
 
 def environment(copy):
-    return {**os.environ, "PYTHONPATH": str(copy)}
+    return {**os.environ, "PYTHONPATH": str(copy), "NUMBA_CACHE_DIR": str(copy / "numba-cache")}
 
 
 def failing_tests(copy, tests):

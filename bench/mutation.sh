@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
-# Mutation testing of the pure core (core/laws.py, core/model.py, core/simulation.py) with mutmut.
+# Mutation testing of the pure core (core/laws.py, core/model.py, core/simulation.py and the
+# kernels of core/kernels/) with mutmut, the kernels run as Python (NUMBA_DISABLE_JIT=1: mutmut
+# rewrites functions, which numba cannot compile).
 #
 #   bench/mutation.sh                 # mutate, run the pure-core tests against every mutant
 #   MUTATION_JOBS=1 bench/mutation.sh # fewer workers on a busy machine
@@ -18,7 +20,9 @@ VENV=${VENV:-$ROOT/.venv}
 WORK=${MUTATION_DIR:-/tmp/robust_pid_control-mutation}
 JOBS=${MUTATION_JOBS:-2}
 TESTS=${MUTATION_TESTS:-"test_laws.py test_laws_terms.py test_model.py test_simulation.py test_core_edges.py"}
-MUTATE="robust_pid_control/core/laws.py robust_pid_control/core/model.py robust_pid_control/core/simulation.py"
+MUTATE="robust_pid_control/core/laws.py robust_pid_control/core/model.py robust_pid_control/core/simulation.py
+        robust_pid_control/core/kernels/law_terms.py robust_pid_control/core/kernels/two_link.py"
+export NUMBA_DISABLE_JIT=1
 
 if [[ ${1:-} == --show ]]; then
     cd "$WORK" && exec "$VENV/bin/mutmut" results

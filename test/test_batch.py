@@ -1,7 +1,7 @@
-"""The batched form (core/batch.py) against the other forms: the 2-joint scalar fast path of the
-laws and the plant, a batch of one (``update_generic``, ``step_generic``) and batches of many
-different scenarios agree to the bit on the paper's arm; any ``ManipulatorModel`` (n joints, no
-batched methods) runs through the same code scenario by scenario."""
+"""Batches (core/batch.py): a single run is a batch of one through the same kernels, so a law's
+``update`` and a LawBatch holding copies of it, the plant's ``step`` and a batch of plants, and
+batches of many different scenarios agree to the bit on the paper's arm; any ``ManipulatorModel``
+(n joints, no batched methods) runs through the same code scenario by scenario."""
 
 import numpy as np
 import pytest
@@ -41,18 +41,21 @@ def varying_states(count, seed=5):
 
 @pytest.mark.parametrize("name", list(LAWS))
 @pytest.mark.parametrize("settings", VARIANTS)
-def test_scalar_path_and_batch_of_one_agree_to_the_bit(name, settings):
-    """τ and the internals to the bit; the Lyapunov value (a diagnostic outside the loop, computed
-    as x M x + ... with matrix products in the array form) to 1e-12."""
-    fast, generic = (make_law(name, ARMS[1], settings, truth=(ARMS[0], 12.0)) for _ in range(2))
-    loop = [i for i, label in enumerate(fast.labels) if label != "lyapunov"]
+def test_a_law_and_a_batch_of_one_agree_to_the_bit(name, settings):
+    """A law's ``update`` steps its own state row in place; a LawBatch of it copies the state
+    in (``load``) and out (``store``): τ, every internal (V included) and the state agree."""
+    law, copy = (make_law(name, ARMS[1], settings, truth=(ARMS[0], 12.0)) for _ in range(2))
+    batch = LawBatch([copy])
+    n = law.n
     for q, qd, reference in varying_states(200):
-        assert np.array_equal(fast.update(q, qd, reference, DT), generic.update_generic(q, qd, reference, DT))
-        assert np.array_equal(fast.snapshot()[loop], generic.snapshot()[loop])
-        assert fast.snapshot() == pytest.approx(generic.snapshot(), rel=1e-12, abs=1e-12)
-    if fast.adaptive:
-        assert np.array_equal(fast.parameter_estimate, generic.parameter_estimate)
-        assert np.array_equal(fast.integral_error, generic.integral_error)
+        internals = batch.step(q[None], qd[None], *(np.asarray(v, dtype=float)[None] for v in reference), DT)
+        assert np.array_equal(law.update(q, qd, reference, DT), internals[0, 4 * n:5 * n])
+        assert np.array_equal(law.snapshot(), internals[0])
+    batch.store([copy])
+    assert np.array_equal(law.state, copy.state)
+    if law.adaptive:
+        assert np.array_equal(law.parameter_estimate, copy.parameter_estimate)
+        assert not np.array_equal(law.parameter_estimate, make_law(name, ARMS[1], settings).parameter_estimate)
 
 
 @pytest.mark.parametrize("name", list(LAWS))
@@ -66,8 +69,7 @@ def test_a_batch_of_different_laws_equals_each_law_run_alone(name):
     for q, qd, reference in varying_states(100, seed=7):
         qs = np.array([q + 0.01 * i for i in range(len(laws))])
         refs = [np.tile(np.asarray(v, dtype=float), (len(laws), 1)) for v in reference]
-        tau, e, _, x, pending = batch.torque(qs, np.tile(qd, (len(laws), 1)), *refs)
-        batch.advance(e, x, pending, DT)
+        tau = batch.step(qs, np.tile(qd, (len(laws), 1)), *refs, DT)[:, 8:10]      # τ: columns 4n:5n
         for i, law in enumerate(alone):
             assert np.array_equal(tau[i], law.update(qs[i], qd, reference, DT)), i
     batch.store(laws)
@@ -81,17 +83,21 @@ def test_a_batch_of_different_laws_equals_each_law_run_alone(name):
 @pytest.mark.parametrize("disturbance", [AffineDisturbance((1.0, -2.0), 3.0, 4.0),
                                          SinusoidalDisturbance((2.0, 1.0), 5.0), RandomDisturbance((3.0, 3.0), seed=4)])
 @pytest.mark.parametrize("substeps", [1, 3])
-def test_batched_rk4_equals_the_float_path_and_step_generic_for_each_plant(disturbance, substeps):
+def test_batched_rk4_equals_each_plant_and_the_array_form(disturbance, substeps):
+    """The kernel's batch of three arms, each arm's own ``step`` (a batch of one) and the array
+    form of the same stages over the models' methods (``ModelBatch``, as for URDF arms)."""
     plants = [ArmPlant(arm, disturbance, TRAJECTORY, substeps) for arm in ARMS]
     rng = np.random.default_rng(2)
     q, qd, tau = rng.uniform(-1, 1, (3, 2)), rng.uniform(-2, 2, (3, 2)), rng.uniform(-20, 20, (3, 2))
     for t_ns in (0, 123_500_000, 999_000_000):
         batched = rk4_step(TwoLinkBatch(ARMS), DisturbanceBatch([disturbance] * 3, 2), TRAJECTORY, substeps, t_ns,
                            500_000, q, qd, tau)
+        array_form = rk4_step(ModelBatch(ARMS), DisturbanceBatch([disturbance] * 3, 2), TRAJECTORY, substeps, t_ns,
+                              500_000, q, qd, tau)
         for i, plant in enumerate(plants):
-            fast = plant.step(t_ns, 500_000, q[i], qd[i], tau[i])
-            generic = plant.step_generic(t_ns, 500_000, q[i], qd[i], tau[i])
-            for a, b, c in zip(fast, generic, (batched[0][i], batched[1][i]), strict=True):
+            single = plant.step(t_ns, 500_000, q[i], qd[i], tau[i])
+            for a, b, c in zip(single, (batched[0][i], batched[1][i]), (array_form[0][i], array_form[1][i]),
+                               strict=True):
                 assert np.array_equal(a, b) and np.array_equal(a, c)
 
 

@@ -61,18 +61,12 @@ def test_bad_gravity_is_rejected_by_name(value):
 
 
 def test_base_class_forms_equal_the_closed_forms_of_40_41_44():
-    """mass_rows, regressor_rows, the float closures, inverse and forward dynamics of the base
-    class (any n) against the 2-link closed forms: M q̈ + C q̇ + G, and q̈ back from it."""
+    """Inverse and forward dynamics of the base class (any n) against the 2-link closed forms:
+    M q̈ + C q̇ + G, and q̈ back from it."""
     generic = ArrayOnlyArm()
-    psi, mass = generic.regressor_function(), generic.mass_function()
     rng = np.random.default_rng(4)
     for _ in range(50):
-        q, qd, qd_k, qdd_k = (rng.uniform(-3, 3, 2) for _ in range(4))
-        assert np.allclose(generic.mass_rows(q.tolist()), ARM.mass_matrix(q), rtol=1e-14, atol=0)
-        assert np.allclose(mass(*q.tolist()), ARM.mass_matrix(q), rtol=1e-14, atol=0)
-        rows = generic.regressor_rows(q.tolist(), qd.tolist(), qd_k.tolist(), qdd_k.tolist())
-        assert np.allclose(rows, ARM.regressor(q, qd, qd_k, qdd_k), rtol=1e-14, atol=1e-14)
-        assert np.allclose(psi(*q, *qd, *qd_k, *qdd_k), rows, rtol=0, atol=0)
+        q, qd, qdd_k = (rng.uniform(-3, 3, 2) for _ in range(3))
         torque = generic.inverse_dynamics(q, qd, qdd_k)
         by_hand = ARM.mass_matrix(q) @ qdd_k + ARM.coriolis_matrix(q, qd) @ qd + ARM.gravity_vector(q)    # (1)
         assert np.allclose(torque, by_hand, rtol=1e-13, atol=1e-13)
@@ -100,21 +94,24 @@ def test_closed_loop_through_the_base_class_equals_the_closed_form_arm(name):
 
 
 def test_time_dependent_disturbance_without_a_trajectory_in_both_rk4_forms():
-    """u(t) alone (no reference needed): the generic RK4 evaluates it at t, t + h/2, t + h like the
-    float path; u = sin(2π t) at t ≈ 0.123 s moves the state, so a wrong t would show."""
-    plant = ArmPlant(ARM, SinusoidalDisturbance(amplitude=(50.0, 50.0)))
-    still = ArmPlant(ARM, SinusoidalDisturbance(amplitude=(0.0, 0.0)))
+    """u(t) alone (no reference needed): the kernel's table and the array-form RK4 of an arm given
+    through the interface evaluate it at t, t + h/2, t + h; u = sin(2π t) at t ≈ 0.123 s moves
+    the state, so a wrong t would show."""
+    disturbance = SinusoidalDisturbance(amplitude=(50.0, 50.0))
+    plant, interface = ArmPlant(ARM, disturbance), ArmPlant(ArrayOnlyArm(), disturbance)
+    still = ArmPlant(ArrayOnlyArm(), SinusoidalDisturbance(amplitude=(0.0, 0.0)))
     q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
-    fast, generic = plant.step(123_500_000, 500_000, q, qd, tau), plant.step_generic(123_500_000, 500_000, q, qd, tau)
-    for a, b in zip(fast, generic, strict=True):
-        assert a == pytest.approx(b, rel=1e-13, abs=1e-15)
-    assert np.abs(generic[1] - still.step_generic(123_500_000, 500_000, q, qd, tau)[1]).max() > 1e-3
+    kernel, generic = plant.step(123_500_000, 500_000, q, qd, tau), interface.step(123_500_000, 500_000, q, qd, tau)
+    for a, b in zip(kernel, generic, strict=True):
+        assert a == pytest.approx(b, rel=1e-12, abs=1e-14)
+    assert np.abs(generic[1] - still.step(123_500_000, 500_000, q, qd, tau)[1]).max() > 1e-3
 
 
 def test_generic_divergence_names_the_time_at_the_end_of_the_step():
-    plant = ArmPlant(ARM, NoDisturbance(), state_limit=10.0)
-    with pytest.raises(DivergenceError, match=r"diverged at t = 0\.2505 s"):
-        plant.step_generic(250_000_000, 500_000, np.zeros(2), np.zeros(2), np.array([1e9, 0.0]))
+    for model in (ArrayOnlyArm(), ARM):
+        plant = ArmPlant(model, NoDisturbance(), state_limit=10.0)
+        with pytest.raises(DivergenceError, match=r"diverged at t = 0\.2505 s"):
+            plant.step(250_000_000, 500_000, np.zeros(2), np.zeros(2), np.array([1e9, 0.0]))
 
 
 def test_effort_clamp_returns_the_command_itself_at_and_within_the_limits():

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from robust_pid_control.core.disturbance import AffineDisturbance
+from robust_pid_control.core.kernels.law_terms import DIAGONAL, gains_layout
 from robust_pid_control.core.laws import (
     LAWS,
     PAPER_LAWS,
@@ -385,24 +386,44 @@ def test_1kHz_diverges_when_the_effort_limit_does_not_bind(name):
         paper_run(name, 1000, 1.0, effort_limit=1e12)
 
 
+class InterfaceOnlyArm(ManipulatorModel):
+    """The paper's arm through the abstract interface alone (M, C, G, Ψ as arrays): a law on it
+    takes the kernels' n-joint route (Ψ and M filled by the model, as for a URDF arm)."""
+
+    n_joints, n_parameters = 2, 3
+
+    def mass_matrix(self, q):
+        return ARM.mass_matrix(q)
+
+    def coriolis_matrix(self, q, qd):
+        return ARM.coriolis_matrix(q, qd)
+
+    def gravity_vector(self, q):
+        return ARM.gravity_vector(q)
+
+    def regressor(self, q, qd, qd_k, qdd_k):
+        return ARM.regressor(q, qd, qd_k, qdd_k)
+
+    def parameters(self):
+        return ARM.parameters()
+
+
 @pytest.mark.parametrize("name", PAPER_LAWS)
 @pytest.mark.parametrize("settings", [{}, {"phi": [v for row in PHI for v in row]}, {"boundary_layer": 0.05}])
-def test_two_joint_scalar_form_equals_the_generic_array_form(name, settings):
-    """``update`` for n = 2 runs a float fast path; over 200 steps of a varying state it must
-    reproduce ``update_generic`` (τ, snapshot, P̂, ∫e, b̂, ε) to rounding (1e-12 relative)."""
-    fast, generic = (make_law(name, ARM, settings, truth=(ARM, sum(B))) for _ in range(2))
+def test_the_closed_form_route_equals_the_model_interface_route(name, settings):
+    """A law on the paper arm runs Ψ and M inside the kernel; on a model given only through its
+    methods (any n, a URDF arm) the caller fills them. Over 200 steps of a varying state both
+    give the same τ, snapshot, P̂, ∫e, b̂, ε (to the bit: the same equations, the same numbers)."""
+    closed = make_law(name, ARM, settings, truth=(ARM, sum(B)))
+    interface = InterfaceOnlyArm()
+    generic = make_law(name, interface, settings, truth=(interface, sum(B)))
     rng = np.random.default_rng(5)
     for k in range(200):
         q, qd = rng.uniform(-2, 2, 2), rng.uniform(-3, 3, 2)
         reference = CosineReference().sample(k * DT)
-        tau_fast, tau_generic = fast.update(q, qd, reference, DT), generic.update_generic(q, qd, reference, DT)
-        assert tau_fast == pytest.approx(tau_generic, rel=1e-12, abs=1e-12)
-        assert fast.snapshot() == pytest.approx(generic.snapshot(), rel=1e-12, abs=1e-12)
-    assert fast.parameter_estimate == pytest.approx(generic.parameter_estimate, rel=1e-12, abs=1e-15)
-    assert fast.integral_error == pytest.approx(generic.integral_error, rel=1e-12, abs=1e-15)
-    if fast.bound_adaptive:
-        assert (fast.bound_estimate, fast.epsilon) == pytest.approx((generic.bound_estimate, generic.epsilon),
-                                                                     rel=1e-12)
+        assert np.array_equal(closed.update(q, qd, reference, DT), generic.update(q, qd, reference, DT))
+        assert np.array_equal(closed.snapshot(), generic.snapshot())
+    assert np.array_equal(closed.state, generic.state)
 
 
 @pytest.mark.parametrize("name", PAPER_LAWS)
@@ -439,31 +460,32 @@ def test_state_attributes_read_as_array_copies_and_accept_assignment(name):
 
 
 @pytest.mark.parametrize("name", PAPER_LAWS)
-@pytest.mark.parametrize("settings", [{}, {"phi": [v for row in PHI for v in row]}, {"phi": [2.0, 3.0, 7.0]}])
-def test_unrolled_three_parameter_sums_equal_the_loops_to_the_bit(name, settings):
-    """For m = 3 the 2-joint form unrolls ΨP̂, the P̂ step of (10) and p̃ᵀΦ⁻¹p̃; with the
-    unrolling switched off (the sum()/zip loops) a closed-loop run gives the same bits."""
+@pytest.mark.parametrize("settings", [{}, {"phi": [2.0, 3.0, 7.0]}])
+def test_a_diagonal_phi_takes_the_same_values_through_the_full_matrix_form(name, settings):
+    """(10) and p̃ᵀΦ⁻¹p̃ of V have a diagonal branch (φ_j ψᵀx_j, p̃_j²/φ_j) and a full-matrix one
+    (Φ ψᵀx, p̃ᵀ Φ⁻¹ p̃): with the diagonal flag off, a diagonal Φ must give the same closed-loop
+    run to rounding (1e-9 relative over 0.3 s), and the flag must be set for a diagonal Φ."""
     runs = []
-    for unrolled in (True, False):
+    for diagonal in (True, False):
         law = make_law(name, ARM, settings, truth=(ARM, sum(B)))
-        law._three_parameters = unrolled
+        scalars = gains_layout(law.n, law.m)[5]
+        assert law.gains[0, scalars + DIAGONAL] == 1.0
+        law.gains[0, scalars + DIAGONAL] = float(diagonal)
         trajectory = SampledTrajectory.from_reference(CosineReference(), 0.3, 0.001)
         log = simulate_loop(ArmPlant(ARM, AffineDisturbance(), trajectory), ControllerStep(law, trajectory),
                             Q0, (0.0, 0.0), 500_000, 300_000_000, ["joint1", "joint2"])
         runs.append((log.tau, log.internals, log.final_q, log.final_qd, law.parameter_estimate))
-    for fast, loop in zip(*runs, strict=True):
-        assert np.array_equal(fast, loop)
+    for diagonal, full in zip(*runs, strict=True):
+        np.testing.assert_allclose(diagonal, full, rtol=1e-9, atol=1e-12)
+    assert make_law(name, ARM, {"phi": [v for row in PHI for v in row]}).gains[0, scalars + DIAGONAL] == 0.0
 
 
-def test_model_float_closures_keep_the_written_out_evaluation_order():
-    """``regressor_function`` / ``mass_function`` bind constants (g / r1, p1 + p2, 2 p3): they
-    must equal eqs. (41), (44) written out term by term in Python's evaluation order, to the
-    bit, as must the methods built on them and the base-class fallbacks."""
+def test_model_kernels_keep_the_written_out_evaluation_order():
+    """The kernels of (41), (44) (core/kernels/two_link.py) must equal the equations written out
+    term by term in Python's evaluation order, to the bit."""
     rng = np.random.default_rng(11)
     arm = TwoLinkPlanarArm(1.3, 0.7, 0.4, 0.9, 9.7)
     p1, p2, p3 = arm.parameters().tolist()
-    psi, mass = arm.regressor_function(), arm.mass_function()
-    base_psi, base_mass = ManipulatorModel.regressor_function(arm), ManipulatorModel.mass_function(arm)
     for _ in range(500):
         q, qd, qd_k, qdd_k = (rng.uniform(-4, 4, 2).tolist() for _ in range(4))
         (q1, q2), (v1, v2), (w1, w2), (a1, a2) = q, qd, qd_k, qdd_k
@@ -472,8 +494,6 @@ def test_model_float_closures_keep_the_written_out_evaluation_order():
         rows = ((a1 + arm.g / arm.r1 * math.cos(q1), a1 + a2,
                  (2.0 * a1 + a2) * c2 - v2 * w1 * s2 - (v1 + v2) * w2 * s2 + g12),
                 (0.0, a1 + a2, v1 * w1 * s2 + a1 * c2 + g12))                        # (44)
-        assert psi(*q, *qd, *qd_k, *qdd_k) == rows == arm.regressor_rows(q, qd, qd_k, qdd_k)
-        assert base_psi(*q, *qd, *qd_k, *qdd_k) == rows
+        assert arm.regressor(q, qd, qd_k, qdd_k).tolist() == [list(row) for row in rows]
         m = ((p1 + p2 + 2.0 * p3 * c2, p2 + p3 * c2), (p2 + p3 * c2, p2))            # (41)
-        assert mass(*q) == m == arm.mass_rows(q) == base_mass(*q)
-        assert arm.mass_entries(*q) == (m[0][0], m[0][1], m[1][1])
+        assert arm.mass_matrix(q).tolist() == [list(row) for row in m]

@@ -1,7 +1,7 @@
 """Terms of the laws that a loose tracking bound cannot see, each against its own equation:
 the σ-leakage on b̂ and the floor on ε (docs/paper.md), ξ = max(1, ‖e‖, ‖ė‖, ‖∫e‖) of (32),
-(33), and the Ĝ(q) of PD + gravity. Every law check runs in both forms of the code: the 2-joint
-scalar fast path (``update``) and the n-DOF array form (``update_generic``)."""
+(33), and the Ĝ(q) of PD + gravity. Each check runs the laws' one form, the kernels of
+core/kernels/law_terms.py, against the equation written out here."""
 
 import math
 
@@ -16,17 +16,10 @@ from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulat
 
 pytestmark = pytest.mark.core
 
-FORMS = ("scalar", "array")
 LAMBDA1 = LAMBDA2 = 40.0                     # Sec. 4.2
 DT = 0.0005                                  # 2 kHz
 R1, R2, M1, M2, G = 1.0, 0.8, 0.5, 0.5, 9.81
 
-
-def in_form(law, form):
-    """The law with ``update`` bound to the requested form (what ControllerStep calls)."""
-    if form == "array":
-        law.update = law.update_generic
-    return law
 
 
 def unknown_bound_step_by_hand(ie, p_hat, b_hat, epsilon, sigma=0.0, floor=0.0, integral=True):
@@ -62,11 +55,10 @@ def prepared(name, settings, ie, p_hat=(0.9, 0.3, 0.35), b_hat=3.0, epsilon=0.5)
 LARGE_IE = (1.5, -2.0)      # ‖∫e‖ = 2.5 > 1, ‖e‖ = 0.14, ‖ė‖ = 0.36: ξ is ‖∫e‖
 
 
-@pytest.mark.parametrize("form", FORMS)
-def test_xi_of_32_and_33_is_the_integral_error_norm_when_that_is_largest(form):
+def test_xi_of_32_and_33_is_the_integral_error_norm_when_that_is_largest():
     """ξ = max(1, ‖e‖, ‖ė‖, ‖∫e‖) (Sec. 3.2): with ‖∫e‖ = 2.5 the largest, V of (32) and the
     rate (33) use ξ = 2.5 (without ‖∫e‖ they would use 1: b̂ would grow 2.5× slower)."""
-    law = in_form(prepared("robust_adaptive_pid_unknown", {}, LARGE_IE), form)
+    law = prepared("robust_adaptive_pid_unknown", {}, LARGE_IE)
     tau, b_next, eps_next, xi = unknown_bound_step_by_hand(LARGE_IE, law.parameter_estimate, 3.0, 0.5)
     assert xi == pytest.approx(2.5)
     assert law.update(STATE["q"], STATE["qd"], REFERENCE, DT) == pytest.approx(tau, rel=1e-12, abs=1e-12)
@@ -74,10 +66,9 @@ def test_xi_of_32_and_33_is_the_integral_error_norm_when_that_is_largest(form):
     assert law.epsilon == pytest.approx(eps_next, rel=1e-12)
 
 
-@pytest.mark.parametrize("form", FORMS)
-def test_pd_unknown_bound_xi_leaves_out_the_integral(form):
+def test_pd_unknown_bound_xi_leaves_out_the_integral():
     """[26]: ξ = max(1, ‖e‖, ‖ė‖) — the PD law has no ∫e, so a ∫e assigned to it changes nothing."""
-    law = in_form(prepared("adaptive_pd_unknown", {}, LARGE_IE), form)
+    law = prepared("adaptive_pd_unknown", {}, LARGE_IE)
     law.integral_error = np.array(LARGE_IE)
     tau, b_next, _, xi = unknown_bound_step_by_hand(LARGE_IE, law.parameter_estimate, 3.0, 0.5, integral=False)
     assert xi == 1.0
@@ -85,23 +76,21 @@ def test_pd_unknown_bound_xi_leaves_out_the_integral(form):
     assert law.bound_estimate == pytest.approx(b_next, rel=1e-12)
 
 
-@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("name", ["robust_adaptive_pid_unknown", "adaptive_pd_unknown"])
-def test_bound_leakage_subtracts_sigma_b_hat_from_the_rate_33(name, form):
+def test_bound_leakage_subtracts_sigma_b_hat_from_the_rate_33(name):
     """σ-modification (docs/paper.md): db̂/dt = λ1 ξ ‖x‖ − σ b̂. With σ = 5, b̂ = 3 the step
     is 2 σ b̂ T = 0.015 lower than with the sign flipped, against a rel. tolerance of 1e-12."""
-    law = in_form(prepared(name, {"bound_leakage": 5.0}, LARGE_IE), form)
+    law = prepared(name, {"bound_leakage": 5.0}, LARGE_IE)
     _, b_next, _, _ = unknown_bound_step_by_hand(LARGE_IE, law.parameter_estimate, 3.0, 0.5, sigma=5.0,
                                                  integral=law.integral)
     law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
     assert law.bound_estimate == pytest.approx(b_next, rel=1e-12)
 
 
-@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("name", ["robust_adaptive_pid_unknown", "adaptive_pd_unknown"])
-def test_epsilon_floor_holds_epsilon_when_the_decay_34_would_pass_below_it(name, form):
+def test_epsilon_floor_holds_epsilon_when_the_decay_34_would_pass_below_it(name):
     """ε_{k+1} = max(ε_k e^{−λ2 T}, floor): 0.5 e^{−0.02} = 0.490 < floor 0.495 → 0.495."""
-    law = in_form(prepared(name, {"epsilon_floor": 0.495}, LARGE_IE), form)
+    law = prepared(name, {"epsilon_floor": 0.495}, LARGE_IE)
     _, _, eps_next, _ = unknown_bound_step_by_hand(LARGE_IE, law.parameter_estimate, 3.0, 0.5, floor=0.495)
     law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
     assert eps_next == 0.495 and law.epsilon == 0.495
@@ -109,10 +98,10 @@ def test_epsilon_floor_holds_epsilon_when_the_decay_34_would_pass_below_it(name,
 
 # -- many steps on the reference: closed forms --------------------------------------------
 
-def on_reference(name, settings, form, steps):
+def on_reference(name, settings, steps):
     """Run ``steps`` updates with the arm exactly on q_d = cos πt (e = ė = ∫e = 0, so x = 0):
     (33) reduces to db̂/dt = −σ b̂ and (34) to the decay of ε alone. Returns [(b̂_k, ε_k)]."""
-    law = in_form(make_law(name, ARM, settings), form)
+    law = make_law(name, ARM, settings)
     values = [(law.bound_estimate, law.epsilon)]
     for k in range(steps):
         q_d, qd_d, qdd_d = CosineReference().sample(k * DT)
@@ -121,22 +110,20 @@ def on_reference(name, settings, form, steps):
     return np.array(values)
 
 
-@pytest.mark.parametrize("form", FORMS)
-def test_with_zero_error_leakage_decays_b_hat_geometrically(form):
+def test_with_zero_error_leakage_decays_b_hat_geometrically():
     """Forward Euler of db̂/dt = −σ b̂: b̂_k = b̂(0) (1 − σT)^k. With σ = 5, b̂(0) = 3 over 2 s
     b̂ falls to 3·0.9975⁴⁰⁰⁰ = 1.3e-4 (the flipped sign would give 3·1.0025⁴⁰⁰⁰ ≈ 6.6e4)."""
     steps = 4000
-    values = on_reference("robust_adaptive_pid_unknown", {"b_hat0": 3.0, "bound_leakage": 5.0}, form, steps)
+    values = on_reference("robust_adaptive_pid_unknown", {"b_hat0": 3.0, "bound_leakage": 5.0}, steps)
     expected = 3.0 * (1.0 - 5.0 * DT) ** np.arange(steps + 1)
     np.testing.assert_allclose(values[:, 0], expected, rtol=1e-9)
 
 
-@pytest.mark.parametrize("form", FORMS)
-def test_epsilon_decays_as_34_and_stays_at_the_floor(form):
+def test_epsilon_decays_as_34_and_stays_at_the_floor():
     """ε_k = max(ε(0) e^{−λ2 kT}, floor): from 1 it reaches the floor 0.05 at t = ln 20 / 40 =
     74.9 ms and stays there (without the floor it would be e^{−80} = 1.8e-35 at 2 s)."""
     steps = 4000
-    values = on_reference("robust_adaptive_pid_unknown", {"epsilon_floor": 0.05}, form, steps)
+    values = on_reference("robust_adaptive_pid_unknown", {"epsilon_floor": 0.05}, steps)
     t = np.arange(steps + 1) * DT
     np.testing.assert_allclose(values[:, 1], np.maximum(np.exp(-LAMBDA2 * t), 0.05), rtol=1e-9)
     assert values[-1, 1] == 0.05
@@ -146,9 +133,9 @@ def test_epsilon_decays_as_34_and_stays_at_the_floor(form):
 
 # -- the paper's experiment with the remedies on ------------------------------------------
 
-def paper_run(name, settings, form, duration_s=1.5):
+def paper_run(name, settings, duration_s=1.5):
     trajectory = SampledTrajectory.from_reference(CosineReference(), duration_s, 0.001)
-    law = in_form(make_law(name, ARM, settings, warn=lambda message: None), form)
+    law = make_law(name, ARM, settings, warn=lambda message: None)
     plant = ArmPlant(ARM, AffineDisturbance(), trajectory)
     return simulate_loop(plant, ControllerStep(law, trajectory, None, 500_000), np.array(Q0), np.zeros(2),
                          500_000, round(duration_s * 1e9), ["joint1", "joint2"])
@@ -158,16 +145,15 @@ def _columns(log, kind):
     return log.internals[:, [log.labels.index(f"{kind}/joint{i}") for i in (1, 2)]]
 
 
-@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("name", ["robust_adaptive_pid_unknown", "adaptive_pd_unknown"])
-def test_leakage_and_floor_follow_33_34_on_every_step_of_the_papers_run(name, form):
+def test_leakage_and_floor_follow_33_34_on_every_step_of_the_papers_run(name):
     """The paper's run with σ = 5 and an ε floor of 0.1 (docs/results.md's remedy) for 1.5 s:
     on every logged step b̂_{k+1} = b̂_k + T(λ1 ξ_k ‖x_k‖ − σ b̂_k) with ξ_k = max(1, ‖e_k‖,
     ‖ė_k‖, ‖∫e_k‖) recomputed from the logged e, ė, ∫e, x, and ε_{k+1} = max(ε_k e^{−λ2 T}, 0.1).
     Because b̂_{k+1} is a convex combination of b̂_k and λ1 ξ_k ‖x_k‖ / σ (σT < 1), b̂ never exceeds
     max(b̂(0), max_k λ1 ξ_k ‖x_k‖ / σ). (With the sign of σ flipped the loop diverges at 0.57 s.)"""
     sigma = 5.0
-    log = paper_run(name, {"bound_leakage": sigma, "epsilon_floor": 0.1}, form)
+    log = paper_run(name, {"bound_leakage": sigma, "epsilon_floor": 0.1})
     e, de, ie, x = (_columns(log, kind) for kind in ("e", "de", "ie", "x"))
     assert np.array_equal(e, log.q - log.q_d)
     b_hat, epsilon = (log.internals[:, log.labels.index(label)] for label in ("b_hat", "epsilon"))
@@ -212,14 +198,11 @@ def test_pd_gravity_holds_the_arm_at_rest_at_a_set_point():
 
 # -- the other laws' internals, sgn(0), and the 0/0 guard of (32) ------------------------
 
-@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("name", ["pd_gravity", "computed_torque", "adaptive_pd_known", "adaptive_pd_unknown",
                                   "robust_adaptive_pid_known"])
-def test_published_x_is_the_sliding_variable_of_each_law(name, form):
+def test_published_x_is_the_sliding_variable_of_each_law(name):
     """x = ė + γe for the PD-type laws and the references ([25], [26]), x = ė + γe + ∫e for PID (3)."""
     law = make_law(name, ARM)
-    if law.adaptive:
-        in_form(law, form)
     law.integral_error = np.array(LARGE_IE)
     law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
     e, de = STATE["q"] - REFERENCE[0], STATE["qd"] - REFERENCE[1]
@@ -228,13 +211,12 @@ def test_published_x_is_the_sliding_variable_of_each_law(name, form):
     assert [snapshot["x/joint1"], snapshot["x/joint2"]] == pytest.approx(expected, rel=1e-12)
 
 
-@pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("joint", [0, 1])
 @pytest.mark.parametrize("name", ["robust_adaptive_pid_known", "adaptive_pd_known"])
-def test_sgn_of_a_zero_sliding_variable_is_zero_in_9(name, joint, form):
+def test_sgn_of_a_zero_sliding_variable_is_zero_in_9(name, joint):
     """v_i = −(b1 + …) sgn(x_i) with sgn(0) = 0: with one joint exactly on the reference (e_i =
     ė_i = 0, ∫e = 0, so x_i = 0) the robust term adds nothing there, and the torque stays finite."""
-    law = in_form(make_law(name, ARM), form)
+    law = make_law(name, ARM)
     q, qd = STATE["q"].copy(), STATE["qd"].copy()
     q[joint], qd[joint] = REFERENCE[0][joint], REFERENCE[1][joint]
     tau = law.update(q, qd, REFERENCE, DT)
@@ -249,12 +231,10 @@ def test_sgn_of_a_zero_sliding_variable_is_zero_in_9(name, joint, form):
     assert tau == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
-@pytest.mark.parametrize("form", FORMS)
-def test_robust_term_32_is_zero_when_b_hat_and_epsilon_are_zero(form):
+def test_robust_term_32_is_zero_when_b_hat_and_epsilon_are_zero():
     """(32) is 0/0 for b̂ = 0 and ε = 0 (ε underflows to 0.0 after ≈ 18.6 s at λ2 = 40 without a
     floor): the law takes V = 0, and τ is the PID part alone, finite."""
-    law = in_form(prepared("robust_adaptive_pid_unknown", {}, (0.0, 0.0), p_hat=(0.0, 0.0, 0.0), b_hat=0.0,
-                           epsilon=0.0), form)
+    law = prepared("robust_adaptive_pid_unknown", {}, (0.0, 0.0), p_hat=(0.0, 0.0, 0.0), b_hat=0.0, epsilon=0.0)
     tau = law.update(STATE["q"], STATE["qd"], REFERENCE, DT)
     e, de = STATE["q"] - REFERENCE[0], STATE["qd"] - REFERENCE[1]
     assert tau == pytest.approx(-np.array(KP) * e - np.array(KD) * de, rel=1e-12)

@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from robust_pid_control.core.batch import TwoLinkBatch
 from robust_pid_control.core.model import TwoLinkPlanarArm
 
 pytestmark = pytest.mark.core
@@ -126,10 +127,14 @@ def test_closed_form_forward_dynamics_equals_generic_solve(arm, q, qd, f):
 
 @settings(max_examples=50, deadline=None)
 @given(q=pair, qd=rates, qd_k=rates, qdd_k=rates)
-def test_float_rows_equal_the_array_forms(arm, q, qd, qd_k, qdd_k):
-    assert np.array_equal(np.array(arm.mass_rows(q.tolist())), arm.mass_matrix(q))
-    rows = arm.regressor_rows(q.tolist(), qd.tolist(), qd_k.tolist(), qdd_k.tolist())
-    assert np.array_equal(np.array(rows), arm.regressor(q, qd, qd_k, qdd_k))
+def test_batch_kernels_equal_the_models_methods(arm, q, qd, qd_k, qdd_k):
+    """The (B, …) kernels of a sweep and the model's methods: the same scalar kernels, the same bits."""
+    batch = TwoLinkBatch([arm])
+    assert np.array_equal(batch.mass_matrix(q[None])[0], arm.mass_matrix(q))
+    assert np.array_equal(batch.regressor(q[None], qd[None], qd_k[None], qdd_k[None])[0],
+                          arm.regressor(q, qd, qd_k, qdd_k))
+    assert np.array_equal(batch.forward_dynamics(q[None], qd[None], qdd_k[None])[0],
+                          arm.forward_dynamics(q, qd, qdd_k))
 
 
 @pytest.mark.parametrize("name", ["r1", "r2", "m1", "m2"])

@@ -28,6 +28,7 @@ COLCON = Path(sys.executable).with_name("colcon")
 # ROS packages found in the ament index need no entry: their rosdep key is their own name.
 KNOWN_IMPORTS = {
     "numpy": ("python3-numpy", "numpy"),
+    "numba": ("python3-numba", "numba"),
     "yaml": ("python3-yaml", "pyyaml"),
     "matplotlib": ("python3-matplotlib", "matplotlib"),
     "mcap": ("python3-mcap-pip", "mcap"),

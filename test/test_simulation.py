@@ -1,15 +1,20 @@
-"""The shared stepping code: integer-ns time, RK4 accuracy, the 2-DOF float path against the
-generic array form, divergence detection and effort clamping."""
+"""The shared stepping code: integer-ns time, RK4 accuracy, the paper arm's RK4 kernel against
+the array form, the kernels compiled and as plain Python (NUMBA_DISABLE_JIT), divergence
+detection and effort clamping."""
 
+import json
 import math
+import os
 import pickle
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.laws import make_law
-from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.reference import CosineReference, MultiSineReference, SampledTrajectory
 from robust_pid_control.core.simulation import (
@@ -45,16 +50,43 @@ def test_rk4_error_falls_sixteenfold_per_halving_of_the_step():
     assert all(12 < r < 20 for r in ratios), (errors, ratios)
 
 
+class InterfaceArm(ManipulatorModel):
+    """The paper's arm through the model interface alone: its plant runs the array form of RK4
+    (core.batch.rk4_step, as a URDF arm's does), with the closed-form q̈ per stage."""
+
+    n_joints, n_parameters = 2, 3
+
+    def mass_matrix(self, q):
+        return ARM.mass_matrix(q)
+
+    def coriolis_matrix(self, q, qd):
+        return ARM.coriolis_matrix(q, qd)
+
+    def gravity_vector(self, q):
+        return ARM.gravity_vector(q)
+
+    def regressor(self, q, qd, qd_k, qdd_k):
+        return ARM.regressor(q, qd, qd_k, qdd_k)
+
+    def parameters(self):
+        return ARM.parameters()
+
+    def forward_dynamics(self, q, qd, net_torque):
+        return ARM.forward_dynamics(q, qd, net_torque)
+
+
 @pytest.mark.parametrize("disturbance", [AffineDisturbance(), SinusoidalDisturbance(), NoDisturbance()])
 @pytest.mark.parametrize("substeps", [1, 3])
-def test_float_path_equals_the_generic_array_rk4(disturbance, substeps):
+def test_rk4_kernel_equals_the_array_form_rk4(disturbance, substeps):
+    """The paper arm's plant runs RK4 in a kernel (u affine inside it, or tabulated at the stage
+    times); a model given through its interface runs the same stages in array form: same bits."""
     plant = ArmPlant(ARM, disturbance, TRAJECTORY, substeps=substeps)
+    interface = ArmPlant(InterfaceArm(), disturbance, TRAJECTORY, substeps=substeps)
     q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
     for t_ns in (0, 123_500_000, 999_000_000):
-        fast = plant.step(t_ns, 500_000, q, qd, tau)
-        generic = plant.step_generic(t_ns, 500_000, q, qd, tau)
-        for a, b in zip(fast, generic, strict=True):
-            assert a == pytest.approx(b, rel=1e-13, abs=1e-15)
+        for a, b in zip(plant.step(t_ns, 500_000, q, qd, tau), interface.step(t_ns, 500_000, q, qd, tau),
+                        strict=True):
+            assert np.array_equal(a, b)
 
 
 def test_sample_times_are_integer_nanoseconds():
@@ -132,12 +164,15 @@ class ArrayOnlyDisturbance:
         return (1.2, 3.0, 0.2, 0.0)
 
 
-def test_float_path_falls_back_for_minimal_trajectories_and_disturbances():
+def test_a_disturbance_with_only_the_array_call_runs_the_array_form_rk4():
+    """A user disturbance without ``uses_errors`` (so error-dependent) and of no type the kernel
+    knows runs the array form; it equals the same affine u in the kernel, with a trajectory that
+    has ``sample_ns`` alone too."""
     q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
-    reference = ArmPlant(ARM, ArrayOnlyDisturbance(), TRAJECTORY).step_generic(5_000_000, 500_000, q, qd, tau)
+    kernel = ArmPlant(ARM, AffineDisturbance((1.0, -0.5), 3.0, -0.2), TRAJECTORY).step(5_000_000, 500_000, q, qd, tau)
     for plant in (ArmPlant(ARM, ArrayOnlyDisturbance(), OnlySampleNs(TRAJECTORY)),
                   ArmPlant(ARM, ArrayOnlyDisturbance(), TRAJECTORY)):
-        for a, b in zip(plant.step(5_000_000, 500_000, q, qd, tau), reference, strict=True):
+        for a, b in zip(plant.step(5_000_000, 500_000, q, qd, tau), kernel, strict=True):
             assert a == pytest.approx(b, rel=1e-13, abs=1e-15)
 
 
@@ -189,8 +224,8 @@ def test_controller_exposes_the_sampled_reference_as_arrays():
 
 
 @pytest.mark.parametrize("disturbance", [AffineDisturbance(), ArrayOnlyDisturbance(), SinusoidalDisturbance()])
-def test_cached_float_rk4_follows_a_new_trajectory_disturbance_or_period(disturbance):
-    """The float RK4 is built per configuration: swapping the trajectory (as arm_sim does once it
+def test_cached_plant_kernel_follows_a_new_trajectory_disturbance_or_period(disturbance):
+    """The plant's kernel set-up is built per configuration: swapping the trajectory (as arm_sim does once it
     arrives) or the disturbance, or changing the period, gives what a fresh plant gives, to the bit."""
     q, qd, tau = np.array([0.6, 0.3]), np.array([0.4, -1.2]), np.array([3.0, -1.5])
     plant = ArmPlant(ARM, NoDisturbance(), None)
@@ -202,15 +237,13 @@ def test_cached_float_rk4_follows_a_new_trajectory_disturbance_or_period(disturb
             assert np.array_equal(a, b)
 
 
-def test_acceleration_closure_keeps_the_written_out_evaluation_order():
-    """The plant's RK4 calls ``acceleration_function()`` (p1 + p2, 2 p3, g·m2 r2 bound): the same
-    bits as eq. (1) with (40), (41) written out in Python's evaluation order (for g = 0 too),
-    and the model survives pickling with its closures rebuilt."""
+def test_acceleration_kernel_keeps_the_written_out_evaluation_order():
+    """The plant's RK4 calls ``kernels.two_link.acceleration``: the same bits as eq. (1) with (40),
+    (41) written out in Python's evaluation order (for g = 0 too), and the model survives pickling."""
     rng = np.random.default_rng(21)
     for arm in (ARM, TwoLinkPlanarArm(1.3, 0.7, 0.4, 0.9, 9.7), TwoLinkPlanarArm(g=0.0)):
         p1, p2, p3 = arm.parameters().tolist()
         g1, g2 = (arm.m1 + arm.m2) * arm.r1, arm.m2 * arm.r2
-        acceleration = arm.acceleration_function()
         for _ in range(500):
             q1, q2, v1, v2, f1, f2 = values = rng.uniform(-5, 5, 6).tolist()
             h, c2, c12 = p3 * math.sin(q2), math.cos(q2), math.cos(q1 + q2)
@@ -219,10 +252,10 @@ def test_acceleration_closure_keeps_the_written_out_evaluation_order():
             m11, m12, m22 = p1 + p2 + 2.0 * p3 * c2, p2 + p3 * c2, p2
             det = m11 * m22 - m12 * m12
             expected = (m22 * r1 - m12 * r2) / det, (m11 * r2 - m12 * r1) / det
-            assert acceleration(*values) == expected == arm.acceleration(*values)
+            assert arm.acceleration(*values) == expected
         copy = pickle.loads(pickle.dumps(arm))
-        assert copy.acceleration(*values) == expected and copy.regressor_rows(*[values[:2]] * 4) == \
-            arm.regressor_rows(*[values[:2]] * 4)
+        assert copy.acceleration(*values) == expected
+        assert np.array_equal(copy.regressor(*[values[:2]] * 4), arm.regressor(*[values[:2]] * 4))
 
 
 def test_affine_disturbance_pair_closure_equals_evaluate_pair():
@@ -298,3 +331,53 @@ def test_sensor_noise_is_seen_by_the_controller_only_and_is_seeded():
     assert np.array_equal(again.q, noisy.q)
     with pytest.raises(ValueError, match=r"sensor_noise\.position_sigma = -1\.0: must be a finite number >= 0"):
         SensorNoise(-1.0, 0.0)
+
+
+# A short closed loop of every law family (with V, noise, an effort limit), printed as JSON: run
+# once compiled and once with NUMBA_DISABLE_JIT=1 (the kernels as the Python they are written in).
+JIT_PROBE = """
+import json, sys
+import numba
+from robust_pid_control.core.batch import simulate_batch
+from robust_pid_control.core.disturbance import AffineDisturbance
+from robust_pid_control.core.laws import make_law
+from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.noise import SensorNoise
+from robust_pid_control.core.reference import CosineReference, SampledTrajectory
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
+arm, nominal = TwoLinkPlanarArm(), TwoLinkPlanarArm(r1=1.1)
+trajectory = SampledTrajectory.from_reference(CosineReference(), 0.2, 0.001)
+out = {"jit_disabled": bool(numba.config.DISABLE_JIT)}
+for name in ("robust_adaptive_pid_unknown", "adaptive_pd_known", "computed_torque"):
+    plant = ArmPlant(arm, AffineDisturbance(), trajectory, effort_limit=[300.0, 60.0],
+                     sensor_noise=SensorNoise(1e-4, 1e-3, seed=2))
+    law = make_law(name, nominal, truth=(arm, 12.0))
+    log = simulate_loop(plant, ControllerStep(law, trajectory, [300.0, 60.0]), [0.6, 0.3], [0.0, 0.0],
+                        500_000, 100_000_000, ["j1", "j2"])
+    run = simulate_batch([make_law(name, model) for model in (nominal, arm)], [plant, plant], trajectory,
+                         [[0.6, 0.3]] * 2, [[0.0, 0.0]] * 2, 500_000, 200)
+    out[name] = [log.q.tolist(), log.tau.tolist(), log.internals.tolist(), run.q.tolist(), run.tau.tolist()]
+json.dump(out, sys.stdout)
+"""
+
+
+def probe_run(disable_jit):
+    environment = {key: value for key, value in os.environ.items() if key != "NUMBA_DISABLE_JIT"}
+    if disable_jit:
+        environment["NUMBA_DISABLE_JIT"] = "1"
+    result = subprocess.run([sys.executable, "-c", JIT_PROBE], env=environment, capture_output=True, text=True,
+                            check=False, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return json.loads(result.stdout)
+
+
+def test_the_kernels_run_the_same_as_plain_python_with_numba_disable_jit():
+    """NUMBA_DISABLE_JIT=1 runs the kernels' source as Python (for debugging, coverage, mutation
+    tools): a single run and a batch of every law family give the compiled numbers (1e-12)."""
+    compiled, python = probe_run(False), probe_run(True)
+    assert compiled.pop("jit_disabled") is False and python.pop("jit_disabled") is True
+    assert compiled.keys() == python.keys()
+    for name in compiled:
+        for a, b in zip(compiled[name], python[name], strict=True):
+            np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-12, atol=1e-12, err_msg=name)
+        assert np.abs(np.array(compiled[name][1])).max() > 1.0      # the loop did something

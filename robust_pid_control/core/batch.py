@@ -292,7 +292,7 @@ class PlantKernel:
         disturbance, kind = self.disturbance, self.disturbance.kernel_kind
         reference, table = self.no_reference, self.zero_table
         if kind == two_link.AFFINE:
-            reference = np.array([[trajectory.sample_floats_ns(t_ns + offset)[:2] for offset in offsets]
+            reference = np.array([[trajectory.sample_ns(t_ns + offset)[:2] for offset in offsets]
                                   for offsets in self.offsets])
         elif disturbance.kind is not NoDisturbance:
             table = np.ascontiguousarray(np.array(

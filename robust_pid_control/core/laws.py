@@ -16,6 +16,7 @@ import numpy as np
 
 from robust_pid_control.core.base_parameters import convert_estimate, estimate_coordinates
 from robust_pid_control.core.batch import LawBatch
+from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.law_terms import (
     BOUND,
     COMPUTED_TORQUE,
@@ -145,6 +146,7 @@ class ControlLaw:
         self._batch = None          # (model, truth, the LawBatch of this law alone)
         self._q = np.zeros(self.n)
         self.reset()
+        warm_up()           # compiled now, not in the first update
 
     # -- configuration -------------------------------------------------------------------
     def _validate(self, s):
@@ -230,8 +232,9 @@ class ControlLaw:
 
 
 def _row(values):
-    """A float sequence as a (1, n) C array (a view of a float array)."""
-    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
+    """A float sequence as a (1, n) writeable C array (a view of such a float array)."""
+    if (type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1
+            and values.flags.c_contiguous and values.flags.writeable):     # the types warm_up compiled for
         return values[None]
     return np.asarray(values, dtype=float).reshape(1, -1)
 

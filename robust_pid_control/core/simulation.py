@@ -15,6 +15,7 @@ import numpy as np
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import DisturbanceBatch, PlantKernel, model_batch, rk4_step
 from robust_pid_control.core.delay import CommandPipeline
+from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.reference import NS_PER_S
 
 
@@ -28,8 +29,9 @@ class DivergenceError(RuntimeError):
 
 
 def _row(values):
-    """A float sequence as a (1, n) C array (a view of a float array)."""
-    if type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1:
+    """A float sequence as a (1, n) writeable C array (a view of such a float array)."""
+    if (type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1
+            and values.flags.c_contiguous and values.flags.writeable):     # the types warm_up compiled for
         return values[None]
     return np.asarray(values, dtype=float).reshape(1, -1)
 
@@ -96,6 +98,7 @@ class ArmPlant:
         self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
         self._limit = _EffortLimit()
         self._kernel = (None,) * 7    # (model, disturbance, substeps, period, their batch forms, PlantKernel)
+        warm_up()                     # compiled now, not in the first step
 
     def measure(self, k, q, qd):
         """The measured (q, q̇) of state k (at t = k·T): the state itself without sensor noise."""

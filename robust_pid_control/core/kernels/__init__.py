@@ -43,9 +43,18 @@ def jit_disabled():
     return bool(numba.config.DISABLE_JIT)
 
 
+_warm = False
+
+
 def warm_up():
     """Compile (or load from the cache) every kernel the laws and the plant call, with the
-    argument types they are called with; seconds on the first run, milliseconds cached."""
+    argument types they are called with; once per process (a law and a plant call it when they
+    are built: a node's start-up, never its first control step). Seconds the first time on a
+    machine, a few hundred ms from the cache."""
+    global _warm
+    if _warm:
+        return
     from robust_pid_control.core.kernels import law_terms, two_link
     law_terms.warm_up()
     two_link.warm_up()
+    _warm = True

@@ -185,7 +185,7 @@ def adaptive_update(errors, psi, gains, state, truth, true_mass, kind, integral,
             estimate = 0.0
             for j in range(m):
                 estimate += psi_b[i, j] * p_hat[j]
-            out[i], out[n + i], out[2 * n + i], out[3 * n + i] = e[i], de[i], ie[i] if integral else 0.0, x[i]
+            out[i], out[n + i], out[2 * n + i], out[3 * n + i] = e[i], de[i], ie[i], x[i]
             out[4 * n + i] = feedback + estimate + robust[i]                   # (7) / (31)
         for j in range(m):
             out[5 * n + j] = p_hat[j]
