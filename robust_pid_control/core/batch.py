@@ -17,6 +17,16 @@ from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import NS_PER_S
 
 
+def as_row(values):
+    """A float sequence as a (1, n) writeable C array (a view of such an array): the argument
+    types ``kernels.warm_up`` compiled for (another layout would compile anew, mid-run)."""
+    if type(values) is np.ndarray and values.ndim == 1 and values.dtype == np.float64:
+        flags = values.flags
+        if flags.c_contiguous and flags.writeable:
+            return values[None]
+    return np.array(values, dtype=float).reshape(1, -1)
+
+
 def _one(value):
     """A single model's result as a batch of one (models may return any float sequence)."""
     return np.asarray(value, dtype=float)[None]
@@ -284,15 +294,19 @@ class PlantKernel:
         self.steps = np.array([plan[1:4] for plan in self.plan])
         self.offsets = [(plan[0], plan[4], plan[5]) for plan in self.plan]
         size = len(model.models)
-        self.no_reference = np.zeros((substeps, 3, 2, 2))
+        self.no_reference = np.zeros((substeps, 12))
         self.zero_table = np.zeros((size, substeps, 3, 2))
         self.affine = disturbance.affine_rows if disturbance.kernel_kind == two_link.AFFINE else np.zeros((size, 4))
 
     def step(self, t_ns, trajectory, q, qd, tau):
+        """``rk4_step`` of (B, 2) float arrays."""
+        q, qd, tau = (a if a.flags.c_contiguous and a.flags.writeable else np.array(a, dtype=float)
+                      for a in (q, qd, tau))
         disturbance, kind = self.disturbance, self.disturbance.kernel_kind
         reference, table = self.no_reference, self.zero_table
         if kind == two_link.AFFINE:
-            reference = np.array([[trajectory.sample_ns(t_ns + offset)[:2] for offset in offsets]
+            sample = trajectory.sample_ns
+            reference = np.array([np.concatenate([part for offset in offsets for part in sample(t_ns + offset)[:2]])
                                   for offsets in self.offsets])
         elif disturbance.kind is not NoDisturbance:
             table = np.ascontiguousarray(np.array(
@@ -311,7 +325,6 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
     The paper arms run ``PlantKernel`` (``kernel``: one built for these arguments, else built
     here); other models (Pinocchio's q̈ per stage) the same stages in array form."""
     kernel = kernel or PlantKernel(model, disturbance, substeps, period_ns)
-    q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
     if kernel.available and (trajectory is not None or disturbance.kernel_kind != two_link.AFFINE):
         return kernel.step(t_ns, trajectory, q, qd, tau)
     reference = trajectory is not None and disturbance.uses_errors

@@ -14,8 +14,8 @@ import warnings
 
 import numpy as np
 
-from robust_pid_control.core.base_parameters import convert_estimate, estimate_coordinates
-from robust_pid_control.core.batch import LawBatch
+from robust_pid_control.core.base_parameters import convert_estimate
+from robust_pid_control.core.batch import LawBatch, as_row, true_row
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.law_terms import (
     BOUND,
@@ -217,8 +217,8 @@ class ControlLaw:
         cached = self._batch
         if cached is None or cached[0] is not self.model or cached[1] is not self.truth:
             cached = self._batch = (self.model, self.truth, LawBatch([self], share_state=True))
-        q = _row(q)
-        internals = cached[2].step(q, _row(qd), *map(_row, reference), dt)
+        q = as_row(q)
+        internals = cached[2].step(q, as_row(qd), *map(as_row, reference), dt)
         self._q = q[0]
         self._snapshot = snapshot = internals[0]
         return snapshot[4 * self.n:5 * self.n]
@@ -229,14 +229,6 @@ class ControlLaw:
 
     def snapshot_dict(self):
         return dict(zip(self.labels, self.snapshot().tolist(), strict=True))
-
-
-def _row(values):
-    """A float sequence as a (1, n) writeable C array (a view of such a float array)."""
-    if (type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1
-            and values.flags.c_contiguous and values.flags.writeable):     # the types warm_up compiled for
-        return values[None]
-    return np.asarray(values, dtype=float).reshape(1, -1)
 
 
 class PDGravity(ControlLaw):
@@ -360,12 +352,6 @@ class _AdaptiveLaw(ControlLaw):
         return lyapunov(self.gains[0], n, m, errors, state[:n], state[n:n + m], true_row(self),
                         self.truth[0].mass_matrix(self._q), self.integral, self.bound_adaptive,
                         state[n + m], state[n + m + 1])
-
-
-def true_row(law):
-    """(P in P̂'s coordinates, b1 + b2 + b3 + b4) of ``law.truth``: the truth row of the kernels."""
-    true_model, bound_sum = law.truth
-    return np.append(estimate_coordinates(law.model, true_model), float(bound_sum))
 
 
 class _KnownBound(_AdaptiveLaw):

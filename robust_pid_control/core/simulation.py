@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
-from robust_pid_control.core.batch import DisturbanceBatch, PlantKernel, model_batch, rk4_step
+from robust_pid_control.core.batch import DisturbanceBatch, PlantKernel, as_row, model_batch, rk4_step
 from robust_pid_control.core.delay import CommandPipeline
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.reference import NS_PER_S
@@ -26,14 +26,6 @@ class DivergenceError(RuntimeError):
     def __init__(self, message, t_s=None):
         super().__init__(message)
         self.t_s = t_s
-
-
-def _row(values):
-    """A float sequence as a (1, n) writeable C array (a view of such a float array)."""
-    if (type(values) is np.ndarray and values.dtype == np.float64 and values.ndim == 1
-            and values.flags.c_contiguous and values.flags.writeable):     # the types warm_up compiled for
-        return values[None]
-    return np.asarray(values, dtype=float).reshape(1, -1)
 
 
 def clamp_effort(tau, effort_limit):
@@ -120,8 +112,8 @@ class ArmPlant:
             cached = self._kernel = (self.model, self.disturbance, self.substeps, period_ns, model, disturbance,
                                      PlantKernel(model, disturbance, self.substeps, period_ns))
         try:
-            q, qd = rk4_step(cached[4], cached[5], self.trajectory, self.substeps, t_ns, period_ns, _row(q), _row(qd),
-                             _row(tau), cached[6])
+            q, qd = rk4_step(cached[4], cached[5], self.trajectory, self.substeps, t_ns, period_ns, as_row(q),
+                             as_row(qd), as_row(tau), cached[6])
         except (ValueError, OverflowError):     # math.cos(inf) without JIT: report it like any divergence
             q = qd = np.full((1, self.model.n_joints), np.nan)
         q, qd = q[0], qd[0]

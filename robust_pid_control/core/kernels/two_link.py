@@ -119,8 +119,8 @@ def _disturbance(kind, table, affine, b, s, stage, e1, e2, de1, de2):
 def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_out):
     """(q, q̇) (B, 2) one control period later: eq. (1) by RK4 sub-steps with τ held.
 
-    ``steps`` (S, 3): h, h/2, h/6 (s) of each sub-step; ``reference`` (S, 3, 2, 2): (q_d, q̇_d) at
-    the stage times t0, t0 + h/2, t0 + h (the errors of an affine u; zeros when unused); u by
+    ``steps`` (S, 3): h, h/2, h/6 (s) of each sub-step; ``reference`` (S, 12): (q_d1, q_d2, q̇_d1,
+    q̇_d2) at the stage times t0, t0 + h/2, t0 + h (the errors of an affine u; zeros when unused); u by
     ``kind``: AFFINE from ``affine`` (B, 4) = (c1, c2, k_e, k_ė), else TABULATED ``table``
     (B, S, 3, 2). dq/dt = q̇, so the position stages are the velocity stages of the previous slope."""
     for b in range(q.shape[0]):
@@ -130,23 +130,23 @@ def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_
         for s in range(steps.shape[0]):
             h, half, sixth = steps[s, 0], steps[s, 1], steps[s, 2]
             r = reference[s]
-            u1, u2 = _disturbance(kind, table, affine, b, s, 0, q1 - r[0, 0, 0], q2 - r[0, 0, 1],
-                                  v1 - r[0, 1, 0], v2 - r[0, 1, 1])
+            u1, u2 = _disturbance(kind, table, affine, b, s, 0, q1 - r[0], q2 - r[1],
+                                  v1 - r[2], v2 - r[3])
             a1, b1 = acceleration(c, q1, q2, v1, v2, tau1 - u1, tau2 - u2)
             v21, v22 = v1 + half * a1, v2 + half * b1
             p1, p2 = q1 + half * v1, q2 + half * v2
-            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[1, 0, 0], p2 - r[1, 0, 1],
-                                  v21 - r[1, 1, 0], v22 - r[1, 1, 1])
+            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[4], p2 - r[5],
+                                  v21 - r[6], v22 - r[7])
             a2, b2 = acceleration(c, p1, p2, v21, v22, tau1 - u1, tau2 - u2)
             v31, v32 = v1 + half * a2, v2 + half * b2
             p1, p2 = q1 + half * v21, q2 + half * v22
-            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[1, 0, 0], p2 - r[1, 0, 1],
-                                  v31 - r[1, 1, 0], v32 - r[1, 1, 1])
+            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[4], p2 - r[5],
+                                  v31 - r[6], v32 - r[7])
             a3, b3 = acceleration(c, p1, p2, v31, v32, tau1 - u1, tau2 - u2)
             v41, v42 = v1 + h * a3, v2 + h * b3
             p1, p2 = q1 + h * v31, q2 + h * v32
-            u1, u2 = _disturbance(kind, table, affine, b, s, 2, p1 - r[2, 0, 0], p2 - r[2, 0, 1],
-                                  v41 - r[2, 1, 0], v42 - r[2, 1, 1])
+            u1, u2 = _disturbance(kind, table, affine, b, s, 2, p1 - r[8], p2 - r[9],
+                                  v41 - r[10], v42 - r[11])
             a4, b4 = acceleration(c, p1, p2, v41, v42, tau1 - u1, tau2 - u2)
             q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
             v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
@@ -161,5 +161,5 @@ def warm_up():
     acceleration_batch(c, two, two, two, np.empty((1, 2)))
     steps = np.array([[1e-3, 5e-4, 1e-3 / 6.0]])
     for kind in (TABULATED, AFFINE):
-        rk4(c, two, two, two, steps, np.zeros((1, 3, 2, 2)), kind, np.zeros((1, 1, 3, 2)), np.zeros((1, 4)),
+        rk4(c, two, two, two, steps, np.zeros((1, 12)), kind, np.zeros((1, 1, 3, 2)), np.zeros((1, 4)),
             np.empty((1, 2)), np.empty((1, 2)))
