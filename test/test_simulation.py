@@ -381,3 +381,68 @@ def test_the_kernels_run_the_same_as_plain_python_with_numba_disable_jit():
         for a, b in zip(compiled[name], python[name], strict=True):
             np.testing.assert_allclose(np.array(b), np.array(a), rtol=1e-12, atol=1e-12, err_msg=name)
         assert np.abs(np.array(compiled[name][1])).max() > 1.0      # the loop did something
+
+
+class PerStep:
+    """A ControllerStep seen through a wrapper: ``simulate_loop`` then runs step by step (as the
+    nodes do: ``ControllerStep.command`` and ``ArmPlant.step`` per period) instead of the loop kernel."""
+
+    def __init__(self, step):
+        self.step, self.law, self.trajectory = step, step.law, step.trajectory
+
+    def command(self, t_ns, q, qd):
+        return self.step.command(t_ns, q, qd)
+
+    @property
+    def _reference(self):
+        return self.step._reference
+
+
+LOOP_CASES = [
+    ("robust_adaptive_pid_known", AffineDisturbance(), 1, None, None),
+    ("robust_adaptive_pid_unknown", AffineDisturbance((0.5, -1.0), 3.0, 2.0), 2, SensorNoise(1e-3, 1e-2, seed=5), None),
+    ("adaptive_pd_known", SinusoidalDisturbance((3.0, 2.0), 4.0), 1, SensorNoise(0.0, 5e-3, seed=1), [300.0, 30.0]),
+    ("adaptive_pd_unknown", NoDisturbance(), 3, None, [200.0, 40.0]),
+    ("pd_gravity", AffineDisturbance(), 1, SensorNoise(1e-3, 0.0, seed=2), [200.0, 40.0]),
+    ("computed_torque", SinusoidalDisturbance(), 1, None, None),
+]
+
+
+@pytest.mark.parametrize(("name", "disturbance", "substeps", "noise", "limit"), LOOP_CASES)
+def test_the_loop_kernel_equals_the_per_step_path_the_nodes_run(name, disturbance, substeps, noise, limit):
+    """``simulate`` runs the whole loop in one kernel; the nodes step it period by period. Over
+    1.2 s (two noise blocks) with sensor noise, effort limits, sub-steps and each disturbance kind
+    the kernel evaluates: the same q, q̇, τ, internals (V included), references, final state and
+    law state, to the bit."""
+    trajectory = SampledTrajectory.from_reference(CosineReference(), 1.2, 0.001)
+    runs = []
+    for wrap in (False, True):
+        law = make_law(name, TwoLinkPlanarArm(r1=1.1), truth=(ARM, 12.0))
+        plant = ArmPlant(ARM, disturbance, trajectory, substeps, effort_limit=limit, sensor_noise=noise)
+        step = ControllerStep(law, trajectory, limit)
+        log = simulate_loop(plant, PerStep(step) if wrap else step, [0.6, 0.3], [0.1, 0.0], 500_000,
+                            1_200_000_000, ["j1", "j2"])
+        runs.append((log, law))
+    (kernel, kernel_law), (per_step, per_step_law) = runs
+    for field in ("q", "qd", "tau", "internals", "q_d", "qd_d", "qdd_d", "final_q", "final_qd"):
+        assert np.array_equal(getattr(kernel, field), getattr(per_step, field)), field
+    assert np.array_equal(kernel_law.state, per_step_law.state)
+    assert np.array_equal(kernel_law.snapshot(), per_step_law.snapshot())
+    assert np.abs(kernel.tau).max() > 1.0
+
+
+def test_a_diverging_loop_stops_with_the_same_error_in_the_kernel_and_per_step():
+    """1 kHz with the paper's gains and no effort limit diverges (NOTES.md): both paths stop at the
+    same step with the same line, and the observer saw the same steps."""
+    trajectory = SampledTrajectory.from_reference(CosineReference(), 1.0, 0.001)
+    results = []
+    for wrap in (False, True):
+        seen = []
+        plant = ArmPlant(ARM, AffineDisturbance(), trajectory)
+        step = ControllerStep(make_law("robust_adaptive_pid_known", ARM), trajectory, default_period_ns=1_000_000)
+        with pytest.raises(DivergenceError) as raised:
+            simulate_loop(plant, PerStep(step) if wrap else step, [0.6, 0.3], [0.0, 0.0], 1_000_000, 1_000_000_000,
+                          ["j1", "j2"], on_step=lambda k, *rest, seen=seen: seen.append(k))
+        assert seen == list(range(len(seen))) and 10 < len(seen) < 1000
+        results.append((str(raised.value), raised.value.t_s, len(seen)))
+    assert results[0] == results[1]

@@ -12,8 +12,9 @@ import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
-from robust_pid_control.core.kernels import law_terms, two_link
+from robust_pid_control.core.kernels import law_terms, loop, two_link
 from robust_pid_control.core.model import TwoLinkPlanarArm
+from robust_pid_control.core.noise import BLOCK
 from robust_pid_control.core.reference import NS_PER_S
 
 
@@ -352,6 +353,102 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
     return q, qd
 
 
+class LoopRun:
+    """What ``closed_loop`` returns: records (N, B, ·) of q, q̇, τ, internals (``internals``: a
+    single run's), the references (N, n), ``steps_run``, the first divergence per scenario
+    (``diverged_step`` (B,), −1 while fine; ``diverged_kind`` ``kernels.loop``'s), the final
+    state and the law state before the last step (``last``, as ``LawBatch.state_columns``)."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+
+SEGMENT = BLOCK      # steps per kernel call: one block of sensor noise draws
+
+
+def loop_kernel_runs(law, plant_kernel, trajectory):
+    """Whether ``closed_loop`` can run a LawBatch ``law`` with a PlantKernel ``plant_kernel``:
+    paper arms on both sides, a disturbance the kernel evaluates, a trajectory with
+    ``sample_many_ns``."""
+    return (law.two_link and law.n == 2 and plant_kernel.available
+            and hasattr(trajectory, "sample_many_ns")
+            and (trajectory is not None or plant_kernel.disturbance.kernel_kind != two_link.AFFINE))
+
+
+def closed_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, controller_limit=None,
+                plant_limit=None, state_limit=1e6, dt_first=None, stop=False, internals=False):
+    """``steps`` control periods of B closed loops in ``kernels.loop.closed_loop``, SEGMENT steps
+    per call (``loop_kernel_runs`` must hold). ``noises``: a ``SensorNoise`` or None per scenario;
+    limits (B, 2) or None; ``dt_first``: the law's first dt (default the period); ``stop``: end at
+    the first divergence; ``internals``: record them (else only the last step's)."""
+    size = len(q0)
+    q, qd = np.array(q0, dtype=float).reshape(size, 2), np.array(qd0, dtype=float).reshape(size, 2)
+    dt = period_ns * 1e-9
+    dt_first = dt if dt_first is None else dt_first
+    record = {name: np.empty((steps, size, 2)) for name in ("q", "qd", "tau")}
+    width = law.width
+    record_internals = np.empty((steps if internals else 1, size, width))
+    references = [np.empty((steps, 2)) for _ in range(3)]
+    noisy = np.array([noise is not None for noise in noises], dtype=np.bool_)
+    sigma = np.array([(0.0, 0.0) if noise is None else (noise.position_sigma, noise.velocity_sigma)
+                      for noise in noises], dtype=float).reshape(size, 2)
+    no_limit = np.zeros((0, 2))
+    controller_limit = no_limit if controller_limit is None else np.array(controller_limit, dtype=float)
+    plant_limit = no_limit if plant_limit is None else np.array(plant_limit, dtype=float)
+    diverged_step, diverged_kind = np.full(size, -1, dtype=np.int64), np.zeros(size, dtype=np.int64)
+    kind, plan = plant_kernel.disturbance.kernel_kind, plant_kernel
+    offsets = np.array(plan.offsets, dtype=np.int64)                       # (S, 3) stage offsets, ns
+    no_table = np.zeros((size, 1, len(offsets), 3, 2))
+    tabulate = kind == two_link.TABULATED and plan.disturbance.kind is not NoDisturbance
+    bounds = [(start, min(start + SEGMENT, steps)) for start in range(0, steps, SEGMENT)]
+    if steps > 1:       # the last step alone: the law's state before it is BatchRun.last
+        bounds[-1:] = [(bounds[-1][0], steps - 1), (steps - 1, steps)] if bounds[-1][1] - bounds[-1][0] > 1 \
+            else bounds[-1:]
+    last, steps_run = None, 0
+    for start, end in (bound for bound in bounds if bound[1] > bound[0]):
+        if end == steps:
+            last = law.state_columns()
+        t_ns = np.arange(start, end, dtype=np.int64) * period_ns
+        reference = np.ascontiguousarray(np.stack(trajectory.sample_many_ns(t_ns), axis=1))   # (K, 3, 2)
+        for i in range(3):
+            references[i][start:end] = reference[:, i]
+        stage_times = t_ns[:, None, None] + offsets[None]                  # (K, S, 3)
+        if kind == two_link.AFFINE:
+            positions, velocities, _ = trajectory.sample_many_ns(stage_times.reshape(-1))
+            stage_reference = np.concatenate((positions.reshape(*stage_times.shape, 2),
+                                              velocities.reshape(*stage_times.shape, 2)), axis=3)
+            stage_reference = stage_reference.reshape(len(t_ns), len(offsets), 12)
+        else:
+            stage_reference = np.zeros((len(t_ns), len(offsets), 12))
+        table = no_table
+        if tabulate:
+            disturbance = plan.disturbance
+            table = np.array([[[disturbance(t * 1e-9, None, None) for t in stage] for stage in times]
+                              for times in stage_times.tolist()], dtype=float).transpose(3, 0, 1, 2, 4).copy()
+        if noisy.any():
+            block = start // BLOCK
+            noise = np.stack([np.zeros((end - start, 4)) if item is None else
+                              item.block(block)[start - block * BLOCK:end - block * BLOCK] for item in noises])
+        else:
+            noise = np.zeros((size, 1, 4))
+        rows = slice(start, end) if internals else slice(0, 1)
+        scratch = record_internals[rows] if internals else np.empty((end - start, size, width))
+        ran = loop.closed_loop(start, q, qd, law.kind, law.integral, law.with_truth, law.model.constants,
+                               law.true_model.constants, law.gains, law.state, law.truth, dt_first, dt,
+                               reference, stage_reference, plan.model.constants, plan.steps, kind, table,
+                               plan.affine, noisy, noise, sigma, controller_limit, plant_limit, state_limit, stop,
+                               record["q"][start:end], record["qd"][start:end], record["tau"][start:end],
+                               scratch, diverged_step, diverged_kind)
+        if not internals and ran:
+            record_internals[0] = scratch[ran - 1]
+        steps_run = start + ran
+        if ran < end - start:
+            break
+    return LoopRun(steps_run=steps_run, diverged_step=diverged_step, diverged_kind=diverged_kind, final_q=q,
+                   final_qd=qd, last=last, internals=record_internals, q_d=references[0], qd_d=references[1],
+                   qdd_d=references[2], **record)
+
+
 class BatchRun:
     """What ``simulate_batch`` returns: per-sample arrays (N, B, n) — q, q̇ (the true state) and
     the applied τ —, the reference q_d, q̇_d (N, n) all scenarios share, the law's state at the
@@ -388,6 +485,16 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps, sensor_n
     if noisy:
         sigma_q = np.array([0.0 if v is None else v.position_sigma for v in noise])[:, None]
         sigma_qd = np.array([0.0 if v is None else v.velocity_sigma for v in noise])[:, None]
+    if loop_kernel_runs(law, kernel, trajectory) and all(v is None or v.n == n for v in noise):
+        run = closed_loop(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
+                          state_limit=state_limit)
+        step_s = np.arange(steps + 1) * period_ns * 1e-9
+        diverged = run.diverged_step >= 0
+        diverged_at = np.full(size, np.nan)
+        diverged_at[diverged] = step_s[run.diverged_step[diverged] + (run.diverged_kind[diverged] == loop.BAD_STATE)]
+        return BatchRun(t_ns=np.arange(steps, dtype=np.int64) * period_ns, diverged_at_s=diverged_at, last=run.last,
+                        final_q=run.final_q, final_qd=run.final_qd, q=run.q, qd=run.qd, tau=run.tau, q_d=run.q_d,
+                        qd_d=run.qd_d)
     record = {name: np.empty((steps, size, n)) for name in ("q", "qd", "tau")}
     record.update((name, np.empty((steps, n))) for name in ("q_d", "qd_d"))
     diverged_at = np.full(size, np.nan)

@@ -216,12 +216,21 @@ class ControlLaw:
         by ``dt`` s. The law is a batch of one scenario: the kernels a sweep's batches run."""
         cached = self._batch
         if cached is None or cached[0] is not self.model or cached[1] is not self.truth:
-            cached = self._batch = (self.model, self.truth, LawBatch([self], share_state=True))
+            self.batch()
+            cached = self._batch
         q = as_row(q)
         internals = cached[2].step(q, as_row(qd), *map(as_row, reference), dt)
         self._q = q[0]
         self._snapshot = snapshot = internals[0]
         return snapshot[4 * self.n:5 * self.n]
+
+    def batch(self):
+        """This law as a ``LawBatch`` of one that steps its own state row (kept until the model or
+        the truth changes)."""
+        cached = self._batch
+        if cached is None or cached[0] is not self.model or cached[1] is not self.truth:
+            cached = self._batch = (self.model, self.truth, LawBatch([self], share_state=True))
+        return cached[2]
 
     def snapshot(self):
         """The law's internals at the last update, a vector ordered like ``labels``."""

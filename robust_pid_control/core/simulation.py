@@ -13,9 +13,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
-from robust_pid_control.core.batch import DisturbanceBatch, PlantKernel, as_row, model_batch, rk4_step
+from robust_pid_control.core.batch import (
+    DisturbanceBatch,
+    PlantKernel,
+    as_row,
+    closed_loop,
+    loop_kernel_runs,
+    model_batch,
+    rk4_step,
+)
 from robust_pid_control.core.delay import CommandPipeline
 from robust_pid_control.core.kernels import warm_up
+from robust_pid_control.core.kernels.loop import BAD_STATE, BAD_TORQUE
 from robust_pid_control.core.reference import NS_PER_S
 
 
@@ -101,9 +110,9 @@ class ArmPlant:
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
         return tau if self.effort_limit is None else self._limit.clamp(tau, self.effort_limit)
 
-    def step(self, t_ns, period_ns, q, qd, tau):
-        """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held: the
-        plant as a batch of one (``core.batch.rk4_step``, the code a sweep's batches run)."""
+    def kernel(self, period_ns):
+        """(model, disturbance, substeps, period, their batch forms, PlantKernel): the plant as a
+        batch of one, built again when the model, disturbance, sub-steps or period change."""
         cached = self._kernel
         if (cached[0] is not self.model or cached[1] is not self.disturbance or cached[2] != self.substeps
                 or cached[3] != period_ns):
@@ -111,6 +120,15 @@ class ArmPlant:
             disturbance = DisturbanceBatch([self.disturbance], self.model.n_joints)
             cached = self._kernel = (self.model, self.disturbance, self.substeps, period_ns, model, disturbance,
                                      PlantKernel(model, disturbance, self.substeps, period_ns))
+        return cached
+
+    def step(self, t_ns, period_ns, q, qd, tau):
+        """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held: the
+        plant as a batch of one (``core.batch.rk4_step``, the code a sweep's batches run)."""
+        cached = self._kernel
+        if (cached[0] is not self.model or cached[1] is not self.disturbance or cached[2] != self.substeps
+                or cached[3] != period_ns):
+            cached = self.kernel(period_ns)
         try:
             q, qd = rk4_step(cached[4], cached[5], self.trajectory, self.substeps, t_ns, period_ns, as_row(q),
                              as_row(qd), as_row(tau), cached[6])
@@ -215,6 +233,10 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
     law = controller.law
+    if type(controller) is ControllerStep and not plant.command_delay_periods and controller.last_t_ns is None:
+        log = _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step)
+        if log is not None:
+            return log
     command, applied_torque, step = controller.command, plant.applied_torque, plant.step
     # One record per step, (q, q̇, τ, snapshot, reference), kept by reference: each is a fresh
     # array or list per step, or the trajectory's shared float lists (never mutated).
@@ -248,6 +270,47 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, labels=list(law.labels),
                          parameter_true=estimate_coordinates(law.model, plant.model), final_q=q, final_qd=qd,
                          **arrays)
+
+
+def _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step):
+    """``simulate_loop`` as one kernel (``core.batch.closed_loop``, B = 1: the steps the per-step
+    path runs, the same kernels in the same order), or None when the kernel cannot run it. The
+    observer ``on_step`` sees every step afterwards, in order, before a divergence is reported
+    (unless its ``quiet(q, q̇, τ, q_d)`` says, from the whole run's arrays, that no call would act)."""
+    law, trajectory = controller.law, controller.trajectory
+    law_batch = law.batch()
+    plant_kernel = plant.kernel(period_ns)[6]
+    if trajectory is not plant.trajectory or not loop_kernel_runs(law_batch, plant_kernel, trajectory):
+        return None
+    limits = [None if limit is None else limit[None] for limit in (controller.effort_limit, plant.effort_limit)]
+    try:
+        run = closed_loop(law_batch, plant_kernel, trajectory, [q0], [qd0], period_ns, steps, [plant.sensor_noise],
+                          *limits, state_limit=float(plant.state_limit),
+                          dt_first=controller.default_period_ns * 1e-9, stop=True, internals=True)
+    except (ValueError, OverflowError):     # math.cos(inf) without JIT
+        raise DivergenceError(f"the arm's state diverged (a non-finite value) within {steps * period_ns * 1e-9:.4f} "
+                              "s: the loop is unstable — raise the control rate or lower the gains") from None
+    diverged, kind = int(run.diverged_step[0]), int(run.diverged_kind[0])
+    observed = run.steps_run if diverged < 0 or kind == BAD_STATE else diverged
+    t_ns = np.arange(steps, dtype=np.int64) * period_ns
+    q, qd, tau, internals = run.q[:, 0], run.qd[:, 0], run.tau[:, 0], run.internals[:, 0]
+    quiet = getattr(on_step, "quiet", None)       # a vectorized "no call would do anything"
+    if on_step is not None and not (quiet is not None and observed == steps and quiet(q, qd, tau, run.q_d)):
+        for k in range(observed):
+            on_step(k, int(t_ns[k]), q[k], qd[k], tau[k], internals[k].copy())
+    if diverged >= 0 and kind == BAD_TORQUE:
+        t_s = diverged * period_ns * 1e-9
+        raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_s:.4f} s", t_s)
+    if diverged >= 0:
+        plant.check_state((diverged + 1) * period_ns, run.final_q[0], run.final_qd[0])
+    if steps:
+        controller.last_t_ns = int(t_ns[-1])
+        controller._reference = trajectory.sample_ns(int(t_ns[-1]))
+        law._snapshot, law._q = internals[-1].copy(), q[-1]
+    return SimulationLog(law=law.name, joint_names=list(joint_names), t_ns=t_ns, labels=list(law.labels),
+                         parameter_true=estimate_coordinates(law.model, plant.model), final_q=run.final_q[0],
+                         final_qd=run.final_qd[0], q=q, qd=qd, q_d=run.q_d, qd_d=run.qd_d, qdd_d=run.qdd_d, tau=tau,
+                         internals=internals)
 
 
 def period_ns_from_seconds(period_s):

@@ -3,7 +3,8 @@
 A kernel loops over B scenarios (B = 1: a node's or ``simulate``'s single run; B = thousands: a
 sweep's batch) on plain float arrays: state and gains packed per scenario (``law_terms``'s
 layouts). ``law_terms`` holds the laws' equations (3), (7)/(31), (9), (32), (10), (33), (34),
-(12)/(35); ``two_link`` the paper arm (40)–(44) and the RK4 of eq. (1).
+(12)/(35); ``two_link`` the paper arm (40)–(44) and the RK4 of eq. (1); ``loop`` the closed
+loop of B paper arms over many steps (what ``simulate`` and a sweep's batches run).
 
 Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
 ``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba``
@@ -54,7 +55,8 @@ def warm_up():
     global _warm
     if _warm:
         return
-    from robust_pid_control.core.kernels import law_terms, two_link
+    from robust_pid_control.core.kernels import law_terms, loop, two_link
     law_terms.warm_up()
     two_link.warm_up()
+    loop.warm_up()
     _warm = True
