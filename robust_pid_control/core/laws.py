@@ -214,12 +214,8 @@ class ControlLaw:
     def update(self, q, qd, reference, dt):
         """τ_k for state (q, q̇) and reference (q_d, q̇_d, q̈_d) (float sequences); then advance
         by ``dt`` s. The law is a batch of one scenario: the kernels a sweep's batches run."""
-        cached = self._batch
-        if cached is None or cached[0] is not self.model or cached[1] is not self.truth:
-            self.batch()
-            cached = self._batch
         q = as_row(q)
-        internals = cached[2].step(q, as_row(qd), *map(as_row, reference), dt)
+        internals = self.batch().step(q, as_row(qd), *map(as_row, reference), dt)
         self._q = q[0]
         self._snapshot = snapshot = internals[0]
         return snapshot[4 * self.n:5 * self.n]
