@@ -25,6 +25,11 @@ def pytest_configure(config):
     os.environ["ROS_DOMAIN_ID"] = str(domain_id)
     os.environ.setdefault("MPLBACKEND", "Agg")
     apply_ros_defaults()
+    if not hasattr(config, "workerinput"):
+        # Compile the core's kernels once, before xdist's workers and the node processes start:
+        # they then load them from the cache instead of each compiling (seconds) on its own.
+        from robust_pid_control.core.kernels import warm_up
+        warm_up()
 
 
 @pytest.fixture
