@@ -354,7 +354,7 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
 
 
 class LoopRun:
-    """What ``closed_loop`` returns: records (N, B, ·) of q, q̇, τ, internals (``internals``: a
+    """What ``run_loop`` returns: records (N, B, ·) of q, q̇, τ, internals (``internals``: a
     single run's), the references (N, n), ``steps_run``, the first divergence per scenario
     (``diverged_step`` (B,), −1 while fine; ``diverged_kind`` ``kernels.loop``'s), the final
     state and the law state before the last step (``last``, as ``LawBatch.state_columns``)."""
@@ -367,7 +367,7 @@ SEGMENT = BLOCK      # steps per kernel call: one block of sensor noise draws
 
 
 def loop_kernel_runs(law, plant_kernel, trajectory):
-    """Whether ``closed_loop`` can run a LawBatch ``law`` with a PlantKernel ``plant_kernel``:
+    """Whether ``run_loop`` can run a LawBatch ``law`` with a PlantKernel ``plant_kernel``:
     paper arms on both sides, a disturbance the kernel evaluates, a trajectory with
     ``sample_many_ns``."""
     return (law.two_link and law.n == 2 and plant_kernel.available
@@ -375,7 +375,7 @@ def loop_kernel_runs(law, plant_kernel, trajectory):
             and (trajectory is not None or plant_kernel.disturbance.kernel_kind != two_link.AFFINE))
 
 
-def closed_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, controller_limit=None,
+def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, controller_limit=None,
                 plant_limit=None, state_limit=1e6, dt_first=None, stop=False, internals=False):
     """``steps`` control periods of B closed loops in ``kernels.loop.closed_loop``, SEGMENT steps
     per call (``loop_kernel_runs`` must hold). ``noises``: a ``SensorNoise`` or None per scenario;
@@ -486,7 +486,7 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps, sensor_n
         sigma_q = np.array([0.0 if v is None else v.position_sigma for v in noise])[:, None]
         sigma_qd = np.array([0.0 if v is None else v.velocity_sigma for v in noise])[:, None]
     if loop_kernel_runs(law, kernel, trajectory) and all(v is None or v.n == n for v in noise):
-        run = closed_loop(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
+        run = run_loop(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
                           state_limit=state_limit)
         step_s = np.arange(steps + 1) * period_ns * 1e-9
         diverged = run.diverged_step >= 0

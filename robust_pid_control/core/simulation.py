@@ -17,10 +17,10 @@ from robust_pid_control.core.batch import (
     DisturbanceBatch,
     PlantKernel,
     as_row,
-    closed_loop,
     loop_kernel_runs,
     model_batch,
     rk4_step,
+    run_loop,
 )
 from robust_pid_control.core.delay import CommandPipeline
 from robust_pid_control.core.kernels import warm_up
@@ -273,7 +273,7 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
 
 
 def _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step):
-    """``simulate_loop`` as one kernel (``core.batch.closed_loop``, B = 1: the steps the per-step
+    """``simulate_loop`` as one kernel (``core.batch.run_loop``, B = 1: the steps the per-step
     path runs, the same kernels in the same order), or None when the kernel cannot run it. The
     observer ``on_step`` sees every step afterwards, in order, before a divergence is reported
     (unless its ``quiet(q, q̇, τ, q_d)`` says, from the whole run's arrays, that no call would act)."""
@@ -284,7 +284,7 @@ def _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_s
         return None
     limits = [None if limit is None else limit[None] for limit in (controller.effort_limit, plant.effort_limit)]
     try:
-        run = closed_loop(law_batch, plant_kernel, trajectory, [q0], [qd0], period_ns, steps, [plant.sensor_noise],
+        run = run_loop(law_batch, plant_kernel, trajectory, [q0], [qd0], period_ns, steps, [plant.sensor_noise],
                           *limits, state_limit=float(plant.state_limit),
                           dt_first=controller.default_period_ns * 1e-9, stop=True, internals=True)
     except (ValueError, OverflowError):     # math.cos(inf) without JIT
