@@ -129,6 +129,12 @@ def test_the_divergence_and_distance_are_zero_at_the_truth_and_frame_invariant()
     assert consistency.log_det_divergence(*moved) == pytest.approx(consistency.log_det_divergence(estimate, truth),
                                                                    rel=1e-9)
     assert consistency.log_det_divergence(np.zeros(20), truth) == np.inf
+    # over a time axis: one value per estimate, +inf where one is not a body
+    series = np.vstack([estimate, truth, np.zeros(20)])
+    np.testing.assert_allclose(consistency.affine_invariant_distance(series, truth), [distance, 0.0, np.inf],
+                               atol=1e-7)
+    np.testing.assert_allclose(consistency.log_det_divergence(series, truth)[[0, 2]],
+                               [consistency.log_det_divergence(estimate, truth), np.inf])
 
 
 def test_parameters_not_ten_per_link_are_refused():

@@ -10,22 +10,11 @@ and every entry's final value against the truth, grouped by link.
 import numpy as np
 from matplotlib.figure import Figure
 
+from robust_pid_control.analysis.consistency import consistency_series, parameter_groups
 from robust_pid_control.analysis.plotting import FIGURE_WIDTH, figure_legend, grid, plot
 
 PANELS_UP_TO = 6
-PARAMETERS_PER_BODY = 10  # core.urdf_model.BODY_PARAMETER_NAMES: m, m·c (3), inertia (6)
 UNITS = "kg, kg·m, kg·m²"
-
-
-def parameter_groups(run, size):
-    """[(name, slice)] of the entries of P̂: one per link for a URDF robot's barycentric P
-    (10 per link, in joint order), else one group "P̂" of all."""
-    parameterization = run.parameters.get("controller", {}).get("parameterization", "barycentric")
-    n = len(run.joint_names)
-    if parameterization == "barycentric" and size == PARAMETERS_PER_BODY * n:
-        return [(f"link {j + 1} ({joint})", slice(PARAMETERS_PER_BODY * j, PARAMETERS_PER_BODY * (j + 1)))
-                for j, joint in enumerate(run.joint_names)]
-    return [("P̂", slice(0, size))]
 
 
 def estimate_figure(run):
@@ -112,3 +101,33 @@ def _last_finite(values):
     finite = values[np.isfinite(values)]
     return finite[-1] if finite.size else np.nan
 
+
+
+def consistency_figure(run):
+    """Is P̂ a real body? Each link's smallest pseudo-inertia eigenvalue over time (above 0: a
+    body) and, with P known, the affine-invariant distance of P̂ to P (defined while P̂ is one)."""
+    series = consistency_series(run)
+    if series is None:
+        return None
+    panels = 2 if series.distance is not None else 1
+    figure, axes = grid(panels, 1, f"{run.law}: physical consistency of P̂", height_per_row=3.2)
+    ax = axes[0, 0]
+    for link, name in enumerate(series.links):
+        plot(ax, series.t, series.smallest[:, link], label=name, linewidth=1.2)
+    ax.axhline(0.0, color="k", linewidth=1.0)
+    scale = float(np.max(np.abs(series.smallest))) if series.smallest.size else 1.0
+    ax.set_yscale("symlog", linthresh=max(1e-3 * scale, 1e-9))
+    ax.set(title=f"smallest eigenvalue of each link's pseudo-inertia Ĵ (a real body above 0; "
+                 f"{100 * np.mean(series.consistent):.3g} % of samples)", ylabel="λ_min(Ĵ) [SI, symlog]")
+    if series.distance is not None:
+        ax = axes[1, 0]
+        defined = np.isfinite(series.distance)
+        if np.any(defined):
+            plot(ax, series.t, np.where(defined, series.distance, np.nan), "k", label="affine-invariant distance")
+            ax.set_ylim(0, None)
+        else:
+            ax.text(0.5, 0.5, "P̂ is never a real body: no distance defined", transform=ax.transAxes,
+                    ha="center", va="center")
+        ax.set(title="distance of P̂ to the true P, √Σ‖log(J^-½ Ĵ J^-½)‖²", ylabel="distance [–]")
+    figure_legend(figure)
+    return figure

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from robust_pid_control.analysis.estimate_figure import estimate_figure
+from robust_pid_control.analysis.estimate_figure import consistency_figure, estimate_figure
 from robust_pid_control.analysis.plotting import FIGURE_WIDTH, envelope, figure_legend, grid, plot
 
 __all__ = ["comparison_figures", "envelope", "estimate_figure", "run_figures", "write_figures"]
@@ -164,7 +164,8 @@ def timing_figure(run):
 def run_figures(run):
     """{name: Figure} of one run (the figures that apply to its law)."""
     figures = {"tracking": tracking_figure(run), "errors": error_figure(run), "torques": torque_figure(run),
-               "estimates": estimate_figure(run), "bound": bound_figure(run), "lyapunov": lyapunov_figure(run),
+               "estimates": estimate_figure(run), "consistency": consistency_figure(run),
+               "bound": bound_figure(run), "lyapunov": lyapunov_figure(run),
                "timing": timing_figure(run)}
     return {name: figure for name, figure in figures.items() if figure is not None}
 

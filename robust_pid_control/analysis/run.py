@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from robust_pid_control import interface
+from robust_pid_control.analysis.consistency import consistency_series, consistency_summary
 from robust_pid_control.analysis.laws import segments_from_frames, segments_in_window, window_label
 from robust_pid_control.bag.reader import BagReadError, decode_joint_trajectory, read_bag
 from robust_pid_control.core import config
@@ -487,6 +488,9 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
         summary["lost"] = dict(run.lost)
     if run.timing is not None:
         summary["timing"] = {key: value for key, value in run.timing.items() if key != "series"}
+    series = consistency_series(run)
+    if series is not None:
+        summary["consistency"] = consistency_summary(series)
     if run.warnings:
         summary["warnings"] = list(run.warnings)
     return summary

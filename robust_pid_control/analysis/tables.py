@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from robust_pid_control.analysis.consistency import format_consistency
 from robust_pid_control.core.metrics import METRIC_NAMES
 
 METRIC_LABELS = {
@@ -44,6 +45,8 @@ def format_summary(summary):
     lines.append(render_table(rows, ["metric", *joints]))
     if metrics.get("parameter_estimate_final") is not None:
         lines.append(format_estimate(metrics["parameter_estimate_final"], metrics.get("parameter_true")))
+    if summary.get("consistency"):
+        lines.append(format_consistency(summary["consistency"]))
     for label, value in summary.get("final_estimates", {}).items():
         lines.append(f"final {label}: {format_number(value)}")
     timing = summary.get("timing")

@@ -122,25 +122,37 @@ def bregman_step(parameters, gradient, step):
     return barycentric(updated).reshape(theta.shape)
 
 
+def _per_estimate(estimate, per_link_values):
+    """Σ over links of ``per_link_values(estimate)``, +inf for an estimate (a leading index) whose
+    pseudo-inertias are not all p.d. (evaluated there at the identity instead: no singular solve)."""
+    positive = np.all(np.linalg.eigvalsh(estimate)[..., 0] > 0.0, axis=-1)
+    safe = np.where(positive[..., None, None, None], estimate, np.eye(4))
+    result = np.where(positive, np.sum(per_link_values(safe), axis=-1), np.inf)
+    return float(result) if result.ndim == 0 else result
+
+
 def log_det_divergence(parameters, reference):
     """Σ over links of the log-det Bregman divergence of J(θ) from J(θ_ref), the Lyapunov term of
     the Bregman adaptation: d(J_ref ‖ J) = log det(J J_ref⁻¹) + tr(J⁻¹ J_ref) − 4 (≥ 0, 0 iff equal).
-    Infinite when an estimate is not positive definite."""
+    ``parameters`` (..., 10 L) → (...): +inf for an estimate that is not a real body."""
     estimate, true = pseudo_inertia(parameters), pseudo_inertia(reference)
-    sign, logdet = np.linalg.slogdet(estimate)
-    _, logdet_true = np.linalg.slogdet(true)
-    if np.any(sign <= 0) or np.any(np.linalg.eigvalsh(estimate)[..., 0] <= 0):
-        return np.inf
-    trace = np.trace(np.linalg.solve(estimate, true), axis1=-2, axis2=-1)
-    return float(np.sum(logdet - logdet_true + trace - 4.0))
+
+    def per_link_values(estimate):
+        _, logdet = np.linalg.slogdet(estimate)
+        trace = np.trace(np.linalg.solve(estimate, np.broadcast_to(true, estimate.shape)), axis1=-2, axis2=-1)
+        return logdet - np.linalg.slogdet(true)[1] + trace - 4.0
+
+    return _per_estimate(estimate, per_link_values)
 
 
 def affine_invariant_distance(parameters, reference):
     """√Σ over links of ‖log(J_ref^{-½} J J_ref^{-½})‖²_F: the Riemannian distance on positive
-    definite matrices, the same in any body frame; infinite when an estimate is not p.d."""
+    definite matrices, the same in any body frame. (..., 10 L) → (...), +inf where not a real body."""
     estimate, true = pseudo_inertia(parameters), pseudo_inertia(reference)
-    if np.any(np.linalg.eigvalsh(estimate)[..., 0] <= 0):
-        return np.inf
     inverse_root = _eigen_function(true, lambda values: 1.0 / np.sqrt(values))
-    relative = np.linalg.eigvalsh(inverse_root @ estimate @ inverse_root)
-    return float(np.sqrt(np.sum(np.log(relative) ** 2)))
+
+    def per_link_values(estimate):
+        return np.sum(np.log(np.linalg.eigvalsh(inverse_root @ estimate @ inverse_root)) ** 2, axis=-1)
+
+    squared = _per_estimate(estimate, per_link_values)
+    return np.sqrt(squared)
