@@ -61,7 +61,7 @@ def taylor_expm(matrix, terms=40):
     return result
 
 
-def test_the_bregman_step_is_the_geodesic_along_j_s_j():
+def test_the_geodesic_step_is_the_closed_form_along_j_s_j():
     """Ĵ⁺ = Ĵ^½ expm(step Ĵ^½ S Ĵ^½) Ĵ^½ (expm by its series here), whose rate at step 0 is Ĵ S Ĵ, and
     which agrees with the ODE's solution for constant S, (Ĵ⁻¹ − step S)⁻¹, to second order."""
     rng = np.random.default_rng(4)
@@ -71,14 +71,53 @@ def test_the_bregman_step_is_the_geodesic_along_j_s_j():
     root = vectors @ np.diag(np.sqrt(values)) @ vectors.T
     np.testing.assert_allclose(root @ root, j, atol=1e-14)
     step = 0.3
-    stepped = consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, step))[0]
+    stepped = consistency.pseudo_inertia(consistency.geodesic_step(theta, gradient, step))[0]
     np.testing.assert_allclose(stepped, root @ taylor_expm(step * root @ s @ root) @ root, rtol=1e-10, atol=1e-13)
     h = 1e-6
-    rate = (consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, h))[0] - j) / h
+    rate = (consistency.pseudo_inertia(consistency.geodesic_step(theta, gradient, h))[0] - j) / h
     np.testing.assert_allclose(rate, j @ s @ j, rtol=1e-4, atol=1e-8)
-    gaps = [np.abs(consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, t))[0]
+    gaps = [np.abs(consistency.pseudo_inertia(consistency.geodesic_step(theta, gradient, t))[0]
                    - np.linalg.inv(np.linalg.inv(j) - t * s)).max() for t in (1e-2, 5e-3)]
     assert 3.0 < gaps[0] / gaps[1] < 5.0        # O(step²): halving the step quarters the gap
+
+
+def test_the_bregman_step_is_mirror_descent_of_log_det_with_rate_j_s_j():
+    """Ĵ⁺⁻¹ = Ĵ⁻¹ − step S per link; its rate at step 0 is the law's Ĵ S Ĵ (a finite difference);
+    a link for which that is not p.d. (a huge step) takes the geodesic step."""
+    rng = np.random.default_rng(8)
+    theta, gradient = random_bodies(rng, 2), rng.normal(size=20)
+    j, s = consistency.pseudo_inertia(theta), consistency.gradient_matrix(gradient)
+    steps = np.array([1e-3, 2e-3])
+    stepped = consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, steps))
+    np.testing.assert_allclose(stepped, np.linalg.inv(np.linalg.inv(j) - steps[:, None, None] * s), rtol=1e-10)
+    h = 1e-7
+    rate = (consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, h)) - j) / h
+    np.testing.assert_allclose(rate, j @ s @ j, rtol=1e-5, atol=1e-9)
+    # link 2: S = v vᵀ (g_k = vᵀ J(e_k) v); Ĵ⁻¹ − step v vᵀ is p.d. iff step vᵀĴv < 1: take 3× that
+    v = rng.normal(size=4)
+    units = consistency.pseudo_inertia(np.eye(10))
+    gradient[10:] = [v @ unit @ v for unit in units]
+    huge = np.array([1e-3, 3.0 / (v @ j[1] @ v)])
+    assert np.linalg.eigvalsh(np.linalg.inv(j[1]) - huge[1] * consistency.gradient_matrix(gradient)[1])[0] < 0
+    mixed = consistency.per_link(consistency.bregman_step(theta, gradient, huge))
+    np.testing.assert_allclose(mixed[0], consistency.per_link(consistency.bregman_step(theta, gradient, 1e-3))[0])
+    np.testing.assert_allclose(mixed[1], consistency.per_link(consistency.geodesic_step(theta, gradient, huge))[1])
+    assert consistency.is_consistent(mixed)
+
+
+def test_the_bregman_step_obeys_the_three_point_identity_of_its_lyapunov_term():
+    """d(J‖Ĵ⁺) − d(J‖Ĵ) = d(Ĵ‖Ĵ⁺) − step·tr(S (J − Ĵ)) exactly: the continuous law's rate times T
+    (which the proof of (12)/(35) cancels) plus a second-order term ≥ 0, as ½T²gᵀΦg for (10)."""
+    rng = np.random.default_rng(9)
+    truth, estimate, gradient = random_bodies(rng, 1), random_bodies(rng, 1), rng.normal(size=10)
+    step = 2e-3
+    after = consistency.bregman_step(estimate, gradient, step)
+    change = consistency.log_det_divergence(after, truth) - consistency.log_det_divergence(estimate, truth)
+    s = consistency.gradient_matrix(gradient)[0]
+    cross = step * np.trace(s @ (consistency.pseudo_inertia(truth)[0] - consistency.pseudo_inertia(estimate)[0]))
+    second_order = consistency.log_det_divergence(after, estimate)
+    assert second_order > 0
+    assert change == pytest.approx(second_order - cross, rel=1e-8, abs=1e-13)
 
 
 def test_the_bregman_step_keeps_a_body_physical_where_the_gradient_step_does_not():

@@ -14,13 +14,14 @@ from pathlib import Path
 
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
 from robust_pid_control.core import config
+from robust_pid_control.core.consistency import ADAPTATIONS
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.core.robots import ROBOTS, load_arm, looks_like_path
 
 # What the file sets, per node; the names in JOINT_VECTORS get one entry per joint.
 TEMPLATE = {
     "controller": ("law", "kp", "kd", "ki", "gamma", "phi", "p_hat0", "bound", "lambda1", "lambda2",
-                   "parameterization"),
+                   "parameterization", "adaptation"),
     "arm_sim": ("initial_position", "initial_velocity", "disturbance.type", "disturbance.constant",
                 "disturbance.amplitude"),
     "trajectory": ("reference.type", "cosine.amplitude", "cosine.omega", "cosine.offset", "cosine.phase"),
@@ -42,8 +43,13 @@ def _per_joint(values, n):
     return [values[min(i, len(values) - 1)] for i in range(n)]
 
 
-def template(robot, law=None):
-    """The commented YAML text for ``robot`` (a URDF path or a shipped robot's name)."""
+# Adaptations that keep P̂ a real body: the file also sets their gain.
+CONSISTENT_SETTINGS = {"projected": ("projection_floor",), "bregman": ("bregman_gain",)}
+
+
+def template(robot, law=None, adaptation=None):
+    """The commented YAML text for ``robot`` (a URDF path or a shipped robot's name), for ``law``
+    and ``adaptation`` (default: the controller's)."""
     arm = load_arm(robot)
     n, m = len(arm.joint_names), arm.n_parameters
     joints = ", ".join(arm.joint_names)
@@ -54,13 +60,18 @@ def template(robot, law=None):
              f"# Use: simulate --robot {robot} --config THIS.yaml (experiment takes the same options), or",
              "#   ros2 launch robust_pid_control experiment.launch.py robot:=/abs/arm.urdf params_file:=/abs/THIS.yaml",
              "# Every parameter: docs/parameters.md."]
+    chosen = {"law": law, "adaptation": adaptation}
+    extra = CONSISTENT_SETTINGS.get(adaptation, ())
+    if extra:
+        sized["p_hat0"] = f"[]: P̂(0) = this URDF's own {m} parameters, a real body (adaptation {adaptation} needs one)"
     for node, names in TEMPLATE.items():
+        names = (*names, *extra) if node == "controller" else names
         specs = {spec.name: spec for spec in config.NODE_PARAMETERS[node]}
         lines += [f"/**/{node}:", "  ros__parameters:"]
         group = None
         for name in names:
             spec = specs[name]
-            value = law if name == "law" and law else spec.default
+            value = chosen.get(name) or spec.default
             if name in JOINT_VECTORS:
                 value = _per_joint(value, n)
             comment = sized.get(name, spec.description) + (f"; one of: {', '.join(spec.choices)}" if spec.choices
@@ -80,6 +91,8 @@ def parser():
     p.add_argument("--robot", required=True, metavar="FILE.urdf|NAME",
                    help=f"a URDF file (or a shipped robot: {', '.join(ROBOTS)})")
     p.add_argument("--law", choices=list(LAWS), help="the law the file selects (default: the controller's)")
+    p.add_argument("--adaptation", choices=list(ADAPTATIONS),
+                   help="how P̂ adapts (default: gradient, the paper's); projected, bregman start P̂ from the URDF's P")
     p.add_argument("--output", metavar="FILE", help="write here (default: standard output); an existing file is kept")
     return p
 
@@ -88,7 +101,7 @@ def gains_template(argv):
     args = parser().parse_args(argv)
     if args.robot not in ROBOTS and not looks_like_path(args.robot):
         raise CliError(f"--robot {args.robot!r}: give a URDF file path or one of {', '.join(ROBOTS)}")
-    text = template(args.robot, args.law)
+    text = template(args.robot, args.law, args.adaptation)
     if not args.output:
         sys.stdout.write(text)
         return 0

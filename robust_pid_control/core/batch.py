@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from robust_pid_control.core.consistency import adapted_estimate
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import NS_PER_S
@@ -218,6 +219,9 @@ class LawBatch:
         self.phi = phi
         diagonal = all(law._phi_diagonal is not None for law in laws)
         self.phi_diagonal = np.array([law._phi_diagonal for law in laws]) if diagonal else None
+        # Scenarios whose P̂ is kept a real body (issue 24): numpy steps after the gradient step.
+        self.adaptations = [(i, law.adaptation, law.bregman_gain, law.projection_floor)
+                            for i, law in enumerate(laws) if law.adaptation != "gradient"]
         self.bound = stack("bound")
         self.bound_columns = tuple(self.bound.T.copy())       # b1..b4 per scenario, (B,) each
         self.no_integral = np.zeros(self.size)                 # ‖∫e‖ of the PD laws
@@ -324,6 +328,9 @@ class LawBatch:
             rate = (_sum([0.0, *(self.phi[:, :, j] * psi_t_x[:, j, None] for j in range(psi_t_x.shape[1]))])
                     if self._ordered else _matvec(self.phi, psi_t_x))
             self.parameter_estimate = p_hat - dt * rate
+        for i, adaptation, gain, floor in self.adaptations:
+            self.parameter_estimate[i] = adapted_estimate(adaptation, p_hat[i], self.parameter_estimate[i],
+                                                          -psi_t_x[i], dt, gain, floor)
         if self.integral:
             self.integral_error = self.integral_error + dt * e
         if self.bound_adaptive:

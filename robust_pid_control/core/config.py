@@ -140,12 +140,19 @@ _LAW_DESCRIPTIONS = {
     "phi": "Φ adaptation gain: m diagonal entries, m×m row-major, or one value for every parameter",
     "bound": "b1..b4 of the known bound (C2), used by the *_known laws",
     "lambda1": "λ1, adaptation rate of b̂ (eq. 33)", "lambda2": "λ2, decay rate of ε (eq. 34)",
-    "p_hat0": "P̂(0), m entries (not printed in the paper: 0); [] = 0", "b_hat0": "b̂(0) (eq. 33: 0)",
+    "p_hat0": "P̂(0), m entries (not printed in the paper: 0); [] = 0, or with adaptation projected or bregman "
+              "the URDF's own parameters", "b_hat0": "b̂(0) (eq. 33: 0)",
     "epsilon0": "ε(0) ≠ 0 (not printed in the paper: 1)",
     "allow_kd_ne_ki": "run a PID law with K_D ≠ K_I anyway (violates (28); logs a warning)",
     "boundary_layer": "known bound: replace sgn(x) by sat(x/φ) with this φ (0 = paper's sgn)",
     "epsilon_floor": "unknown bound: keep ε >= this floor (0 = paper)",
     "bound_leakage": "unknown bound: σ-leakage on b̂, db̂/dt = λ1ξ‖x‖ − σb̂ (0 = paper)",
+    "adaptation": "how P̂ adapts — gradient: the paper's (10); projected: (10), then each link's pseudo-inertia "
+                  "clipped to eigenvalues >= projection_floor; bregman: the log-det Bregman law, P̂ a real body on "
+                  "every step (needs a p_hat0 that is one). projected and bregman: URDF models, barycentric only",
+    "bregman_gain": "adaptation bregman: γ of each link (one value for all, or one per link; > 0): "
+                    "dĴ/dt = γ⁻¹ Ĵ S Ĵ, larger is slower",
+    "projection_floor": "adaptation projected: smallest eigenvalue ε kept in each link's pseudo-inertia (> 0)",
 }
 
 # The laws' defaults that have one entry per model parameter, in a form that fits any model (the paper's

@@ -13,11 +13,13 @@ against ``pin.PseudoInertia``.
 Two ways to keep an adaptive estimate consistent:
 * ``project``: after the paper's gradient step, clip each Ĵ's eigenvalues to a floor ε.
 * ``bregman_step``: the log-det Bregman adaptation (Lee, Wensing & Park 2020), Ĵ̇ = γ⁻¹ Ĵ S Ĵ
-  with tr(S X) = gᵀ θ(X), g the gradient law's direction for that link, stepped over T along the
-  geodesic of the affine-invariant metric, Ĵ⁺ = Ĵ^½ expm((T/γ) Ĵ^½ S Ĵ^½) Ĵ^½: positive definite by
-  construction. (For S constant over T the ODE's own solution is (Ĵ⁻¹ − (T/γ) S)⁻¹, equal to second
-  order in T, but that one leaves the cone when (T/γ) S is large; the geodesic never does.)
+  with tr(S X) = gᵀ θ(X), g the gradient law's direction for that link, stepped over T by mirror
+  descent, Ĵ⁺⁻¹ = Ĵ⁻¹ − (T/γ) S (the ODE's exact solution for S held over T), positive definite
+  while (T/γ) S is small against Ĵ⁻¹; else along the geodesic, Ĵ^½ expm((T/γ) Ĵ^½ S Ĵ^½) Ĵ^½,
+  positive definite for any step. Why mirror descent first: ``bregman_step``.
 """
+
+import math
 
 import numpy as np
 
@@ -36,54 +38,45 @@ def per_link(parameters):
     return parameters
 
 
-def _symmetric_3x3(entries):
-    """(..., 6) in θ's inertia order as (..., 3, 3)."""
-    matrix = np.empty((*entries.shape[:-1], 3, 3))
-    for k, (row, column) in enumerate(_INERTIA_ENTRIES):
-        matrix[..., row, column] = matrix[..., column, row] = entries[..., k]
-    return matrix
+def _pseudo_inertia_map():
+    """A, (16, 10): vec J(θ) = A θ — the definition above, entry by entry."""
+    a = np.zeros((4, 4, PARAMETERS_PER_LINK))
+    a[3, 3, 0] = 1.0                                         # m
+    for i in range(3):
+        a[i, 3, 1 + i] = a[3, i, 1 + i] = 1.0                # h = m c
+    for k, (row, column) in enumerate(_INERTIA_ENTRIES):     # Σ = ½ tr(I) 1 − I
+        if row == column:
+            a[:3, :3, 4 + k] += 0.5 * np.eye(3)
+        a[row, column, 4 + k] -= 1.0
+        if row != column:
+            a[column, row, 4 + k] -= 1.0
+    return a.reshape(16, PARAMETERS_PER_LINK)
+
+
+# J is linear in θ and the 10-dimensional symmetric 4×4 matrices are exactly A's range: θ(J) =
+# A⁺ vec J, and the S of ``gradient_matrix`` (tr(S J(θ)) = gᵀθ, S symmetric) is vec S = (A⁺)ᵀ g.
+_TO_PSEUDO = _pseudo_inertia_map()
+_FROM_PSEUDO = np.linalg.pinv(_TO_PSEUDO)
 
 
 def pseudo_inertia(parameters):
     """J(θ) of every link, (..., L, 4, 4)."""
     theta = per_link(parameters)
-    inertia = _symmetric_3x3(theta[..., 4:])
-    trace = np.trace(inertia, axis1=-2, axis2=-1)
-    pseudo = np.empty((*theta.shape[:-1], 4, 4))
-    pseudo[..., :3, :3] = 0.5 * trace[..., None, None] * np.eye(3) - inertia
-    pseudo[..., :3, 3] = pseudo[..., 3, :3] = theta[..., 1:4]
-    pseudo[..., 3, 3] = theta[..., 0]
-    return pseudo
+    return (theta @ _TO_PSEUDO.T).reshape(*theta.shape[:-1], 4, 4)
 
 
 def barycentric(pseudo):
-    """θ(J), the inverse of ``pseudo_inertia``: (..., L, 4, 4) → (..., L, 10). I = tr(Σ) 1 − Σ."""
+    """θ(J), the inverse of ``pseudo_inertia``: (..., L, 4, 4) → (..., L, 10) (I = tr(Σ) 1 − Σ)."""
     pseudo = np.asarray(pseudo, dtype=float)
-    sigma = pseudo[..., :3, :3]
-    inertia = np.trace(sigma, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) - sigma
-    theta = np.empty((*pseudo.shape[:-2], PARAMETERS_PER_LINK))
-    theta[..., 0] = pseudo[..., 3, 3]
-    theta[..., 1:4] = pseudo[..., :3, 3]
-    for k, (row, column) in enumerate(_INERTIA_ENTRIES):
-        theta[..., 4 + k] = inertia[..., row, column]
-    return theta
+    return pseudo.reshape(*pseudo.shape[:-2], 16) @ _FROM_PSEUDO.T
 
 
 def gradient_matrix(gradient):
-    """S with tr(S J(θ)) = gᵀθ for every θ, per link: (..., L, 10) → (..., L, 4, 4), symmetric.
-
-    With G the symmetric 3×3 of g's inertia entries (off-diagonals halved, so tr(G I) is their
-    part of gᵀθ): S = [[tr(G) 1 − G, g_h / 2], [g_hᵀ / 2, g_m]]."""
+    """S with tr(S J(θ)) = gᵀθ for every θ, per link: (..., L, 10) → (..., L, 4, 4), symmetric:
+    with G the symmetric 3×3 of g's inertia entries (off-diagonals halved),
+    S = [[tr(G) 1 − G, g_h / 2], [g_hᵀ / 2, g_m]]."""
     g = per_link(gradient)
-    halved = g[..., 4:].copy()
-    halved[..., [1, 3, 4]] *= 0.5      # Ixy, Ixz, Iyz appear twice in tr(G I)
-    weights = _symmetric_3x3(halved)
-    trace = np.trace(weights, axis1=-2, axis2=-1)
-    s = np.empty((*g.shape[:-1], 4, 4))
-    s[..., :3, :3] = trace[..., None, None] * np.eye(3) - weights
-    s[..., :3, 3] = s[..., 3, :3] = 0.5 * g[..., 1:4]
-    s[..., 3, 3] = g[..., 0]
-    return s
+    return (g @ _FROM_PSEUDO).reshape(*g.shape[:-1], 4, 4)
 
 
 def smallest_eigenvalues(parameters):
@@ -102,24 +95,75 @@ def _eigen_function(matrices, function):
     return (vectors * function(values)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
 
 
+def _symmetric(matrices):
+    return 0.5 * (matrices + np.swapaxes(matrices, -1, -2))
+
+
+def _expm_symmetric(matrices):
+    """expm of symmetric matrices (stacked) by scaling and squaring a Taylor series in Horner form,
+    with as many terms as the norm needs for 1e-17: matrix products only (a per-step adaptation's
+    argument is ~1e-4 in norm: four or five terms, no squaring)."""
+    norm = float(np.abs(matrices).max(initial=0.0)) * matrices.shape[-1]      # ≥ the spectral norm
+    squarings = max(0, math.ceil(math.log2(norm / 0.125))) if norm > 0.125 else 0
+    scaled, norm = matrices / 2.0**squarings, norm / 2.0**squarings
+    terms, bound = 1, norm
+    while bound > 1e-17 and terms < 20:
+        terms += 1
+        bound *= norm / terms
+    identity = np.eye(matrices.shape[-1])
+    result = identity + scaled / terms
+    for k in range(terms - 1, 0, -1):
+        result = identity + (scaled @ result) / k
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
 def project(parameters, floor):
     """θ with each link's J(θ) projected onto {J ⪰ floor·1} (eigenvalue clipping: the nearest such
-    matrix in the Frobenius norm), in ``parameters``' shape."""
+    matrix in the Frobenius norm), in ``parameters``' shape; unchanged when already there."""
     theta = np.asarray(parameters, dtype=float)
-    projected = barycentric(_eigen_function(pseudo_inertia(theta), lambda values: np.maximum(values, floor)))
+    pseudo = pseudo_inertia(theta)
+    try:
+        np.linalg.cholesky(pseudo - floor * np.eye(4))     # every link above the floor: nothing to do
+        return theta
+    except np.linalg.LinAlgError:
+        projected = barycentric(_eigen_function(pseudo, lambda values: np.maximum(values, floor)))
     return projected.reshape(theta.shape)
 
 
+def geodesic_step(parameters, gradient, step):
+    """Ĵ̇ = (1/γ) Ĵ S Ĵ stepped along the geodesic of the affine-invariant metric, ``step`` = T/γ per
+    link ((L,) or scalar): Ĵ⁺ = Ĵ^½ expm(step Ĵ^½ S Ĵ^½) Ĵ^½ = L expm(step Lᵀ S L) Lᵀ with Ĵ = L Lᵀ
+    (Cholesky; the same matrix, as Ĵ^½ = L Q with Q orthogonal), S = ``gradient_matrix(gradient)``.
+    Positive definite for any step; needs every Ĵ ≻ 0."""
+    theta = np.asarray(parameters, dtype=float)
+    lower = np.linalg.cholesky(pseudo_inertia(theta))
+    upper = np.swapaxes(lower, -1, -2)
+    exponent = np.asarray(step, dtype=float)[..., None, None] * (upper @ gradient_matrix(gradient) @ lower)
+    updated = lower @ _expm_symmetric(exponent) @ upper
+    return barycentric(_symmetric(updated)).reshape(theta.shape)
+
+
 def bregman_step(parameters, gradient, step):
-    """One step of Ĵ̇ = (1/γ) Ĵ S Ĵ over T along the geodesic, ``step`` = T/γ per link ((L,) or scalar):
-    Ĵ⁺ = Ĵ^½ expm(step Ĵ^½ S Ĵ^½) Ĵ^½, S = ``gradient_matrix(gradient)``. Needs every Ĵ ≻ 0; keeps it so.
-    To first order in T this is θ + step · θ-increment of the metric Ĵ S Ĵ: the natural gradient."""
+    """One step of the log-det Bregman adaptation Ĵ̇ = (1/γ) Ĵ S Ĵ, ``step`` = T/γ per link ((L,)
+    or scalar): the mirror-descent step of F = −log det, Ĵ⁺⁻¹ = Ĵ⁻¹ − step S, first-order equal to the
+    law. Its Lyapunov term changes by exactly the continuous rate's T-multiple plus d(Ĵ ‖ Ĵ⁺) =
+    O(T²)·tr((Ĵ S)²) (the three-point identity; the Euclidean step's ½ T² gᵀΦg), so the sampled
+    value falls as the gradient law's does. (The geodesic step adds a term that grows with J Ĵ⁻¹:
+    measured on the UR5, V rose on 35–67 steps per second at 2 kHz.) A link whose Ĵ⁻¹ − step S
+    is not p.d. — a step too large for the body's size — takes the geodesic step, p.d. for any step."""
     theta = np.asarray(parameters, dtype=float)
     pseudo = pseudo_inertia(theta)
-    root = _eigen_function(pseudo, np.sqrt)
-    scaled = np.asarray(step, dtype=float)[..., None, None] * (root @ gradient_matrix(gradient) @ root)
-    updated = root @ _eigen_function(0.5 * (scaled + np.swapaxes(scaled, -1, -2)), np.exp) @ root
-    return barycentric(updated).reshape(theta.shape)
+    step = np.broadcast_to(np.asarray(step, dtype=float), pseudo.shape[:-2])
+    inverse = np.linalg.inv(pseudo) - step[..., None, None] * gradient_matrix(gradient)
+    safe = np.linalg.eigvalsh(inverse)[..., 0] > 0.0
+    updated = np.linalg.inv(np.where(safe[..., None, None], inverse, np.eye(4)))
+    stepped = barycentric(_symmetric(updated))
+    if not np.all(safe):
+        geodesic = per_link(geodesic_step(theta, gradient, step))
+        stepped = np.where(safe[..., None], stepped, geodesic)
+    return stepped.reshape(theta.shape)
 
 
 def _per_estimate(estimate, per_link_values):
@@ -156,3 +200,31 @@ def affine_invariant_distance(parameters, reference):
 
     squared = _per_estimate(estimate, per_link_values)
     return np.sqrt(squared)
+
+
+# -- the adaptive laws' P̂ update (controller parameter ``adaptation``) ---------------------------
+
+ADAPTATIONS = ("gradient", "projected", "bregman")
+
+
+def adapted_estimate(adaptation, p_hat, gradient_step, direction, dt, bregman_gain, projection_floor):
+    """P̂_{k+1} of one scenario by its ``adaptation``, (m,):
+    gradient — the paper's step (10), ``gradient_step`` = P̂ − T Φ Ψᵀx as is;
+    projected — that step with each link's Ĵ projected onto {J ⪰ ε 1}, ε = ``projection_floor``;
+    bregman — Ĵ̇ = γ⁻¹ Ĵ S Ĵ along the geodesic, S dual to ``direction`` = −Ψᵀx (Φ not used),
+    γ = ``bregman_gain`` (one per link)."""
+    if adaptation == "projected":
+        return project(gradient_step, projection_floor)
+    if adaptation == "bregman":
+        return bregman_step(p_hat, direction, dt / bregman_gain)
+    return gradient_step
+
+
+def bregman_lyapunov_term(p_hat, p_true, bregman_gain):
+    """Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ): what replaces ½ P̃ᵀ Φ⁻¹ P̃ in (12)/(35) under the Bregman adaptation. Its
+    rate along Ĵ̇ = γ⁻¹ Ĵ S Ĵ is tr(S (Ĵ − J)) = (−Ψᵀx)ᵀ P̃, the gradient term's, so the proof holds."""
+    estimate, true = pseudo_inertia(p_hat), pseudo_inertia(p_true)
+    _, logdet = np.linalg.slogdet(estimate)
+    per_link = (logdet - np.linalg.slogdet(true)[1]
+                + np.trace(np.linalg.solve(estimate, true), axis1=-2, axis2=-1) - 4.0)
+    return float(np.sum(np.asarray(bregman_gain) * per_link))

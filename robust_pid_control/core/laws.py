@@ -14,6 +14,14 @@ import numpy as np
 
 from robust_pid_control.core.base_parameters import convert_estimate, estimate_coordinates
 from robust_pid_control.core.batch import LawBatch
+from robust_pid_control.core.consistency import (
+    ADAPTATIONS,
+    PARAMETERS_PER_LINK,
+    bregman_lyapunov_term,
+    is_consistent,
+    project,
+    smallest_eigenvalues,
+)
 
 # Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
 PER_JOINT = ("e", "de", "ie", "x", "tau")
@@ -84,6 +92,8 @@ DEFAULT_SETTINGS = {
     "p_hat0": [0.0, 0.0, 0.0], "b_hat0": 0.0, "epsilon0": 1.0,
     # Off by default (paper behaviour); see docs/paper.md.
     "allow_kd_ne_ki": False, "boundary_layer": 0.0, "epsilon_floor": 0.0, "bound_leakage": 0.0,
+    # How P̂ adapts (issue 24): the paper's gradient (10), or kept a real body (URDF, barycentric).
+    "adaptation": "gradient", "bregman_gain": [1.0], "projection_floor": 1e-8,
 }
 
 
@@ -274,6 +284,7 @@ class _AdaptiveLaw(ControlLaw):
         self._e_weight = self._e_weights.tolist()
         self._ie_weight = self._ie_weights.tolist() if self.integral else None
         self._phi_inverse_diagonal = 1.0 / np.diag(self.phi) if diagonal else None
+        self._validate_adaptation(s)
         if self.bound_adaptive:
             self.lambda1 = _positive(s, "lambda1")
             self.lambda2 = _positive(s, "lambda2")
@@ -286,6 +297,37 @@ class _AdaptiveLaw(ControlLaw):
             self.bound_leakage = _non_negative(s, "bound_leakage")
         else:
             self.boundary_layer = _non_negative(s, "boundary_layer")
+
+    def _validate_adaptation(self, s):
+        """adaptation, bregman_gain (γ per link) and projection_floor (ε) of issue 24."""
+        self.adaptation = s["adaptation"]
+        if self.adaptation not in ADAPTATIONS:
+            raise GainError(f"adaptation = {self.adaptation!r}: must be one of {', '.join(ADAPTATIONS)}")
+        self.projection_floor = _positive(s, "projection_floor")
+        barycentric = getattr(self.model, "barycentric", False)
+        if self.adaptation != "gradient" and not barycentric:
+            raise GainError(f"adaptation = {self.adaptation!r} needs barycentric parameters of a URDF model (10 "
+                            "per link: robot ur5, panda, two_link_paper or a URDF file, parameterization: "
+                            "barycentric); the paper's closed-form arm and base parameters adapt by gradient only")
+        self.bregman_gain = None
+        if barycentric:
+            links = self.m // PARAMETERS_PER_LINK
+            gain = np.asarray(s["bregman_gain"], dtype=float).reshape(-1)
+            gain = np.full(links, gain[0]) if gain.size == 1 else gain
+            if gain.size != links or not np.all(np.isfinite(gain) & (gain > 0)):
+                raise GainError(f"bregman_gain = {np.asarray(s['bregman_gain']).tolist()}: must be one finite "
+                                f"number > 0 for every link, or {links} of them (one per link)")
+            self.bregman_gain = gain
+        if self.adaptation == "gradient":
+            return
+        if not np.size(s["p_hat0"]):        # P̂(0) = 0 is no body: start from the URDF's own P
+            self.p_hat0 = np.asarray(self.model.parameters(), dtype=float)
+        if not is_consistent(self.p_hat0):
+            worst = smallest_eigenvalues(self.p_hat0)
+            raise GainError(f"p_hat0 is not a real body (link {int(np.argmin(worst)) + 1}'s pseudo-inertia has "
+                            f"smallest eigenvalue {worst.min():.3g} <= 0): adaptation = {self.adaptation!r} keeps P̂ a "
+                            "body and "
+                            "must start from one; p_hat0: [] starts from the URDF's own parameters")
 
     @property
     def parameter_estimate(self):
@@ -309,12 +351,17 @@ class _AdaptiveLaw(ControlLaw):
         Ψ P̂ unchanged), else not at all."""
         if not getattr(other, "adaptive", False):
             return
-        if other.m == self.m:
-            self.parameter_estimate = other.parameter_estimate
+        estimate = (other.parameter_estimate if other.m == self.m
+                    else convert_estimate(other.model, self.model, other.parameter_estimate))
+        if estimate is None:
             return
-        estimate = convert_estimate(other.model, self.model, other.parameter_estimate)
-        if estimate is not None:
-            self.parameter_estimate = estimate
+        if self.adaptation != "gradient" and not is_consistent(estimate):
+            # a gradient law's P̂ is rarely a body: the nearest one (the Bregman step needs Ĵ ≻ 0)
+            self._warn(f"{other.name}'s P̂ is not a real body (smallest pseudo-inertia eigenvalue "
+                       f"{smallest_eigenvalues(estimate).min():.3g}): {self.name} with adaptation "
+                       f"{self.adaptation} takes its projection onto eigenvalues >= {self.projection_floor:g}")
+            estimate = project(estimate, self.projection_floor)
+        self.parameter_estimate = estimate
 
     def lyapunov(self, x, e):
         """(12) / (35) with the true model and bound at the last update's state; the PD analogue
@@ -326,8 +373,11 @@ class _AdaptiveLaw(ControlLaw):
         """``lyapunov`` from arrays: x, e, ∫e (n,), P̂ (m,) and the state q τ was computed at."""
         p_tilde = p_hat - self._true_parameters()
         value = x @ (self.truth[0].mass_matrix(q) @ x) + e @ (self._e_weights * e)
-        inverse = self._phi_inverse_diagonal
-        value += p_tilde @ (p_tilde * inverse if inverse is not None else self._phi_inverse @ p_tilde)
+        if self.adaptation == "bregman":        # Σ γᵢ d(Jᵢ ‖ Ĵᵢ) in place of ½ P̃ᵀ Φ⁻¹ P̃
+            value += 2.0 * bregman_lyapunov_term(p_hat, self._true_parameters(), self.bregman_gain)
+        else:
+            inverse = self._phi_inverse_diagonal
+            value += p_tilde @ (p_tilde * inverse if inverse is not None else self._phi_inverse @ p_tilde)
         if self.integral:
             value += ie @ (self._ie_weights * ie)
         return 0.5 * (value + self._bound_lyapunov_terms())

@@ -18,6 +18,9 @@ class ManipulatorModel(ABC):
 
     n_joints: int
     n_parameters: int
+    # P is 10 barycentric parameters per moving body (a link's m, m c, I): what may be kept physically
+    # consistent (core/consistency.py). Not the paper arm's p1..p3, nor base parameters.
+    barycentric = False
 
     @abstractmethod
     def mass_matrix(self, q):

@@ -139,6 +139,8 @@ class UrdfArm(ManipulatorModel):
     ``joint_names`` (the URDF's movable, unlocked joints, parents before children): rad for
     revolute and continuous joints, m for prismatic ones."""
 
+    barycentric = True
+
     def __init__(self, xml, source="robot_description", locked_joints=None, payload=None, mass_scale=1.0):
         """``xml``: the URDF text; ``source`` names it in errors. ``locked_joints``: {name: position}
         (or names, locked at 0) removed from the model. ``mass_scale``: every body's mass and inertia
