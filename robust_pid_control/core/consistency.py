@@ -228,3 +228,30 @@ def bregman_lyapunov_term(p_hat, p_true, bregman_gain):
     per_link = (logdet - np.linalg.slogdet(true)[1]
                 + np.trace(np.linalg.solve(estimate, true), axis1=-2, axis2=-1) - 4.0)
     return float(np.sum(np.asarray(bregman_gain) * per_link))
+
+
+def perturbed_body(parameters, spread, rng):
+    """Real bodies near each link of ``parameters`` (themselves real): J' = A J Aᵀ with A = expm(σ W),
+    W symmetric with standard normal entries — an initial estimate at affine-invariant distance
+    ~ 2σ‖W‖ per link, a body for any σ ≥ 0 (congruence keeps J ≻ 0). Same shape as ``parameters``."""
+    theta = np.asarray(parameters, dtype=float)
+    pseudo = pseudo_inertia(theta)
+    noise = rng.normal(size=pseudo.shape)
+    transform = _expm_symmetric(spread * _symmetric(noise))
+    return barycentric(_symmetric(transform @ pseudo @ np.swapaxes(transform, -1, -2))).reshape(theta.shape)
+
+
+def estimate_summary(estimates, true):
+    """Consistency of an estimate's history, (M, 10 L) over time, against the true P (None: unknown):
+    the share of samples that are a real body, the smallest pseudo-inertia eigenvalue seen, and at
+    the end the Euclidean relative error, the log-det divergence and the affine-invariant distance."""
+    smallest = smallest_eigenvalues(estimates)
+    summary = {"consistent_fraction": float(np.mean(np.all(smallest > 0.0, axis=-1))),
+               "smallest_eigenvalue_min": float(smallest.min()),
+               "final_consistent": bool(np.all(smallest[-1] > 0.0))}
+    if true is not None:
+        final = estimates[-1]
+        summary.update(relative_error_final=float(np.linalg.norm(final - true) / np.linalg.norm(true)),
+                       log_det_divergence_final=log_det_divergence(final, true),
+                       affine_invariant_distance_final=float(affine_invariant_distance(final, true)))
+    return summary

@@ -11,18 +11,24 @@ import warnings
 import numpy as np
 
 from robust_pid_control.core import config
+from robust_pid_control.core.consistency import estimate_summary
 from robust_pid_control.core.metrics import METRIC_NAMES
 from robust_pid_control.core.offline import run_offline, summarize
 from robust_pid_control.core.simulation import DivergenceError
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.scenarios import scenario_parameters, settings
 
+# A barycentric estimate's physical consistency over the run (core.consistency.estimate_summary).
+CONSISTENCY_COLUMNS = ("consistent_fraction", "smallest_eigenvalue_min", "relative_error_final",
+                       "log_det_divergence_final", "affine_invariant_distance_final")
 
-def metric_columns(robot, n_parameters=3):
+
+def metric_columns(robot):
     """The metric columns of a robot's rows, in order."""
     columns = [f"{metric}/{joint}" for metric in METRIC_NAMES for joint in robot.joint_names]
-    columns += [f"parameter_estimate_final/p{i + 1}" for i in range(n_parameters)]
-    return [*columns, "final_b_hat", "final_epsilon"]
+    columns += [f"parameter_estimate_final/p{i + 1}" for i in range(robot.n_parameters)]
+    columns += ["final_b_hat", "final_epsilon"]
+    return columns + list(CONSISTENCY_COLUMNS if robot.barycentric else ())
 
 
 def columns(spec):
@@ -48,6 +54,7 @@ def summary_values(summary):
     values.update((f"parameter_estimate_final/p{i + 1}", v) for i, v in enumerate(estimate))
     final = summary.get("final_estimates", {})
     values.update(final_b_hat=final.get("b_hat", math.nan), final_epsilon=final.get("epsilon", math.nan))
+    values.update(summary.get("consistency", {}))
     return values
 
 
@@ -106,4 +113,8 @@ def run_single(spec, item):
             return make_row(spec, item, failure=error)
     arm = config.arm_setup(parameters["arm_sim"])
     breach = envelope_breach(arm.envelope, arm.period_ns, log.q, log.qd, log.q_d, log.tau)
-    return make_row(spec, item, summarize(log, settings(spec, item.factors)["transient_s"]), breach)
+    summary = summarize(log, settings(spec, item.factors)["transient_s"])
+    estimates = log.internals[:, [i for i, label in enumerate(log.labels) if label.startswith("p_hat/")]]
+    if robot_from(spec["robot"]).barycentric and estimates.shape[1]:
+        summary["consistency"] = estimate_summary(estimates, log.parameter_true)
+    return make_row(spec, item, summary, breach)

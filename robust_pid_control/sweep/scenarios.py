@@ -13,7 +13,9 @@ import numpy as np
 import yaml
 
 from robust_pid_control.core.config import nested_parameters
+from robust_pid_control.core.consistency import perturbed_body
 from robust_pid_control.core.offline import experiment_parameters
+from robust_pid_control.core.robots import load_arm
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.spec import case_count, grid_factors, random_factors
 
@@ -73,15 +75,24 @@ def settings(spec, factors):
 def scenario_parameters(spec, item):
     """{node: parameters} of a scenario: the config defaults, the spec's config files, then the factors."""
     run = settings(spec, item.factors)
-    parameters = experiment_parameters(None, (), run["duration_s"], run["control_rate_hz"])
+    robot = robot_from(spec["robot"])
+    # A shipped URDF robot's files hold its gains per law (the paper arm's are the defaults).
+    law = item.law if robot.config_robot else None
+    parameters = experiment_parameters(law, (), run["duration_s"], run["control_rate_hz"], robot=robot.config_robot)
     for node, values in spec["overrides"].items():
         for target in parameters if node == "**" else (node,):
             if target in parameters:        # /** entries go to the nodes that have them
                 parameters[target].update(values if node != "**" else
                                           {name: v for name, v in values.items() if name in parameters[target]})
     parameters["controller"]["law"] = item.law
-    robot = robot_from(spec["robot"])
     arm, controller, factors = parameters["arm_sim"], parameters["controller"], item.factors
+    if "adaptation" in factors:
+        controller["adaptation"] = factors["adaptation"]
+    if factors.get("initial_estimate_error"):
+        # a grid of seeds gives every other grid cell (each adaptation, each payload) the same draws
+        rng = np.random.default_rng(factors.get("initial_estimate_seed", item.case_id))
+        controller["p_hat0"] = perturbed_body(load_arm(robot.name).parameters(), factors["initial_estimate_error"],
+                                              rng).tolist()
     if "disturbance_type" in factors:
         arm["disturbance.type"] = factors["disturbance_type"]
     if "disturbance_seed" in factors:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from robust_pid_control.core.config import NODE_PARAMETERS, load_parameter_file, node_parameters, read_yaml
+from robust_pid_control.core.consistency import ADAPTATIONS
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.laws import LAWS
 from robust_pid_control.sweep.robots import robot_from
@@ -86,6 +87,13 @@ def factor_table(robot):
         "duration": Factor("simulated time (s)", 0.0, low_open=True, structural=True),
         "transient": Factor("seconds excluded by the 'after transient' metrics", 0.0),
     }
+    if robot.barycentric:       # issue 24: how P̂ adapts, from which real body
+        table["adaptation"] = Factor("the controller's adaptation of P̂", choices=ADAPTATIONS)
+        table["initial_estimate_error"] = Factor(
+            "P̂(0): a real body near the URDF's P, each link's pseudo-inertia A J Aᵀ, A = expm(σW), "
+            "W standard normal symmetric (σ; 0 = the URDF's P)", 0.0)
+        table["initial_estimate_seed"] = Factor("seed of W (default: the case id; a grid of seeds pairs the "
+                                                "draws across the other factors)", 0, 2**32 - 1, integer=True)
     for parameter in robot.model_parameters:
         table[f"nominal_error.{parameter}"] = Factor(
             f"relative error of the nominal model's {parameter}: nominal = true × (1 + error)", -1.0, low_open=True)
