@@ -83,7 +83,7 @@ def test_the_geodesic_step_is_the_closed_form_along_j_s_j():
 
 def test_the_bregman_step_is_mirror_descent_of_log_det_with_rate_j_s_j():
     """Ĵ⁺⁻¹ = Ĵ⁻¹ − step S per link; its rate at step 0 is the law's Ĵ S Ĵ (a finite difference);
-    a link for which that is not p.d. (a huge step) takes the geodesic step."""
+    a link for which that is not p.d. (a huge step) takes the geodesic step, at most e-fold."""
     rng = np.random.default_rng(8)
     theta, gradient = random_bodies(rng, 2), rng.normal(size=20)
     j, s = consistency.pseudo_inertia(theta), consistency.gradient_matrix(gradient)
@@ -101,7 +101,9 @@ def test_the_bregman_step_is_mirror_descent_of_log_det_with_rate_j_s_j():
     assert np.linalg.eigvalsh(np.linalg.inv(j[1]) - huge[1] * consistency.gradient_matrix(gradient)[1])[0] < 0
     mixed = consistency.per_link(consistency.bregman_step(theta, gradient, huge))
     np.testing.assert_allclose(mixed[0], consistency.per_link(consistency.bregman_step(theta, gradient, 1e-3))[0])
-    np.testing.assert_allclose(mixed[1], consistency.per_link(consistency.geodesic_step(theta, gradient, huge))[1])
+    # there: the geodesic step, its exponent vᵀĴv·step = 3 limited to 1 (step / 3)
+    np.testing.assert_allclose(mixed[1], consistency.per_link(consistency.geodesic_step(theta, gradient, huge / 3))[1],
+                               rtol=1e-9)
     assert consistency.is_consistent(mixed)
 
 

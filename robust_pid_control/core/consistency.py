@@ -145,24 +145,40 @@ def geodesic_step(parameters, gradient, step):
     return barycentric(_symmetric(updated)).reshape(theta.shape)
 
 
+# The Bregman flow approaches the boundary of the cone only asymptotically; in floating point an
+# eigenvalue below ~1e-16 of the largest is noise and the next step's Ĵ⁻¹ garbage. Each stepped
+# Ĵ keeps its eigenvalues >= this fraction of its largest (condition number <= 1e12).
+NUMERICAL_FLOOR = 1e-12
+
+
 def bregman_step(parameters, gradient, step):
     """One step of the log-det Bregman adaptation Ĵ̇ = (1/γ) Ĵ S Ĵ, ``step`` = T/γ per link ((L,)
     or scalar): the mirror-descent step of F = −log det, Ĵ⁺⁻¹ = Ĵ⁻¹ − step S, first-order equal to the
     law. Its Lyapunov term changes by exactly the continuous rate's T-multiple plus d(Ĵ ‖ Ĵ⁺) =
-    O(T²)·tr((Ĵ S)²) (the three-point identity; the Euclidean step's ½ T² gᵀΦg), so the sampled
-    value falls as the gradient law's does. (The geodesic step adds a term that grows with J Ĵ⁻¹:
-    measured on the UR5, V rose on 35–67 steps per second at 2 kHz.) A link whose Ĵ⁻¹ − step S
-    is not p.d. — a step too large for the body's size — takes the geodesic step, p.d. for any step."""
+    O(T²)·tr((Ĵ S)²) (the three-point identity; the Euclidean step's ½ T² gᵀΦg), as the gradient
+    law's does. A link whose Ĵ⁻¹ − step S is not p.d. (the law would escape to infinity within the
+    period) takes a geodesic step of at most e-fold growth instead; either keeps cond(Ĵ⁺) <=
+    1/NUMERICAL_FLOOR."""
     theta = np.asarray(parameters, dtype=float)
     pseudo = pseudo_inertia(theta)
     step = np.broadcast_to(np.asarray(step, dtype=float), pseudo.shape[:-2])
-    inverse = np.linalg.inv(pseudo) - step[..., None, None] * gradient_matrix(gradient)
-    safe = np.linalg.eigvalsh(inverse)[..., 0] > 0.0
-    updated = np.linalg.inv(np.where(safe[..., None, None], inverse, np.eye(4)))
+    values, vectors = np.linalg.eigh(np.linalg.inv(pseudo) - step[..., None, None] * gradient_matrix(gradient))
+    safe = values[..., 0] > 0.0
+    inverse_values = 1.0 / np.where(safe[..., None], values, 1.0)
+    inverse_values = np.maximum(inverse_values, NUMERICAL_FLOOR * inverse_values.max(axis=-1, keepdims=True))
+    updated = (vectors * inverse_values[..., None, :]) @ np.swapaxes(vectors, -1, -2)
     stepped = barycentric(_symmetric(updated))
     if not np.all(safe):
-        geodesic = per_link(geodesic_step(theta, gradient, step))
-        stepped = np.where(safe[..., None], stepped, geodesic)
+        # Ĵ⁻¹ − step S singular within the period: the law itself would grow Ĵ without bound in it
+        # (Ĵ̇ = Ĵ S Ĵ / γ escapes in finite time while S > 0). The geodesic step instead, its exponent
+        # limited to norm 1: Ĵ grows at most e-fold in one period.
+        lower = np.linalg.cholesky(pseudo)
+        exponent = np.swapaxes(lower, -1, -2) @ gradient_matrix(gradient) @ lower
+        largest = np.abs(np.linalg.eigvalsh(exponent)).max(axis=-1)
+        step = np.minimum(step, 1.0 / np.maximum(largest, 1e-300))
+        geodesic = pseudo_inertia(geodesic_step(theta, gradient, step))
+        floored = _eigen_function(geodesic, lambda v: np.maximum(v, NUMERICAL_FLOOR * v.max(axis=-1, keepdims=True)))
+        stepped = np.where(safe[..., None], stepped, barycentric(floored))
     return stepped.reshape(theta.shape)
 
 
@@ -220,14 +236,28 @@ def adapted_estimate(adaptation, p_hat, gradient_step, direction, dt, bregman_ga
     return gradient_step
 
 
+class BregmanTerm:
+    """Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ) for a fixed true P: what replaces ½ P̃ᵀ Φ⁻¹ P̃ in (12)/(35) under the Bregman
+    adaptation. Its rate along Ĵ̇ = γ⁻¹ Ĵ S Ĵ is tr(S (Ĵ − J)) = (−Ψᵀx)ᵀ P̃, the gradient term's, so
+    the proof holds. The truth's pseudo-inertias and log-determinants are computed once."""
+
+    def __init__(self, p_true, bregman_gain):
+        self.p_true = np.asarray(p_true, dtype=float)
+        self._true = pseudo_inertia(self.p_true)
+        self._true_logdet = np.linalg.slogdet(self._true)[1]
+        self._gain = np.asarray(bregman_gain, dtype=float)
+
+    def __call__(self, p_hat):
+        estimate = pseudo_inertia(p_hat)
+        lower = np.linalg.cholesky(estimate)
+        logdet = 2.0 * np.log(np.diagonal(lower, axis1=-2, axis2=-1)).sum(axis=-1)
+        trace = np.einsum("lij,lij->l", np.linalg.inv(estimate), self._true)     # tr(Ĵ⁻¹ J), both symmetric
+        return float(self._gain @ (logdet - self._true_logdet + trace - 4.0))
+
+
 def bregman_lyapunov_term(p_hat, p_true, bregman_gain):
-    """Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ): what replaces ½ P̃ᵀ Φ⁻¹ P̃ in (12)/(35) under the Bregman adaptation. Its
-    rate along Ĵ̇ = γ⁻¹ Ĵ S Ĵ is tr(S (Ĵ − J)) = (−Ψᵀx)ᵀ P̃, the gradient term's, so the proof holds."""
-    estimate, true = pseudo_inertia(p_hat), pseudo_inertia(p_true)
-    _, logdet = np.linalg.slogdet(estimate)
-    per_link = (logdet - np.linalg.slogdet(true)[1]
-                + np.trace(np.linalg.solve(estimate, true), axis1=-2, axis2=-1) - 4.0)
-    return float(np.sum(np.asarray(bregman_gain) * per_link))
+    """``BregmanTerm(p_true, bregman_gain)(p_hat)``."""
+    return BregmanTerm(p_true, bregman_gain)(p_hat)
 
 
 def perturbed_body(parameters, spread, rng):

@@ -17,7 +17,7 @@ from robust_pid_control.core.batch import LawBatch
 from robust_pid_control.core.consistency import (
     ADAPTATIONS,
     PARAMETERS_PER_LINK,
-    bregman_lyapunov_term,
+    BregmanTerm,
     is_consistent,
     project,
     smallest_eigenvalues,
@@ -374,7 +374,7 @@ class _AdaptiveLaw(ControlLaw):
         p_tilde = p_hat - self._true_parameters()
         value = x @ (self.truth[0].mass_matrix(q) @ x) + e @ (self._e_weights * e)
         if self.adaptation == "bregman":        # Σ γᵢ d(Jᵢ ‖ Ĵᵢ) in place of ½ P̃ᵀ Φ⁻¹ P̃
-            value += 2.0 * bregman_lyapunov_term(p_hat, self._true_parameters(), self.bregman_gain)
+            value += 2.0 * self._bregman_term()(p_hat)
         else:
             inverse = self._phi_inverse_diagonal
             value += p_tilde @ (p_tilde * inverse if inverse is not None else self._phi_inverse @ p_tilde)
@@ -387,6 +387,14 @@ class _AdaptiveLaw(ControlLaw):
         if not self.bound_adaptive:
             return 0.0
         return (self.truth[1] - self.bound_estimate) ** 2 / self.lambda1 + self.epsilon**2 / self.lambda2
+
+    def _bregman_term(self):
+        """The ``BregmanTerm`` of the current truth (built again when the truth changes)."""
+        truth = self._true_parameters()
+        cached = getattr(self, "_bregman_cache", None)
+        if cached is None or cached.p_true is not truth:
+            cached = self._bregman_cache = BregmanTerm(truth, self.bregman_gain)
+        return cached
 
     def _true_parameters(self):
         cached = self._truth_cache
