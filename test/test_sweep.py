@@ -70,7 +70,7 @@ def test_a_config_file_with_a_name_no_node_has_fails_the_spec(tmp_path, text, me
     ({"laws": []}, "laws: must be a non-empty list"),
     ({"laws": ["adaptive_pid"]}, "laws: unknown law 'adaptive_pid'"),
     ({"factors": {"payload": {"values": []}}}, "values needs a non-empty list"),
-    ({"robot": "ur5"}, "robot = 'ur5': unknown robot; valid: paper_arm"),
+    ({"robot": "kuka"}, "robot = 'kuka': unknown robot; valid: paper_arm, ur5, panda"),
     ({"samples": 3, "factors": {"payload": {"values": [0.1]}}}, "random factors"),
     ({"duraton": 1.0}, "unknown spec key(s) ['duraton']"),
 ])

@@ -11,6 +11,7 @@ through its own methods, and the kernels do the rest.
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
+from robust_pid_control.core.consistency import BregmanTerm, adapted_estimate
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.kernels import law_terms, loop, two_link
 from robust_pid_control.core.model import TwoLinkPlanarArm
@@ -166,6 +167,13 @@ class LawBatch:
         self.two_link = isinstance(self.model, TwoLinkBatch) and isinstance(self.true_model, TwoLinkBatch)
         self.truth = (np.array([true_row(law) for law in laws]) if self.with_truth
                       else np.zeros((self.size, self.m + 1)))
+        # Scenarios whose P̂ is kept a real body (issue 24): their step replaces the kernel's
+        # gradient step afterwards, in numpy (no LAPACK inside the kernels), and their V the
+        # kernel's ½ P̃ᵀΦ⁻¹P̃ by the Bregman term.
+        self.consistent = [(i, law) for i, law in enumerate(laws)
+                           if getattr(law, "adaptation", "gradient") != "gradient"]
+        self._bregman_terms = {i: BregmanTerm(self.truth[i, :self.m], law.bregman_gain) for i, law in self.consistent
+                               if self.with_truth and law.adaptation == "bregman"}
 
     def load(self, laws):
         """The laws' state rows into the batch."""
@@ -205,8 +213,11 @@ class LawBatch:
         if self.adaptive:
             psi = np.ascontiguousarray(model.regressor(q, qd, errors[:, 3], errors[:, 4]))     # Ψ of (5)
             true_mass = self.true_model.mass_matrix(q) if self.with_truth else _NO_MASS
+            before = self.state[:, self.n:self.n + self.m].copy() if self.consistent else None
             law_terms.adaptive_update(errors, psi, self.gains, self.state, self.truth, true_mass, self.kind,
                                       self.integral, self.with_truth, dt, internals)
+            if self.consistent:
+                self._keep_consistent(before, errors[:, 2], psi, dt, internals)
         else:
             computed = self.kind == law_terms.COMPUTED_TORQUE
             mass = model.mass_matrix(q) if computed else _NO_MASS
@@ -214,6 +225,20 @@ class LawBatch:
             law_terms.classic_torque(errors, qdd_d, self.gains, self.kind, mass, coriolis,
                                      np.ascontiguousarray(model.gravity_vector(q)), qd, internals)
         return internals
+
+
+    def _keep_consistent(self, before, x, psi, dt, internals):
+        """The consistent scenarios' P̂_{k+1} from P̂_k (``before``) and the kernel's gradient step
+        (core.consistency.adapted_estimate), and their V with Σγᵢd(Jᵢ‖Ĵᵢ) for ½P̃ᵀΦ⁻¹P̃."""
+        n, m = self.n, self.m
+        for i, law in self.consistent:
+            p_hat = before[i]
+            self.state[i, n:n + m] = adapted_estimate(law.adaptation, p_hat, self.state[i, n:n + m], -(x[i] @ psi[i]),
+                                                      dt, law.bregman_gain, law.projection_floor)
+            term = self._bregman_terms.get(i)
+            if term is not None:
+                p_tilde = p_hat - self.truth[i, :m]
+                internals[i, -1] += term(p_hat) - 0.5 * p_tilde @ law.phi_inverse @ p_tilde
 
 
 _NO_MASS = np.zeros((1, 1, 1))      # an unused matrix argument

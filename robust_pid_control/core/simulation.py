@@ -257,7 +257,8 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     steps = int(duration_ns // period_ns)
     n = plant.model.n_joints
     law = controller.law
-    if type(controller) is ControllerStep and not plant.command_delay_periods and controller.last_t_ns is None:
+    if (type(controller) is ControllerStep and not plant.command_delay_periods and controller.last_t_ns is None
+            and plant.engine is None):      # a MuJoCo plant steps in Python, the per-step path
         log = _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step)
         if log is not None:
             return log
