@@ -46,8 +46,8 @@ def urdf_effort_limits(robot, joint_names):
 def test_every_figure_is_written_at_a_size_that_fits_a_screen(robot_run):
     _, _, figures = robot_run
     paths = sorted(figures.glob("*.png"))
-    assert {path.stem for path in paths} == {f"{LAW}_{name}" for name in
-                                             ("tracking", "errors", "torques", "estimates", "lyapunov")}
+    assert {path.stem for path in paths} == {f"{LAW}_{name}" for name in          # consistency: P̂ barycentric
+                                             ("tracking", "errors", "torques", "estimates", "consistency", "lyapunov")}
     for path in paths:
         height, width = matplotlib.image.imread(path).shape[:2]
         assert width <= MAX_WIDTH and height <= MAX_HEIGHT, (path.name, width, height)

@@ -57,7 +57,8 @@ class SweepReport:
 FACTOR_UNITS = {"disturbance_scale": "×", "disturbance_type": None, "disturbance_seed": None, "payload": "kg",
                 "control_rate_hz": "Hz", "gain_scale": "×", "initial_position_offset": "rad",
                 "position_noise_sigma": "rad", "velocity_noise_sigma": "rad/s", "noise_seed": None,
-                "duration": "s", "transient": "s"}
+                "duration": "s", "transient": "s", "initial_estimate_error": "–", "initial_estimate_seed": None,
+                "adaptation": None}
 FACTOR_PREFIX_UNITS = {"nominal_error.": "relative", "initial_position_offset.": "rad"}
 
 
