@@ -46,7 +46,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from robust_pid_control.cli.experiment import params_file_text, recorder_parameters, startup_wiring
+from robust_pid_control.cli.experiment import node_environment, params_file_text, recorder_parameters, startup_wiring
 from robust_pid_control.core import config
 from robust_pid_control.core.config import LAUNCH_ARGUMENTS, launch_arguments, node_parameters
 from robust_pid_control.core.robots import is_shipped
@@ -127,6 +127,14 @@ def _parameters(args, share):
     return {node: {**_standard_parameters(node, files[node]), **values} for node, values in parameters.items()}
 
 
+def _added_environment(node, mode):
+    """What ``experiment`` adds to ``node``'s environment in ``mode`` (arm_sim in real time: Fast DDS's
+    asynchronous publication, unless the user set RMW_FASTRTPS_PUBLICATION_MODE), for additional_env."""
+    environment = dict(os.environ)
+    return {name: value for name, value in node_environment(node, mode, environment).items()
+            if environment.get(name) != value}
+
+
 def _params_file(node, values):
     """One node's parameters as a --params-file of its own (a temporary file, as launch_ros writes)."""
     handle, path = tempfile.mkstemp(prefix=f"{PACKAGE}_{node}_", suffix=".yaml")
@@ -141,7 +149,8 @@ def _nodes(context):
     parameters = _parameters(args, get_package_share_directory(PACKAGE))
     # No use_sim_time for trajectory and controller: the sim clock would only slow them (see experiment).
     nodes = [Node(package=PACKAGE, executable=node, name=node, output="screen",
-                  parameters=[_params_file(node, parameters[node])])
+                  parameters=[_params_file(node, parameters[node])],
+                  additional_env=_added_environment(node, args["mode"]))
              for node in ("arm_sim", "trajectory", "controller")]
     if args["record"]:
         nodes.append(Node(package=PACKAGE, executable="recorder", name="recorder", output="screen",

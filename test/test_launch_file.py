@@ -3,6 +3,7 @@ arguments ``core.config.LAUNCH_ARGUMENTS`` checks, names only parameter files th
 mirrors experiment's wiring. (Under the real ``ros2 launch``: test_launch_cli.py.)"""
 
 import ast
+import os
 import py_compile
 from pathlib import Path
 
@@ -65,6 +66,11 @@ def test_launch_file_starts_the_four_nodes_with_experiments_start_up_rule():
         assert parameters["arm_sim"]["subscriber_nodes"] == ["controller", *listeners]
         assert parameters["arm_sim"]["min_subscribers"] == 1 + len(listeners)
         assert parameters["controller"]["command_subscriber_nodes"] == ["arm_sim", *listeners]
+    # as experiment: arm_sim publishes asynchronously in real time (its stepping thread never waits on DDS)
+    assert launch_file._added_environment("arm_sim", "realtime") == (
+        {} if "RMW_FASTRTPS_PUBLICATION_MODE" in os.environ else {"RMW_FASTRTPS_PUBLICATION_MODE": "ASYNCHRONOUS"})
+    assert launch_file._added_environment("arm_sim", "lockstep") == {}
+    assert launch_file._added_environment("controller", "realtime") == {}
 
 
 def test_the_start_up_wiring_names_the_loops_nodes_and_keeps_the_users():
