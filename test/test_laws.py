@@ -7,6 +7,7 @@ from functools import cache
 
 import numpy as np
 import pytest
+from test_simulation import InterfaceArm
 
 from robust_pid_control.core.disturbance import AffineDisturbance
 from robust_pid_control.core.kernels.law_terms import DIAGONAL, gains_layout
@@ -18,7 +19,7 @@ from robust_pid_control.core.laws import (
     make_law,
     sampling_warning,
 )
-from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
+from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
 
@@ -386,28 +387,6 @@ def test_1kHz_diverges_when_the_effort_limit_does_not_bind(name):
         paper_run(name, 1000, 1.0, effort_limit=1e12)
 
 
-class InterfaceOnlyArm(ManipulatorModel):
-    """The paper's arm through the abstract interface alone (M, C, G, Ψ as arrays): a law on it
-    takes the kernels' n-joint route (Ψ and M filled by the model, as for a URDF arm)."""
-
-    n_joints, n_parameters = 2, 3
-
-    def mass_matrix(self, q):
-        return ARM.mass_matrix(q)
-
-    def coriolis_matrix(self, q, qd):
-        return ARM.coriolis_matrix(q, qd)
-
-    def gravity_vector(self, q):
-        return ARM.gravity_vector(q)
-
-    def regressor(self, q, qd, qd_k, qdd_k):
-        return ARM.regressor(q, qd, qd_k, qdd_k)
-
-    def parameters(self):
-        return ARM.parameters()
-
-
 @pytest.mark.parametrize("name", PAPER_LAWS)
 @pytest.mark.parametrize("settings", [{}, {"phi": [v for row in PHI for v in row]}, {"boundary_layer": 0.05}])
 def test_the_closed_form_route_equals_the_model_interface_route(name, settings):
@@ -415,7 +394,7 @@ def test_the_closed_form_route_equals_the_model_interface_route(name, settings):
     methods (any n, a URDF arm) the caller fills them. Over 200 steps of a varying state both
     give the same τ, snapshot, P̂, ∫e, b̂, ε (to the bit: the same equations, the same numbers)."""
     closed = make_law(name, ARM, settings, truth=(ARM, sum(B)))
-    interface = InterfaceOnlyArm()
+    interface = InterfaceArm()      # the kernels' n-joint route (Ψ and M filled by the model, as a URDF arm's)
     generic = make_law(name, interface, settings, truth=(interface, sum(B)))
     rng = np.random.default_rng(5)
     for k in range(200):
