@@ -15,13 +15,15 @@ PARAMETERS_PER_BODY = consistency.PARAMETERS_PER_LINK  # m, m·c (3), inertia (6
 
 @dataclass(frozen=True)
 class ConsistencySeries:
-    """At ``t`` (M,) s: ``smallest`` (M, L) eigenvalue of each link's Ĵ; ``consistent`` (M,);
-    ``divergence`` and ``distance`` (M,) from the true P, or None when it is unknown."""
+    """At ``t`` (M,) s: ``estimates`` (M, 10 L); ``smallest`` (M, L) eigenvalue of each link's Ĵ;
+    ``consistent`` (M,); ``true`` P and the affine-invariant ``distance`` (M,) from it, or None
+    when it is unknown."""
     t: np.ndarray
     links: list
+    estimates: np.ndarray
     smallest: np.ndarray
     consistent: np.ndarray
-    divergence: np.ndarray
+    true: np.ndarray
     distance: np.ndarray
 
 
@@ -49,27 +51,23 @@ def consistency_series(run):
     true = run.parameter_true
     known = true is not None and len(true) == len(labels) and consistency.is_consistent(true)
     return ConsistencySeries(
-        t=t, links=[name for name, _ in groups], smallest=smallest, consistent=np.all(smallest > 0.0, axis=1),
-        divergence=consistency.log_det_divergence(estimates, true) if known else None,
+        t=t, links=[name for name, _ in groups], estimates=estimates, smallest=smallest,
+        consistent=np.all(smallest > 0.0, axis=1), true=np.asarray(true) if known else None,
         distance=consistency.affine_invariant_distance(estimates, true) if known else None)
 
 
 def consistency_summary(series):
-    """The ``consistency`` entry of ``analyze --json``."""
-    summary = {"consistent_fraction": float(np.mean(series.consistent)),
-               "final_consistent": bool(series.consistent[-1]),
-               "smallest_eigenvalue_min": series.smallest.min(axis=0).tolist(),
-               "smallest_eigenvalue_final": series.smallest[-1].tolist()}
-    if series.distance is not None:
-        summary["log_det_divergence_final"] = float(series.divergence[-1])
-        summary["affine_invariant_distance_final"] = float(series.distance[-1])
-    return summary
+    """The ``consistency`` entry of ``analyze --json``: ``core.consistency.estimate_summary`` (as a
+    sweep's rows have it) plus each link's smallest eigenvalue, lowest seen and final."""
+    return {**consistency.estimate_summary(series.estimates, series.true, series.smallest),
+            "smallest_eigenvalue_per_link_min": series.smallest.min(axis=0).tolist(),
+            "smallest_eigenvalue_per_link_final": series.smallest[-1].tolist()}
 
 
 def format_consistency(summary):
     """One line for the text report."""
     fraction = summary["consistent_fraction"]
-    worst = min(summary["smallest_eigenvalue_final"])
+    worst = min(summary["smallest_eigenvalue_per_link_final"])
     text = (f"P̂ a real body (every link's pseudo-inertia p.d.) in {100 * fraction:.3g} % of samples; "
             f"final smallest eigenvalue {worst:.3g}")
     if "affine_invariant_distance_final" in summary:

@@ -191,18 +191,20 @@ def _per_estimate(estimate, per_link_values):
     return float(result) if result.ndim == 0 else result
 
 
+def _divergences(estimate, true, true_logdet):
+    """d(J ‖ Ĵ) = log det Ĵ − log det J + tr(Ĵ⁻¹ J) − 4 per link, Ĵ p.d. (..., L, 4, 4) → (..., L)."""
+    _, logdet = np.linalg.slogdet(estimate)
+    trace = np.sum(np.linalg.inv(estimate) * true, axis=(-2, -1))       # tr(Ĵ⁻¹ J), both symmetric
+    return logdet - true_logdet + trace - 4.0
+
+
 def log_det_divergence(parameters, reference):
     """Σ over links of the log-det Bregman divergence of J(θ) from J(θ_ref), the Lyapunov term of
     the Bregman adaptation: d(J_ref ‖ J) = log det(J J_ref⁻¹) + tr(J⁻¹ J_ref) − 4 (≥ 0, 0 iff equal).
     ``parameters`` (..., 10 L) → (...): +inf for an estimate that is not a real body."""
-    estimate, true = pseudo_inertia(parameters), pseudo_inertia(reference)
-
-    def per_link_values(estimate):
-        _, logdet = np.linalg.slogdet(estimate)
-        trace = np.trace(np.linalg.solve(estimate, np.broadcast_to(true, estimate.shape)), axis1=-2, axis2=-1)
-        return logdet - np.linalg.slogdet(true)[1] + trace - 4.0
-
-    return _per_estimate(estimate, per_link_values)
+    true = pseudo_inertia(reference)
+    true_logdet = np.linalg.slogdet(true)[1]
+    return _per_estimate(pseudo_inertia(parameters), lambda estimate: _divergences(estimate, true, true_logdet))
 
 
 def affine_invariant_distance(parameters, reference):
@@ -248,11 +250,7 @@ class BregmanTerm:
         self._gain = np.asarray(bregman_gain, dtype=float)
 
     def __call__(self, p_hat):
-        estimate = pseudo_inertia(p_hat)
-        lower = np.linalg.cholesky(estimate)
-        logdet = 2.0 * np.log(np.diagonal(lower, axis1=-2, axis2=-1)).sum(axis=-1)
-        trace = np.einsum("lij,lij->l", np.linalg.inv(estimate), self._true)     # tr(Ĵ⁻¹ J), both symmetric
-        return float(self._gain @ (logdet - self._true_logdet + trace - 4.0))
+        return float(self._gain @ _divergences(pseudo_inertia(p_hat), self._true, self._true_logdet))
 
 
 def bregman_lyapunov_term(p_hat, p_true, bregman_gain):
@@ -271,11 +269,12 @@ def perturbed_body(parameters, spread, rng):
     return barycentric(_symmetric(transform @ pseudo @ np.swapaxes(transform, -1, -2))).reshape(theta.shape)
 
 
-def estimate_summary(estimates, true):
+def estimate_summary(estimates, true, smallest=None):
     """Consistency of an estimate's history, (M, 10 L) over time, against the true P (None: unknown):
     the share of samples that are a real body, the smallest pseudo-inertia eigenvalue seen, and at
-    the end the Euclidean relative error, the log-det divergence and the affine-invariant distance."""
-    smallest = smallest_eigenvalues(estimates)
+    the end the Euclidean relative error, the log-det divergence and the affine-invariant distance.
+    ``smallest``: ``smallest_eigenvalues(estimates)`` when the caller has it already."""
+    smallest = smallest_eigenvalues(estimates) if smallest is None else smallest
     summary = {"consistent_fraction": float(np.mean(np.all(smallest > 0.0, axis=-1))),
                "smallest_eigenvalue_min": float(smallest.min()),
                "final_consistent": bool(np.all(smallest[-1] > 0.0))}
