@@ -145,6 +145,24 @@ def test_analyze_json_of_a_simulate_output_bag_equals_simulate_json(tmp_path, la
     assert json.loads(analyzed.stdout) == expected
 
 
+def _strict_json(text):
+    """JSON as a strict reader (jq, JSON.parse) takes it: NaN and Infinity are refused."""
+    def refuse(constant):
+        raise ValueError(f"{constant} is not JSON")
+    return json.loads(text, parse_constant=refuse)
+
+
+def test_json_of_a_run_shorter_than_the_transient_is_strict_with_null_for_the_empty_window(tmp_path):
+    simulated = _run("robust_pid_control.cli.simulate", "--duration", "0.5", "--json", "--output", str(tmp_path))
+    assert simulated.returncode == 0, simulated.stderr
+    expected = _strict_json(simulated.stdout)
+    assert expected["metrics"]["rms_error_after_transient"] == [None, None]
+    assert all(value is not None for value in expected["metrics"]["rms_error"])
+    analyzed = _run("robust_pid_control.cli.analyze", expected["bag"], "--json")
+    assert analyzed.returncode == 0, analyzed.stderr
+    assert _strict_json(analyzed.stdout) == expected
+
+
 def _rosbags_bag(path):
     """The synthetic signals written by rosbags (its own CDR serializer and MCAP storage)."""
     from rosbags.rosbag2 import StoragePlugin, Writer

@@ -1,13 +1,13 @@
 """The experiment's report: per-law summaries, the paper's PID-vs-PD comparison, figures,
 ``report.md`` and ``report.json`` — computed from the recorded bags only."""
 
-import json
 import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from robust_pid_control.analysis.compare import comparable_summaries, compare, run_labels, verdict_lines
+from robust_pid_control.analysis.json_text import json_text
 from robust_pid_control.analysis.laws import key_settings
 from robust_pid_control.analysis.run import load_run, summarize_run
 from robust_pid_control.analysis.tables import (
@@ -67,16 +67,6 @@ def format_paper_comparison(comparison, joints):
     return render_table(rows, header)
 
 
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 def write_report(bags, output, transient_s=1.0, plots=True, command=None):
     """Analyze ``bags`` ({law: bag path}); write figures/, report.md, report.json under ``output``."""
     output = Path(output)
@@ -117,6 +107,6 @@ def write_report(bags, output, transient_s=1.0, plots=True, command=None):
         lines += ["## Figures", ""] + [f"![{p.stem}](figures/{p.name})" for p in figure_paths] + [""]
     markdown_path, json_path = output / "report.md", output / "report.json"
     markdown_path.write_text("\n".join(lines))
-    json_path.write_text(json.dumps(_json_safe({"transient_s": transient_s, "runs": summaries,
-                                                "paper_comparison": paper, "comparison_note": note}), indent=2))
+    json_path.write_text(json_text({"transient_s": transient_s, "runs": summaries, "paper_comparison": paper,
+                                     "comparison_note": note}))
     return Report(table, summaries, paper, markdown_path, json_path, figure_paths)

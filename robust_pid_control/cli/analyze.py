@@ -12,10 +12,10 @@ bag's own table covers its whole run.
 """
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
+from robust_pid_control.analysis.json_text import json_text
 from robust_pid_control.analysis.tables import format_comparison, format_summary
 from robust_pid_control.cli.common import CliError, require_plotting, run_cli, summary_line
 from robust_pid_control.core.metrics import DEFAULT_TRANSIENT_S
@@ -85,7 +85,7 @@ def analyze(argv):
 
         paths = write_figures(runs, _prefixes(runs), args.plots)
     if args.json:
-        print(json.dumps(summaries[0] if len(summaries) == 1 else summaries, indent=2))
+        print(json_text(summaries[0] if len(summaries) == 1 else summaries))
     else:
         blocks = []
         for run, summary in zip(runs, summaries, strict=True):

@@ -11,10 +11,10 @@
 """
 
 import argparse
-import json
 import sys
 import warnings
 
+from robust_pid_control.analysis.json_text import json_text
 from robust_pid_control.analysis.tables import format_summary
 from robust_pid_control.bag.writer import COMPRESSIONS, DEFAULT_COMPRESSION, compression_problem
 from robust_pid_control.cli.common import CliError, run_cli, summary_line
@@ -87,7 +87,7 @@ def simulate(argv):
                                     compression=args.compression)
         summary["bag"] = str(path)
     if args.json:
-        print(json.dumps(summary, indent=2))
+        print(json_text(summary))
     else:
         print(format_summary(summary))
         if args.output:
