@@ -313,6 +313,20 @@ TRAJECTORY = "robust_pid_control.nodes.trajectory"
 PERIOD_NS = 500_000
 
 
+# SCHED_FIFO, the nodes' real-time default, leaves a test's session (normal priority) so little
+# CPU in a loaded suite that it took 684 of arm_sim's states in 113 s; a test that watches the
+# 2 kHz stream and does not check the scheduling runs the nodes at normal priority.
+NORMAL_PRIORITY = {"realtime.priority": 0}
+
+
+def wait_for_zero_torque_tail(session, efforts, arm, count=20):
+    """After arm_sim has exited: the last ``count`` of the ``efforts`` it published (collected by
+    ``session``) are zero torque — waited for, as this process may still be behind the stream."""
+    session.wait_until(lambda: len(efforts) >= count and all(e == [0.0, 0.0] for e in efforts[-count:]),
+                       HANG_GUARD_S, f"the last {count} states stepped with zero torque",
+                       lambda: f"{len(efforts)} states received, the last efforts {efforts[-3:]}; {arm.output()}")
+
+
 def collect_qos():
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     return QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE)

@@ -7,7 +7,7 @@ import subprocess
 import sys
 
 import pytest
-from node_helpers import HANG_GUARD_S, RosSession, node_command, start_node
+from node_helpers import HANG_GUARD_S, NORMAL_PRIORITY, RosSession, node_command, start_node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -94,10 +94,7 @@ def test_realtime_mode_steps_on_the_clock_zeroes_torque_without_commands_and_res
                                               # rule (test_realtime.py, test_safety_envelope.py) it runs on
                                               "max_tracking_error": 0.0, "max_velocity": 0.0,
                                               "max_saturated_time": 0.0, "realtime.max_late_fraction": 0.0,
-                                              # SCHED_FIFO (the default) left this test's session, at normal
-                                              # priority, so little CPU in a loaded suite that it received no
-                                              # state for 120 s; priority is not what this test checks
-                                              "realtime.priority": 0}) as arm:
+                                              **NORMAL_PRIORITY}) as arm:
             arm.wait_for_line("starting at sim time 0", 30)
             # The clock starts with the controller's answer to state 0 (republished until then).
             controller.wait_for_line("reference: ", 30)
