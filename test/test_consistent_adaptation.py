@@ -82,9 +82,9 @@ def test_lyapunov_12_with_the_bregman_term_does_not_increase_on_any_step():
     """(12) with Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ) in place of ½ P̃ᵀΦ⁻¹P̃, robust_adaptive_pid_known on the UR5 with
     its payload: V_{k+1} ≤ V_k on every step at 8 kHz, and V falls. The step itself adds only a
     second-order term ≥ 0 to V (test_consistency's three-point identity), as (10) does; at 2 and
-    4 kHz V rises on 38 and 20 steps of 1 s, by ≤ 8.5e-6 V — where the estimate is better than the
-    gradient law's and x small, the held sgn term of (9) dominates, as for the robots test_urdf_loop
-    runs at 4 kHz. (adaptive_pd_known, no ∫e: 66, 64, 52, 15 steps at 2, 4, 8, 16 kHz.)"""
+    4 kHz V rises on 38 and 20 steps of 1 s, by ≤ 8.5e-6 V (adaptive_pd_known, no ∫e: 66, 64, 52, 15
+    steps at 2, 4, 8, 16 kHz, the largest rise shrinking about as T²); under gradient (10) the same
+    runs fall on every step at all four rates (docs/results.md)."""
     log = _robot_loop("ur5", "robust_adaptive_pid_known", 1.0, 8000, effort_limit=False,
                       controller={"adaptation": "bregman"})
     V = log.internals[:, log.labels.index("lyapunov")]
