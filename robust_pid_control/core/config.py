@@ -11,6 +11,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import yaml
@@ -19,7 +20,9 @@ from robust_pid_control.core.base_parameters import base_parameter_model
 from robust_pid_control.core.delay import COMPENSATIONS, MAX_DELAY_PERIODS, delay_periods_from
 from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
-from robust_pid_control.core.laws import DEFAULT_SETTINGS, LAWS, GainError, law_class
+from robust_pid_control.core.law_settings import DEFAULT_SETTINGS, SETTINGS, GainError
+from robust_pid_control.core.law_settings import problems as law_setting_problems
+from robust_pid_control.core.laws import LAWS, law_class
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.mujoco_plant import INTEGRATORS, JointEffects, MujocoEngine, paper_arm_urdf
 from robust_pid_control.core.noise import SensorNoise
@@ -153,33 +156,6 @@ ARM_SIM = (
 
 PARAMETERIZATIONS = ("barycentric", "base")
 
-_LAW_DESCRIPTIONS = {
-    "kp": "K_P diagonal, one per joint (> 0)", "kd": "K_D diagonal (> 0)",
-    "ki": "K_I diagonal (> 0); [] = equal to kd, the PID laws' condition (28) (an explicit K_I ≠ K_D "
-          "needs allow_kd_ne_ki)",
-    "gamma": "γ in x = ė + γe + ∫e (> 0)",
-    "phi": "Φ adaptation gain: m diagonal entries, m×m row-major, or one value for every parameter",
-    "bound": "b1..b4 of the known bound (C2), used by the *_known laws",
-    "lambda1": "λ1, adaptation rate of b̂ (eq. 33)", "lambda2": "λ2, decay rate of ε (eq. 34)",
-    "p_hat0": "P̂(0), m entries (not printed in the paper: 0); [] = 0, or with adaptation projected or bregman "
-              "the URDF's own parameters", "b_hat0": "b̂(0) (eq. 33: 0)",
-    "epsilon0": "ε(0) ≠ 0 (not printed in the paper: 1)",
-    "allow_kd_ne_ki": "run a PID law with K_D ≠ K_I anyway (violates (28); logs a warning)",
-    "boundary_layer": "known bound: replace sgn(x) by sat(x/φ) with this φ (0 = paper's sgn)",
-    "epsilon_floor": "unknown bound: keep ε >= this floor (0 = paper)",
-    "bound_leakage": "unknown bound: σ-leakage on b̂, db̂/dt = λ1ξ‖x‖ − σb̂ (0 = paper)",
-    "adaptation": "how P̂ adapts — gradient: the paper's (10); projected: (10), then each link's pseudo-inertia "
-                  "clipped to eigenvalues >= projection_floor; bregman: the log-det Bregman law, P̂ a real body on "
-                  "every step (needs a p_hat0 that is one). projected and bregman: URDF models, barycentric only",
-    "bregman_gain": "adaptation bregman: γ of each link (one value for all, or one per link; > 0): "
-                    "dĴ/dt = γ⁻¹ Ĵ S Ĵ, larger is slower",
-    "projection_floor": "adaptation projected: smallest eigenvalue ε kept in each link's pseudo-inertia (> 0)",
-}
-
-# The laws' defaults that have one entry per model parameter, in a form that fits any model (the paper's
-# Φ = diag(5, 5, 5) and P̂(0) = 0 on its 3-parameter arm; the same rule on a URDF's 10 per body).
-MODEL_SIZED_DEFAULTS = {"phi": [5.0], "p_hat0": []}
-
 # The controller's output (nodes/command_output.py validates them): arm_sim's JointState, or the
 # std_msgs/Float64MultiArray of ros2_control's effort_controllers/JointGroupEffortController.
 # Value: whole periods between a state and the application of its command (laws.sampling_margin):
@@ -202,8 +178,7 @@ COMMAND_OUTPUT = (
 CONTROLLER = (
     Param("law", "robust_adaptive_pid_known", "control law (switchable at run time)", tuple(LAWS)),
     JOINTS,
-    *(Param(key, MODEL_SIZED_DEFAULTS.get(key, value), _LAW_DESCRIPTIONS[key])
-      for key, value in DEFAULT_SETTINGS.items()),
+    *(Param(key, setting.default, setting.description) for key, setting in SETTINGS.items()),
     *_model_params("nominal", "controller's nominal model"),
     *_urdf_params("controller's nominal model"),
     Param("parameterization", "barycentric", "URDF model only: the adaptive laws' P — barycentric: 10 per moving "
@@ -583,32 +558,11 @@ def nominal_model(parameters):
     return base_parameter_model(nominal)
 
 
-# Between them these laws read every law setting: each setting is checked by them whatever the law
-# in force (a PD law's ki too), so a later switch of law cannot be refused for a size set earlier.
-CHECKING_LAWS = ("robust_adaptive_pid_unknown", "robust_adaptive_pid_known")
-
-
 def settings_problems(model, settings, names):
-    """Every problem of the law ``settings`` for ``model``, each setting checked on its own (the
-    others at values valid for any model), so that all are reported at once; [] when none."""
-    def check(values):
-        for law in CHECKING_LAWS:
-            LAWS[law](model, values, warn=lambda _message: None, joint_names=names)
-
-    alone = {**law_settings(defaults(CONTROLLER)), "kp": [1.0] * len(names), "kd": [1.0] * len(names),
-             "allow_kd_ne_ki": True}
-    try:
-        check({**settings, "allow_kd_ne_ki": True})
-        return []
-    except ValueError:
-        pass
-    problems = []
-    for key in settings:
-        try:
-            check({**alone, key: settings[key]} if key != "allow_kd_ne_ki" else alone)
-        except ValueError as error:
-            problems.append(str(error))
-    return problems
+    """Every problem of the law ``settings`` for ``model``, each setting checked by its own rule
+    whichever the law (a PD law's ki too: a later switch cannot be refused for a size set now)."""
+    return law_setting_problems(SimpleNamespace(n=len(names), m=model.n_parameters, joint_names=list(names),
+                                                model=model), settings)
 
 
 def law_from(parameters, warn=None):

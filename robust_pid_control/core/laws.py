@@ -16,14 +16,7 @@ import numpy as np
 
 from robust_pid_control.core.base_parameters import convert_estimate
 from robust_pid_control.core.batch import LawBatch, as_row, true_row
-from robust_pid_control.core.consistency import (
-    ADAPTATIONS,
-    PARAMETERS_PER_LINK,
-    BregmanTerm,
-    is_consistent,
-    project,
-    smallest_eigenvalues,
-)
+from robust_pid_control.core.consistency import BregmanTerm, is_consistent, project, smallest_eigenvalues
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.law_terms import (
     BOUND,
@@ -42,79 +35,10 @@ from robust_pid_control.core.kernels.law_terms import (
     lyapunov,
     state_size,
 )
+from robust_pid_control.core.law_settings import DEFAULT_SETTINGS, GainError, checked
 
 # Per-joint internals, in publication order: e (rad), ė (rad/s), ∫e (rad·s), x (rad/s), τ (N·m).
 PER_JOINT = ("e", "de", "ie", "x", "tau")
-
-
-class GainError(ValueError):
-    """A gain or setting is invalid; the message names it, the value and the rule."""
-
-
-def _vector(settings, key, length, positive=True, names=None):
-    """``settings[key]`` as a (length,) array; ``names`` (one per entry: the joints) are named in
-    the error for a wrong length and for the first bad entry."""
-    value = np.asarray(settings[key], dtype=float).reshape(-1)
-    if value.shape != (length,):
-        listing = f" ({', '.join(names)})" if names else ""
-        raise GainError(f"{key} = {value.tolist()}: must have {length} entries (one per "
-                        f"{'parameter' if key in ('phi', 'p_hat0') else 'joint'}{listing}), got {value.size}")
-    good = np.isfinite(value) & (value > 0) if positive else np.isfinite(value)
-    if not np.all(good):
-        first = int(np.argmin(good))
-        where = f" ({names[first]}: {value[first]})" if names else ""
-        raise GainError(f"{key} = {value.tolist()}: every entry must be a finite number{' > 0' if positive else ''}"
-                        f"{where}")
-    return value
-
-
-def _positive(settings, key):
-    value = float(settings[key])
-    if not (math.isfinite(value) and value > 0):
-        raise GainError(f"{key} = {settings[key]!r}: must be a finite number > 0")
-    return value
-
-
-def _non_negative(settings, key):
-    value = float(settings[key])
-    if not (math.isfinite(value) and value >= 0):
-        raise GainError(f"{key} = {settings[key]!r}: must be a finite number >= 0")
-    return value
-
-
-def _gain_matrix(settings, key, size):
-    """Φ: a diagonal (``size`` entries) or a full ``size``×``size`` matrix, symmetric p.d."""
-    raw = np.asarray(settings[key], dtype=float)
-    if raw.size == 1:                       # one value for every parameter: φ I
-        matrix = np.diag(np.full(size, float(raw.reshape(-1)[0])))
-    elif raw.size == size:
-        matrix = np.diag(raw.reshape(-1))
-    elif raw.size == size * size:
-        matrix = raw.reshape(size, size)
-    else:
-        raise GainError(f"{key} has {raw.size} entries: give {size} (diagonal), {size * size} "
-                        f"(row-major {size}x{size} matrix) or 1 (the same for every parameter)")
-    if not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12):
-        raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite (not symmetric)")
-    if np.linalg.eigvalsh(matrix).min() <= 0:
-        raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite "
-                        f"(smallest eigenvalue {np.linalg.eigvalsh(matrix).min():.3g} <= 0)")
-    return matrix
-
-
-DEFAULT_SETTINGS = {
-    # The paper's gains, eq. (45), and Sec. 4.2.
-    # ki = [] (the default): K_I = K_D, the proof's condition (28); so changing kd alone retunes both.
-    "kp": [1000.0, 400.0], "kd": [180.0, 150.0], "ki": [], "gamma": 5.0,
-    "phi": [5.0, 5.0, 5.0], "bound": [2.0, 3.0, 6.0, 1.0],
-    "lambda1": 40.0, "lambda2": 40.0,
-    # Not printed in the paper (NOTES.md): P̂(0) = 0, b̂(0) = 0 (eq. 33), ε(0) = 1.
-    "p_hat0": [0.0, 0.0, 0.0], "b_hat0": 0.0, "epsilon0": 1.0,
-    # Off by default (paper behaviour); see docs/paper.md.
-    "allow_kd_ne_ki": False, "boundary_layer": 0.0, "epsilon_floor": 0.0, "bound_leakage": 0.0,
-    # How P̂ adapts (issue 24): the paper's gradient (10), or kept a real body (URDF, barycentric).
-    "adaptation": "gradient", "bregman_gain": [1.0], "projection_floor": 1e-8,
-}
 
 
 class ControlLaw:
@@ -129,6 +53,8 @@ class ControlLaw:
     integral = False      # owns ∫e
     bound_adaptive = False  # owns b̂, ε (eqs. 33, 34)
     has_lyapunov = False
+    # Its entries of ``law_settings.SETTINGS``, checked in this order (the paper's gains first).
+    uses = ("kp", "kd", "gamma")
 
     def __init__(self, model, settings=None, *, truth=None, warn=None, joint_names=None):
         """``model``: the nominal model (its regressor structure for the adaptive laws, all of
@@ -160,9 +86,8 @@ class ControlLaw:
 
     # -- configuration -------------------------------------------------------------------
     def _validate(self, s):
-        self.kp = _vector(s, "kp", self.n, names=self.joint_names)
-        self.kd = _vector(s, "kd", self.n, names=self.joint_names)
-        self.gamma = _positive(s, "gamma")
+        """Each setting this law ``uses`` by its rule (``law_settings``), kept as an attribute."""
+        self.__dict__.update(checked(self, s, self.uses))
 
     def _packed_gains(self):
         """The gains row of ``kernels.law_terms`` (zeros where this law has no such gain)."""
@@ -278,60 +203,32 @@ class _AdaptiveLaw(ControlLaw):
     adaptive = True
     has_lyapunov = True
 
+    uses = (*ControlLaw.uses, "phi", "p_hat0", "bound", "adaptation", "projection_floor", "bregman_gain")
+
     def _validate(self, s):
         super()._validate(s)
-        self.phi = _gain_matrix(s, "phi", self.m)
         self.phi_inverse = np.linalg.inv(self.phi)
-        # An empty p_hat0 is P̂(0) = 0 whatever the number of parameters.
-        self.p_hat0 = _vector(s, "p_hat0", self.m, positive=False) if np.size(s["p_hat0"]) else np.zeros(self.m)
+        self.p_hat0 = np.zeros(self.m) if self.p_hat0 is None else self.p_hat0      # [] = P̂(0) = 0
         if self.integral:
-            # An empty ki follows kd: K_I = K_D, condition (28).
-            self.ki = _vector(s, "ki", self.n, names=self.joint_names) if len(s["ki"]) else self.kd.copy()
+            self.ki = self.kd.copy() if self.ki is None else self.ki                # [] = K_I = K_D, (28)
             if not np.array_equal(self.ki, self.kd):
                 message = (f"kd = {self.kd.tolist()} and ki = {self.ki.tolist()} differ: the stability "
                            f"proof of {self.name} needs K_D = K_I (condition (28))")
-                if not bool(s["allow_kd_ne_ki"]):
+                if not self.allow_kd_ne_ki:
                     raise GainError(message + "; set allow_kd_ne_ki: true to run anyway, or ki: [] "
                                     "for K_I = K_D")
                 self._warn(message + "; running anyway because allow_kd_ne_ki is set")
-        bound = np.asarray(s["bound"], dtype=float).reshape(-1)
-        if bound.shape != (4,) or not np.all(np.isfinite(bound)) or np.any(bound < 0):
-            raise GainError(f"bound = {bound.tolist()}: must be 4 finite numbers b1..b4 >= 0 (C2)")
-        self.bound = bound if self.integral else np.append(bound[:3], 0.0)
+        if not self.integral:
+            self.bound = np.append(self.bound[:3], 0.0)
         self._validate_adaptation(s)
-        if self.bound_adaptive:
-            self.lambda1 = _positive(s, "lambda1")
-            self.lambda2 = _positive(s, "lambda2")
-            epsilon0 = float(s["epsilon0"])
-            if not math.isfinite(epsilon0) or epsilon0 == 0:
-                raise GainError(f"epsilon0 = {s['epsilon0']!r}: must be finite and != 0 (eq. 34: ε(0) ≠ 0)")
-            self.epsilon0 = epsilon0
-            self.b_hat0 = _non_negative(s, "b_hat0")
-            self.epsilon_floor = _non_negative(s, "epsilon_floor")
-            self.bound_leakage = _non_negative(s, "bound_leakage")
-        else:
-            self.boundary_layer = _non_negative(s, "boundary_layer")
 
     def _validate_adaptation(self, s):
-        """adaptation, bregman_gain (γ per link) and projection_floor (ε) of issue 24."""
-        self.adaptation = s["adaptation"]
-        if self.adaptation not in ADAPTATIONS:
-            raise GainError(f"adaptation = {self.adaptation!r}: must be one of {', '.join(ADAPTATIONS)}")
-        self.projection_floor = _positive(s, "projection_floor")
+        """adaptation (issue 24) against the model and P̂(0)."""
         barycentric = getattr(self.model, "barycentric", False)
         if self.adaptation != "gradient" and not barycentric:
             raise GainError(f"adaptation = {self.adaptation!r} needs barycentric parameters of a URDF model (10 "
                             "per link: robot ur5, panda, two_link_paper or a URDF file, parameterization: "
                             "barycentric); the paper's closed-form arm and base parameters adapt by gradient only")
-        self.bregman_gain = None
-        if barycentric:
-            links = self.m // PARAMETERS_PER_LINK
-            gain = np.asarray(s["bregman_gain"], dtype=float).reshape(-1)
-            gain = np.full(links, gain[0]) if gain.size == 1 else gain
-            if gain.size != links or not np.all(np.isfinite(gain) & (gain > 0)):
-                raise GainError(f"bregman_gain = {np.asarray(s['bregman_gain']).tolist()}: must be one finite "
-                                f"number > 0 for every link, or {links} of them (one per link)")
-            self.bregman_gain = gain
         if self.adaptation == "gradient":
             return
         if not np.size(s["p_hat0"]):        # P̂(0) = 0 is no body: start from the URDF's own P
@@ -414,11 +311,13 @@ class _AdaptiveLaw(ControlLaw):
 
 class _KnownBound(_AdaptiveLaw):
     kind = KNOWN_BOUND
+    uses = (*_AdaptiveLaw.uses, "boundary_layer")
 
 
 class _UnknownBound(_AdaptiveLaw):
     kind = UNKNOWN_BOUND
     bound_adaptive = True
+    uses = (*_AdaptiveLaw.uses, "lambda1", "lambda2", "epsilon0", "b_hat0", "epsilon_floor", "bound_leakage")
 
 
 class RobustAdaptivePIDKnown(_KnownBound):
@@ -427,6 +326,7 @@ class RobustAdaptivePIDKnown(_KnownBound):
     name = "robust_adaptive_pid_known"
     equations = "(3), (7)-(10); Lyapunov (12)"
     integral = True
+    uses = (*_KnownBound.uses, "ki", "allow_kd_ne_ki")
 
 
 class RobustAdaptivePIDUnknown(_UnknownBound):
@@ -436,6 +336,7 @@ class RobustAdaptivePIDUnknown(_UnknownBound):
     name = "robust_adaptive_pid_unknown"
     equations = "(3), (10), (31)-(34); Lyapunov (35)"
     integral = True
+    uses = (*_UnknownBound.uses, "ki", "allow_kd_ne_ki")
 
 
 class AdaptivePDKnown(_KnownBound):
