@@ -1,75 +1,22 @@
 """ROS-free CDR serialization of the loop's messages (byte-identical to rclpy's serialize_message).
 
 The offline simulator writes tens of thousands of messages per run, so the packing is hand-rolled
-with ``struct``/numpy instead of a dynamic serializer. Layout (XCDR1, little endian): a 4-byte
-encapsulation header ``00 01 00 00``, then the fields in order, each aligned to its own size
-relative to the end of the encapsulation header; a sequence is a uint32 count followed by its
-elements (the elements' alignment is applied only when there is at least one, as Fast CDR does).
+with ``struct``/numpy instead of a dynamic serializer, on the CDR codec of cdr.py.
 """
 
 import struct
 from functools import lru_cache
 
-import numpy as np
+from robust_pid_control.bag.cdr import ENCAPSULATION_HEADER, NS_PER_S, TIME, CdrReader, split_stamp
+from robust_pid_control.bag.cdr import CdrWriter as _CdrWriter  # looked up here (test_bag_writer.py sees the padding)
 
-ENCAPSULATION_HEADER = b"\x00\x01\x00\x00"  # CDR_LE, options 0
-_NS_PER_S = 1_000_000_000
-_TIME = struct.Struct("<iI")
-_U32 = struct.Struct("<I")
 _HEADER_STAMP_OFFSET = len(ENCAPSULATION_HEADER)  # header.stamp is a message's first field
-
-
-class _CdrWriter:
-    """Append-only CDR buffer; offsets are relative to the end of the encapsulation header."""
-
-    __slots__ = ("buffer",)
-
-    def __init__(self, prefix=ENCAPSULATION_HEADER):
-        self.buffer = bytearray(prefix)
-
-    def align(self, size):
-        padding = -(len(self.buffer) - len(ENCAPSULATION_HEADER)) % size
-        if padding:
-            self.buffer += b"\x00" * padding
-
-    def uint32(self, value):
-        self.align(4)
-        self.buffer += _U32.pack(value)
-
-    def time(self, stamp_ns):
-        """builtin_interfaces/Time or Duration (int32 sec, uint32 nanosec)."""
-        self.align(4)
-        self.buffer += _TIME.pack(*split_stamp(stamp_ns))
-
-    def string(self, text):
-        data = text.encode("utf-8")
-        self.uint32(len(data) + 1)  # the length counts the terminating NUL
-        self.buffer += data
-        self.buffer += b"\x00"
-
-    def string_sequence(self, texts):
-        self.uint32(len(texts))
-        for text in texts:
-            self.string(text)
-
-    def float64_sequence(self, values):
-        array = np.ascontiguousarray(values, dtype="<f8").ravel()
-        self.uint32(array.size)
-        if array.size:
-            self.align(8)
-            self.buffer += array.tobytes()
-
-
-def split_stamp(stamp_ns):
-    """Nanoseconds -> (sec, nanosec) with 0 <= nanosec < 1e9, as rclpy's Time.to_msg does."""
-    sec, nanosec = divmod(int(stamp_ns), _NS_PER_S)
-    return sec, nanosec
 
 
 def header_stamp_ns(cdr, offset=_HEADER_STAMP_OFFSET):
     """``header.stamp`` (ns) of a CDR message whose first field is std_msgs/Header."""
-    sec, nanosec = _TIME.unpack_from(cdr, offset)
-    return sec * _NS_PER_S + nanosec
+    sec, nanosec = TIME.unpack_from(cdr, offset)
+    return sec * NS_PER_S + nanosec
 
 
 @lru_cache(maxsize=64)
@@ -85,7 +32,7 @@ def _joint_state_prefix(frame_id, names):
 def joint_state_cdr(stamp_ns, names, position, velocity=(), effort=(), frame_id=""):
     """sensor_msgs/msg/JointState as CDR bytes."""
     writer = _CdrWriter(_joint_state_prefix(frame_id, tuple(names)))
-    writer.buffer[4:12] = _TIME.pack(*split_stamp(stamp_ns))
+    writer.buffer[4:12] = TIME.pack(*split_stamp(stamp_ns))
     writer.float64_sequence(position)
     writer.float64_sequence(velocity)
     writer.float64_sequence(effort)
@@ -145,7 +92,7 @@ class FixedJointState:
             if values[index] != count:
                 return None
             fields.append(values[index + 1:index + 1 + count])
-        return values[0] * _NS_PER_S + values[1], *fields
+        return values[0] * NS_PER_S + values[1], *fields
 
 
 def joint_trajectory_cdr(stamp_ns, joint_names, times_ns, positions, velocities=None,
@@ -171,7 +118,7 @@ def joint_trajectory_cdr(stamp_ns, joint_names, times_ns, positions, velocities=
 
 def clock_cdr(stamp_ns):
     """rosgraph_msgs/msg/Clock as CDR bytes."""
-    return ENCAPSULATION_HEADER + _TIME.pack(*split_stamp(stamp_ns))
+    return ENCAPSULATION_HEADER + TIME.pack(*split_stamp(stamp_ns))
 
 
 def string_cdr(text):
@@ -182,7 +129,6 @@ def string_cdr(text):
 
 
 def string_from_cdr(cdr):
-    """The ``data`` of a std_msgs/msg/String in CDR (the inverse of ``string_cdr``)."""
-    (length,) = _U32.unpack_from(cdr, len(ENCAPSULATION_HEADER))
-    start = len(ENCAPSULATION_HEADER) + 4
-    return bytes(cdr[start:start + max(length - 1, 0)]).decode("utf-8")
+    """The ``data`` of a std_msgs/msg/String in CDR (the inverse of ``string_cdr``); ValueError
+    if ``cdr`` is not one."""
+    return CdrReader(cdr).string()

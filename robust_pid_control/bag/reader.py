@@ -12,8 +12,7 @@ The MCAP records are parsed here with numpy, never one Python object per message
   (``np.lib.stride_tricks`` view or one gather, float64 columns at offsets found from the CDR
   layout); any other message goes through the per-message CDR parser.
 
-CDR (XCDR1): a 4-byte encapsulation header, then each primitive aligned to its size relative to
-the end of that header. Only little-endian CDR is supported (what every ROS 2 RMW writes).
+The CDR payloads (little-endian XCDR1) are read with cdr.py's ``CdrReader``.
 
 A file that was not closed (no footer) is read up to its last complete record; ``BagContents``
 says so in ``warnings``. Problems that leave nothing to read raise ``BagReadError`` (one line).
@@ -27,6 +26,9 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from robust_pid_control.bag.cdr import NS_PER_S, CdrReader, aligned
+from robust_pid_control.bag.messages import string_from_cdr
+
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = 1, 2, 3, 4, 5, 6, 7
 OP_METADATA, OP_DATA_END = 0x0C, 0x0F
@@ -35,7 +37,6 @@ _MESSAGE_HEAD = 22  # channel_id u16, sequence u32, log_time u64, publish_time u
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 _CHUNK_HEAD = struct.Struct("<QQQI")
 JOINT_STATE = "sensor_msgs/msg/JointState"
-NS_PER_S = 1_000_000_000
 
 
 class BagReadError(ValueError):
@@ -114,67 +115,7 @@ def _concat(arrays, dtype):
     return np.concatenate(arrays).astype(dtype, copy=False) if arrays else np.empty(0, dtype)
 
 
-# -- CDR ---------------------------------------------------------------------------------------
-
-class CdrReader:
-    """Sequential little-endian CDR reader over one payload (offsets relative to its start)."""
-
-    __slots__ = ("data", "pos")
-
-    def __init__(self, data):
-        data = bytes(data)
-        if len(data) < 4 or data[1] != 1:
-            raise ValueError("not little-endian CDR (encapsulation header "
-                             f"{data[:4].hex() or 'missing'})")
-        self.data, self.pos = data, 4
-
-    def align(self, size):
-        self.pos += -(self.pos - 4) % size
-
-    def u32(self):
-        self.align(4)
-        (value,) = _U32.unpack_from(self.data, self.pos)
-        self.pos += 4
-        return value
-
-    def time_ns(self):
-        self.align(4)
-        sec, nanosec = struct.unpack_from("<iI", self.data, self.pos)
-        self.pos += 8
-        return sec * NS_PER_S + nanosec
-
-    def string(self):
-        length = self.u32()
-        end = self.pos + length
-        if length == 0 or end > len(self.data):
-            raise ValueError("string runs past the end of the message")
-        text = self.data[self.pos:end - 1].decode("utf-8")
-        self.pos = end
-        return text
-
-    def strings(self):
-        return [self.string() for _ in range(self.u32())]
-
-    def float64s(self):
-        """(offset of the first value, count) of a float64 sequence; the cursor moves past it."""
-        count = self.u32()
-        if count:
-            self.align(8)
-        offset = self.pos
-        self.pos += 8 * count
-        if self.pos > len(self.data):
-            raise ValueError("float64 sequence runs past the end of the message")
-        return offset, count
-
-    def float64_array(self):
-        offset, count = self.float64s()
-        return np.frombuffer(self.data, "<f8", count, offset).copy()
-
-
-def string_from_cdr(cdr):
-    """``data`` of a std_msgs/msg/String."""
-    return CdrReader(cdr).string()
-
+# -- CDR payloads ------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class JointStateLayout:
@@ -408,10 +349,6 @@ def decode_joint_trajectory(payload):
     return stamp, names, times, *arrays
 
 
-def _aligned(pos, size):
-    return pos + (-(pos - 4) % size)
-
-
 def _trajectory_points_fast(reader, count, n):
     """(times, positions, velocities, accelerations, points left) decoding ``count`` points with one
     repeating layout in a strided block (the reader moves past them), or None."""
@@ -423,12 +360,12 @@ def _trajectory_points_fast(reader, count, n):
         point = probe.pos
         count_offsets, value_offsets = [], []
         for expected in (n, n, n, 0):
-            count_offsets.append(_aligned(probe.pos, 4) - point)
+            count_offsets.append(aligned(probe.pos, 4) - point)
             offset, found = probe.float64s()
             if found != expected:
                 return None
             value_offsets.append(offset - point)
-        time_offset = _aligned(probe.pos, 4) - point
+        time_offset = aligned(probe.pos, 4) - point
         probe.time_ns()
         layouts.append((point - start, tuple(count_offsets), tuple(value_offsets[:3]), time_offset))
     period = None
