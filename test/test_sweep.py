@@ -318,7 +318,7 @@ def test_a_ros2_control_configuration_is_swept_with_its_command_delay_by_simulat
 
 def test_the_report_of_a_text_factor_names_its_levels(tmp_path):
     # disturbance_type's levels are words: the tables print them (a number format crashed).
-    from robust_pid_control.sweep.report import write_report
+    from robust_pid_control.sweep.output import write_report
 
     spec = normalize({**SMALL, "samples": 1, "factors": {"disturbance_type": {"values": ["none", "random"]}}})
     run_sweep(spec, tmp_path, workers=1, stream=open(os.devnull, "w"))

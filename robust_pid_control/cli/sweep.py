@@ -73,7 +73,7 @@ def sweep(argv):
     diverged = _count_diverged(store)
     print(f"sweep: {store.scenarios} scenarios in {store.results} ({diverged} diverged)")
     if not args.no_report:
-        from robust_pid_control.sweep.report import write_report
+        from robust_pid_control.sweep.output import write_report
 
         for path in write_report(store.results, Path(args.output)):
             print(f"sweep: wrote {path}")

@@ -1,7 +1,7 @@
 """The statistics of a sweep: per law and factor level the median and IQR of every metric, and
 for each paper pair (PID law / its PD baseline, same bound) the paired ratio PID/PD per case
 with a bootstrap 95 % confidence interval of its median. Computation only: ``sweep_report``
-returns a ``SweepReport``; ``write_report`` writes report.json, report.md and (plots.py) figures.
+returns a ``SweepReport``, ``markdown`` its report.md; output.py writes them (and plots.py's figures).
 
 Continuous random factors are cut into ``BINS`` quantile bins (equal numbers of scenarios; the
 edges are in the report) and each bin is shown at its median draw: a payload drawn uniform in
@@ -12,16 +12,14 @@ to have finished.
 """
 
 import itertools
-import json
 import math
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from robust_pid_control.analysis.tables import METRIC_LABELS
 from robust_pid_control.core.metrics import METRIC_NAMES
-from robust_pid_control.sweep.store import load_manifest, pyarrow_modules
+from robust_pid_control.sweep.store import pyarrow_modules
 
 PAIRS = (("robust_adaptive_pid_known", "adaptive_pd_known"), ("robust_adaptive_pid_unknown", "adaptive_pd_unknown"))
 HEADLINE = ("rms_error", "rms_error_after_transient", "max_error_after_transient", "torque_variation_per_s")
@@ -235,32 +233,3 @@ def markdown(report, title, figures=()):
         for path in figures:
             lines += [f"![{path.stem}]({path.parent.name}/{path.name})", ""]
     return "\n".join(lines) + "\n"
-
-
-def _json_safe(value):
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return _json_safe(value.item())
-    return value
-
-
-def write_report(results_path, directory, figures=True):
-    """report.json, report.md and (with matplotlib) figures/ in ``directory``; the paths written."""
-    directory = Path(directory)
-    spec = load_manifest(directory)
-    report = sweep_report(results_path, spec)
-    written = [directory / "report.json", directory / "report.md"]
-    title = spec.get("name") or directory.name
-    figure_paths = []
-    if figures:
-        from robust_pid_control.sweep.plots import plot_report
-
-        figure_paths = plot_report(report, directory / "figures", title)
-    written[0].write_text(json.dumps(_json_safe(asdict(report)), indent=1) + "\n")
-    written[1].write_text(markdown(report, title, figure_paths))
-    return written + figure_paths
