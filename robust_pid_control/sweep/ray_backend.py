@@ -1,9 +1,8 @@
-"""``sweep --ray auto|ADDRESS``: the chunks as Ray tasks of an existing cluster (the same
-``run_chunk`` as local workers, so the rows are the same); ray is optional and imported here only."""
+"""``sweep --ray auto|ADDRESS``: the chunks as Ray tasks of an existing cluster (the runner hands
+over the same ``run_chunk`` as its local workers run, so the rows are the same); ray is optional
+and imported here only."""
 
 import socket
-
-from robust_pid_control.sweep.runner import run_chunk
 
 PROBE_TIMEOUT_S = 10.0
 
@@ -40,8 +39,9 @@ def _probe(address):
                               "start one (ray start --head) or give its address") from None
 
 
-def run_on_ray(store, pending, engine, address, on_done):
-    """Run chunk indexes ``pending`` as Ray tasks (at most twice the cluster's CPUs in flight)."""
+def run_on_ray(run_chunk, store, pending, engine, address, on_done):
+    """Run chunk indexes ``pending`` as Ray tasks of ``run_chunk(spec, ids, engine)`` (at most twice
+    the cluster's CPUs in flight); ``on_done(index, rows)`` as each finishes."""
     ray = connect(address)
     task = ray.remote(run_chunk)
     limit = max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))

@@ -12,6 +12,7 @@ import sys
 import time
 
 from robust_pid_control.sweep.batched import run_batched
+from robust_pid_control.sweep.ray_backend import run_on_ray
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import columns, run_single
 from robust_pid_control.sweep.scenarios import scenario
@@ -115,9 +116,7 @@ def run_sweep(spec, output, workers=None, engine="auto", ray_address=None, strea
 
     try:
         if ray_address is not None:
-            from robust_pid_control.sweep.ray_backend import run_on_ray
-
-            run_on_ray(store, pending, engine, ray_address, on_done)
+            run_on_ray(run_chunk, store, pending, engine, ray_address, on_done)
         else:
             _local(store, pending, engine, workers or os.cpu_count() or 1, on_done)
     finally:
