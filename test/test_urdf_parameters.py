@@ -1,4 +1,4 @@
-"""The URDF parameters of arm_sim and the controller (core/config.py): ``robot_description`` XML
+"""The URDF parameters of arm_sim and the controller (core/config/): ``robot_description`` XML
 and the ``robot`` shortcut give the same model, joint names and effort limits come from the
 URDF, the payload and mass scale change the plant only, and each misuse is one line naming it."""
 

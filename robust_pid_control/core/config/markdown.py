@@ -6,7 +6,8 @@ from robust_pid_control.core.config.parameters import LAUNCH_ARGUMENTS, NODE_PAR
 def markdown_reference():
     """The parameter reference of every node as Markdown tables (docs/parameters.md)."""
     lines = ["# Parameters", "",
-             "Generated from `robust_pid_control/core/config.py` (the nodes declare exactly these):",
+             "Generated from `robust_pid_control/core/config/parameters.py` and, for the laws' settings, "
+             "`robust_pid_control/core/law_settings.py` (the nodes declare exactly these):",
              "`python -m robust_pid_control.core.config > docs/parameters.md`. "
              "The recorder's parameters are in its `--help`.", ""]
     tables = [*((f"## {node}", specs) for node, specs in NODE_PARAMETERS.items()),
