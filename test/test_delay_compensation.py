@@ -6,13 +6,13 @@ import warnings
 import numpy as np
 import pytest
 
-from robust_pid_control.core.delay import MAX_DELAY_PERIODS, CommandPipeline, DelayCompensator
+from robust_pid_control.core.delay import MAX_DELAY_PERIODS, DelayCompensator
 from robust_pid_control.core.disturbance import NoDisturbance
 from robust_pid_control.core.laws import make_law
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.offline import build_loop, experiment_parameters, run_offline
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
-from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_loop
+from robust_pid_control.core.simulation import ArmPlant, CommandPipeline, ControllerStep, DivergenceError, simulate_loop
 
 pytestmark = pytest.mark.core
 

@@ -6,8 +6,8 @@ ros2_control JointGroupEffortController, a fieldbus, the real-time loop over top
 periods of delay the answer to state k acts over [t_{k+D}, t_{k+D+1}); before the first answers
 arrive the plant applies zero torque. The paper's gains diverge with one period (NOTES.md).
 
-``CommandPipeline`` is the interface: the plant's queue of commands in flight (arm_sim's and
-the offline loop's). ``DelayCompensator`` is the controller's side: from the measured state x_k
+The plant's side, its queue of commands in flight, is ``simulation.CommandPipeline`` (arm_sim's
+and the offline loop's). ``DelayCompensator`` is the controller's side: from the measured state x_k
 it integrates the controller's nominal model (no disturbance: the model does not know it) over
 the D commands it already sent, with the plant's integrator (RK4 at the control period, τ
 held), adds the last prediction error — x_k minus the prediction of x_k made D periods ago,
@@ -21,6 +21,7 @@ from collections import deque
 import numpy as np
 
 from robust_pid_control.core.disturbance import NoDisturbance
+from robust_pid_control.core.simulation import ArmPlant
 
 MAX_DELAY_PERIODS = 50
 COMPENSATIONS = ("predict", "none")
@@ -38,28 +39,6 @@ def compensation_from(value):
     if value not in COMPENSATIONS:
         raise ValueError(f"delay_compensation = {value!r}: must be one of {', '.join(COMPENSATIONS)}")
     return value
-
-
-class CommandPipeline:
-    """The plant's side of a delay of D periods: ``due()`` is the command for the current tick,
-    ``push(τ)`` queues the answer to the current state (it acts D ticks later) and moves on.
-    D = 0: ``push`` then ``due`` returns the command just pushed (applied at once)."""
-
-    def __init__(self, delay_periods, n_joints):
-        self.delay_periods = int(delay_periods)
-        self._queue = deque(np.zeros(n_joints) for _ in range(self.delay_periods))
-        self._latest = np.zeros(n_joints)
-
-    def due(self):
-        """The command applied over the current period (zero before the first answer arrives)."""
-        return self._queue[0] if self._queue else self._latest
-
-    def push(self, tau):
-        if self._queue:
-            self._queue.popleft()
-            self._queue.append(tau)
-        else:
-            self._latest = tau
 
 
 class DelayCompensator:
@@ -123,7 +102,6 @@ class DelayCompensator:
 
     def _predictor_plant(self):
         # Built lazily and again after a law switch that changed the nominal model.
-        from robust_pid_control.core.simulation import ArmPlant  # simulation imports this module
         model = self.controller.law.model
         if self._predictor is None or self._predictor[0] is not model:
             self._predictor = (model, ArmPlant(model, NoDisturbance(model.n_joints), state_limit=np.inf))

@@ -8,6 +8,7 @@ run calls exactly these with exactly these numbers, so it reproduces the offline
 """
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +23,6 @@ from robust_pid_control.core.batch import (
     rk4_step,
     run_loop,
 )
-from robust_pid_control.core.delay import CommandPipeline
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.loop import BAD_STATE, BAD_TORQUE
 from robust_pid_control.core.reference import NS_PER_S
@@ -78,11 +78,33 @@ class _EffortLimit:
         return tau
 
 
+class CommandPipeline:
+    """The plant's side of a delay of D periods: ``due()`` is the command for the current tick,
+    ``push(τ)`` queues the answer to the current state (it acts D ticks later) and moves on.
+    D = 0: ``push`` then ``due`` returns the command just pushed (applied at once)."""
+
+    def __init__(self, delay_periods, n_joints):
+        self.delay_periods = int(delay_periods)
+        self._queue = deque(np.zeros(n_joints) for _ in range(self.delay_periods))
+        self._latest = np.zeros(n_joints)
+
+    def due(self):
+        """The command applied over the current period (zero before the first answer arrives)."""
+        return self._queue[0] if self._queue else self._latest
+
+    def push(self, tau):
+        if self._queue:
+            self._queue.popleft()
+            self._queue.append(tau)
+        else:
+            self._latest = tau
+
+
 class ArmPlant:
     """Eq. (1) with disturbance u, integrated by RK4 with ``substeps`` sub-steps per period.
 
     ``command_delay_periods`` D: the plant applies the answer to state k at tick k + D (the
-    commands in flight of its interface, ``delay.CommandPipeline``; the loop's business).
+    commands in flight of its interface, ``CommandPipeline``; the loop's business).
     ``trajectory`` (a ``SampledTrajectory``) is needed only for error-dependent disturbances:
     u(t, e, ė) is evaluated at every RK4 stage with the reference sampled at the stage time.
 
