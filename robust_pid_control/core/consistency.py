@@ -7,8 +7,8 @@ real body exactly when its pseudo-inertia
     J(θ) = [[Σ, h], [hᵀ, m]],   Σ = ½ tr(I) 1 − I,   h = m c                (Wensing et al. 2017)
 
 is positive definite. Everything here works on stacks of links: ``parameters`` is a flat (10 L,)
-vector or (..., L, 10), a pseudo-inertia stack (..., L, 4, 4). Pure numpy; ``test_consistency`` checks it
-against ``pin.PseudoInertia``.
+vector or (..., L, 10), a pseudo-inertia stack (..., L, 4, 4). The per-link 4×4 work is the compiled
+``core.kernels.consistency``'s; ``test_consistency`` checks it against ``pin.PseudoInertia``, numpy, scipy.
 
 Two ways to keep an adaptive estimate consistent:
 * ``project``: after the paper's gradient step, clip each Ĵ's eigenvalues to a floor ε.
@@ -19,13 +19,11 @@ Two ways to keep an adaptive estimate consistent:
   positive definite for any step. Why mirror descent first: ``bregman_step``.
 """
 
-import math
-
 import numpy as np
 
+from robust_pid_control.core.kernels import consistency as kernel
+
 PARAMETERS_PER_LINK = 10
-# θ's inertia entries (Ixx, Ixy, Iyy, Ixz, Iyz, Izz) as (row, column) of the 3×3 I.
-_INERTIA_ENTRIES = ((0, 0), (0, 1), (1, 1), (0, 2), (1, 2), (2, 2))
 
 
 def per_link(parameters):
@@ -38,45 +36,44 @@ def per_link(parameters):
     return parameters
 
 
-def _pseudo_inertia_map():
-    """A, (16, 10): vec J(θ) = A θ — the definition above, entry by entry."""
-    a = np.zeros((4, 4, PARAMETERS_PER_LINK))
-    a[3, 3, 0] = 1.0                                         # m
-    for i in range(3):
-        a[i, 3, 1 + i] = a[3, i, 1 + i] = 1.0                # h = m c
-    for k, (row, column) in enumerate(_INERTIA_ENTRIES):     # Σ = ½ tr(I) 1 − I
-        if row == column:
-            a[:3, :3, 4 + k] += 0.5 * np.eye(3)
-        a[row, column, 4 + k] -= 1.0
-        if row != column:
-            a[column, row, 4 + k] -= 1.0
-    return a.reshape(16, PARAMETERS_PER_LINK)
+def _links(parameters):
+    """``per_link(parameters)`` as the kernels take it, C-contiguous (N, 10), and its (..., L) shape."""
+    theta = per_link(parameters)
+    return np.ascontiguousarray(theta).reshape(-1, PARAMETERS_PER_LINK), theta.shape[:-1]
 
 
-# J is linear in θ and the 10-dimensional symmetric 4×4 matrices are exactly A's range: θ(J) =
-# A⁺ vec J, and the S of ``gradient_matrix`` (tr(S J(θ)) = gᵀθ, S symmetric) is vec S = (A⁺)ᵀ g.
-_TO_PSEUDO = _pseudo_inertia_map()
-_FROM_PSEUDO = np.linalg.pinv(_TO_PSEUDO)
+def _per_link_values(values, shape):
+    """A value per link ((..., L) or anything broadcasting to it) as a C-contiguous (N,)."""
+    values = np.asarray(values, dtype=float)
+    if values.shape != shape:
+        values = np.broadcast_to(values, shape)
+    return np.ascontiguousarray(values).reshape(-1)
 
 
 def pseudo_inertia(parameters):
     """J(θ) of every link, (..., L, 4, 4)."""
-    theta = per_link(parameters)
-    return (theta @ _TO_PSEUDO.T).reshape(*theta.shape[:-1], 4, 4)
+    theta, shape = _links(parameters)
+    out = np.empty((len(theta), 4, 4))
+    kernel.pseudo_inertia(theta, out)
+    return out.reshape(*shape, 4, 4)
 
 
 def barycentric(pseudo):
     """θ(J), the inverse of ``pseudo_inertia``: (..., L, 4, 4) → (..., L, 10) (I = tr(Σ) 1 − Σ)."""
     pseudo = np.asarray(pseudo, dtype=float)
-    return pseudo.reshape(*pseudo.shape[:-2], 16) @ _FROM_PSEUDO.T
+    out = np.empty((*pseudo.shape[:-2], PARAMETERS_PER_LINK))
+    kernel.barycentric(np.ascontiguousarray(pseudo).reshape(-1, 4, 4), out.reshape(-1, PARAMETERS_PER_LINK))
+    return out
 
 
 def gradient_matrix(gradient):
     """S with tr(S J(θ)) = gᵀθ for every θ, per link: (..., L, 10) → (..., L, 4, 4), symmetric:
     with G the symmetric 3×3 of g's inertia entries (off-diagonals halved),
     S = [[tr(G) 1 − G, g_h / 2], [g_hᵀ / 2, g_m]]."""
-    g = per_link(gradient)
-    return (g @ _FROM_PSEUDO).reshape(*g.shape[:-1], 4, 4)
+    g, shape = _links(gradient)
+    out = np.empty((len(g), 4, 4))
+    kernel.gradient_matrix(g, out)
+    return out.reshape(*shape, 4, 4)
 
 
 def smallest_eigenvalues(parameters):
@@ -89,66 +86,30 @@ def is_consistent(parameters):
     return bool(np.all(smallest_eigenvalues(parameters) > 0.0))
 
 
-def _eigen_function(matrices, function):
-    """f(A) = V f(Λ) Vᵀ for symmetric A (stacked)."""
-    values, vectors = np.linalg.eigh(matrices)
-    return (vectors * function(values)[..., None, :]) @ np.swapaxes(vectors, -1, -2)
-
-
-def _symmetric(matrices):
-    return 0.5 * (matrices + np.swapaxes(matrices, -1, -2))
-
-
-def _expm_symmetric(matrices):
-    """expm of symmetric matrices (stacked) by scaling and squaring a Taylor series in Horner form,
-    with as many terms as the norm needs for 1e-17: matrix products only (a per-step adaptation's
-    argument is ~1e-4 in norm: four or five terms, no squaring)."""
-    norm = float(np.abs(matrices).max(initial=0.0)) * matrices.shape[-1]      # ≥ the spectral norm
-    squarings = max(0, math.ceil(math.log2(norm / 0.125))) if norm > 0.125 else 0
-    scaled, norm = matrices / 2.0**squarings, norm / 2.0**squarings
-    terms, bound = 1, norm
-    while bound > 1e-17 and terms < 20:
-        terms += 1
-        bound *= norm / terms
-    identity = np.eye(matrices.shape[-1])
-    result = identity + scaled / terms
-    for k in range(terms - 1, 0, -1):
-        result = identity + (scaled @ result) / k
-    for _ in range(squarings):
-        result = result @ result
-    return result
-
-
 def project(parameters, floor):
     """θ with each link's J(θ) projected onto {J ⪰ floor·1} (eigenvalue clipping: the nearest such
-    matrix in the Frobenius norm), in ``parameters``' shape; unchanged when already there."""
-    theta = np.asarray(parameters, dtype=float)
-    pseudo = pseudo_inertia(theta)
-    try:
-        np.linalg.cholesky(pseudo - floor * np.eye(4))     # every link above the floor: nothing to do
-        return theta
-    except np.linalg.LinAlgError:
-        projected = barycentric(_eigen_function(pseudo, lambda values: np.maximum(values, floor)))
-    return projected.reshape(theta.shape)
+    matrix in the Frobenius norm), in ``parameters``' shape; a link already there unchanged."""
+    theta, shape = _links(parameters)
+    out = np.empty_like(theta)
+    kernel.project(theta, _per_link_values(floor, shape), out)
+    return out.reshape(np.shape(parameters))
+
+
+def _stepped(step_kernel, parameters, gradient, step):
+    theta, shape = _links(parameters)
+    g, _ = _links(gradient)
+    out = np.empty_like(theta)
+    if step_kernel(theta, g, _per_link_values(step, shape), out):
+        raise np.linalg.LinAlgError("a link's pseudo-inertia is not positive definite: no real body to step")
+    return out.reshape(np.shape(parameters))
 
 
 def geodesic_step(parameters, gradient, step):
     """Ĵ̇ = (1/γ) Ĵ S Ĵ stepped along the geodesic of the affine-invariant metric, ``step`` = T/γ per
     link ((L,) or scalar): Ĵ⁺ = Ĵ^½ expm(step Ĵ^½ S Ĵ^½) Ĵ^½ = L expm(step Lᵀ S L) Lᵀ with Ĵ = L Lᵀ
     (Cholesky; the same matrix, as Ĵ^½ = L Q with Q orthogonal), S = ``gradient_matrix(gradient)``.
-    Positive definite for any step; needs every Ĵ ≻ 0."""
-    theta = np.asarray(parameters, dtype=float)
-    lower = np.linalg.cholesky(pseudo_inertia(theta))
-    upper = np.swapaxes(lower, -1, -2)
-    exponent = np.asarray(step, dtype=float)[..., None, None] * (upper @ gradient_matrix(gradient) @ lower)
-    updated = lower @ _expm_symmetric(exponent) @ upper
-    return barycentric(_symmetric(updated)).reshape(theta.shape)
-
-
-# The Bregman flow approaches the boundary of the cone only asymptotically; in floating point an
-# eigenvalue below ~1e-16 of the largest is noise and the next step's Ĵ⁻¹ garbage. Each stepped
-# Ĵ keeps its eigenvalues >= this fraction of its largest (condition number <= 1e12).
-NUMERICAL_FLOOR = 1e-12
+    Positive definite for any step; needs every Ĵ ≻ 0 (else LinAlgError)."""
+    return _stepped(kernel.geodesic_step, parameters, gradient, step)
 
 
 def bregman_step(parameters, gradient, step):
@@ -157,29 +118,9 @@ def bregman_step(parameters, gradient, step):
     law. Its Lyapunov term changes by exactly the continuous rate's T-multiple plus d(Ĵ ‖ Ĵ⁺) =
     O(T²)·tr((Ĵ S)²) (the three-point identity; the Euclidean step's ½ T² gᵀΦg), as the gradient
     law's does. A link whose Ĵ⁻¹ − step S is not p.d. (the law would escape to infinity within the
-    period) takes a geodesic step of at most e-fold growth instead; either keeps cond(Ĵ⁺) <=
-    1/NUMERICAL_FLOOR."""
-    theta = np.asarray(parameters, dtype=float)
-    pseudo = pseudo_inertia(theta)
-    step = np.broadcast_to(np.asarray(step, dtype=float), pseudo.shape[:-2])
-    values, vectors = np.linalg.eigh(np.linalg.inv(pseudo) - step[..., None, None] * gradient_matrix(gradient))
-    safe = values[..., 0] > 0.0
-    inverse_values = 1.0 / np.where(safe[..., None], values, 1.0)
-    inverse_values = np.maximum(inverse_values, NUMERICAL_FLOOR * inverse_values.max(axis=-1, keepdims=True))
-    updated = (vectors * inverse_values[..., None, :]) @ np.swapaxes(vectors, -1, -2)
-    stepped = barycentric(_symmetric(updated))
-    if not np.all(safe):
-        # Ĵ⁻¹ − step S singular within the period: the law itself would grow Ĵ without bound in it
-        # (Ĵ̇ = Ĵ S Ĵ / γ escapes in finite time while S > 0). The geodesic step instead, its exponent
-        # limited to norm 1: Ĵ grows at most e-fold in one period.
-        lower = np.linalg.cholesky(pseudo)
-        exponent = np.swapaxes(lower, -1, -2) @ gradient_matrix(gradient) @ lower
-        largest = np.abs(np.linalg.eigvalsh(exponent)).max(axis=-1)
-        step = np.minimum(step, 1.0 / np.maximum(largest, 1e-300))
-        geodesic = pseudo_inertia(geodesic_step(theta, gradient, step))
-        floored = _eigen_function(geodesic, lambda v: np.maximum(v, NUMERICAL_FLOOR * v.max(axis=-1, keepdims=True)))
-        stepped = np.where(safe[..., None], stepped, barycentric(floored))
-    return stepped.reshape(theta.shape)
+    period) takes a geodesic step of at most e-fold growth instead; either keeps cond(Ĵ⁺) <= 1e12
+    (``kernels.consistency.NUMERICAL_FLOOR``). Needs every Ĵ ≻ 0 (else LinAlgError)."""
+    return _stepped(kernel.bregman_step, parameters, gradient, step)
 
 
 def _per_estimate(estimate, per_link_values):
@@ -191,33 +132,32 @@ def _per_estimate(estimate, per_link_values):
     return float(result) if result.ndim == 0 else result
 
 
-def _divergences(estimate, true, true_logdet):
-    """d(J ‖ Ĵ) = log det Ĵ − log det J + tr(Ĵ⁻¹ J) − 4 per link, Ĵ p.d. (..., L, 4, 4) → (..., L)."""
-    _, logdet = np.linalg.slogdet(estimate)
-    trace = np.sum(np.linalg.inv(estimate) * true, axis=(-2, -1))       # tr(Ĵ⁻¹ J), both symmetric
-    return logdet - true_logdet + trace - 4.0
-
-
 def log_det_divergence(parameters, reference):
     """Σ over links of the log-det Bregman divergence of J(θ) from J(θ_ref), the Lyapunov term of
     the Bregman adaptation: d(J_ref ‖ J) = log det(J J_ref⁻¹) + tr(J⁻¹ J_ref) − 4 (≥ 0, 0 iff equal).
     ``parameters`` (..., 10 L) → (...): +inf for an estimate that is not a real body."""
-    true = pseudo_inertia(reference)
-    true_logdet = np.linalg.slogdet(true)[1]
-    return _per_estimate(pseudo_inertia(parameters), lambda estimate: _divergences(estimate, true, true_logdet))
+    theta, shape = _links(parameters)
+    true, true_shape = _links(reference)
+    if shape[-1:] != true_shape:
+        raise ValueError(f"{shape[-1]} links against a reference of {true_shape[0]}")
+    divergences = np.empty(len(theta))
+    kernel.log_det_divergences(theta, true, divergences)
+    result = divergences.reshape(shape).sum(axis=-1)
+    return float(result) if result.ndim == 0 else result
 
 
 def affine_invariant_distance(parameters, reference):
     """√Σ over links of ‖log(J_ref^{-½} J J_ref^{-½})‖²_F: the Riemannian distance on positive
-    definite matrices, the same in any body frame. (..., 10 L) → (...), +inf where not a real body."""
-    estimate, true = pseudo_inertia(parameters), pseudo_inertia(reference)
-    inverse_root = _eigen_function(true, lambda values: 1.0 / np.sqrt(values))
+    definite matrices, the same in any body frame. (..., 10 L) → (...), +inf where not a real body.
+    (J_ref = C Cᵀ: C⁻¹ J C⁻ᵀ is similar to J_ref^{-½} J J_ref^{-½}, the same eigenvalues.)"""
+    estimate = pseudo_inertia(parameters)
+    inverse_factor = np.linalg.inv(np.linalg.cholesky(pseudo_inertia(reference)))
 
     def per_link_values(estimate):
-        return np.sum(np.log(np.linalg.eigvalsh(inverse_root @ estimate @ inverse_root)) ** 2, axis=-1)
+        congruent = inverse_factor @ estimate @ np.swapaxes(inverse_factor, -1, -2)
+        return np.sum(np.log(np.linalg.eigvalsh(congruent)) ** 2, axis=-1)
 
-    squared = _per_estimate(estimate, per_link_values)
-    return np.sqrt(squared)
+    return np.sqrt(_per_estimate(estimate, per_link_values))
 
 
 # -- the adaptive laws' P̂ update (controller parameter ``adaptation``) ---------------------------
@@ -241,16 +181,18 @@ def adapted_estimate(adaptation, p_hat, gradient_step, direction, dt, bregman_ga
 class BregmanTerm:
     """Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ) for a fixed true P: what replaces ½ P̃ᵀ Φ⁻¹ P̃ in (12)/(35) under the Bregman
     adaptation. Its rate along Ĵ̇ = γ⁻¹ Ĵ S Ĵ is tr(S (Ĵ − J)) = (−Ψᵀx)ᵀ P̃, the gradient term's, so
-    the proof holds. The truth's pseudo-inertias and log-determinants are computed once."""
+    the proof holds."""
 
     def __init__(self, p_true, bregman_gain):
         self.p_true = np.asarray(p_true, dtype=float)
-        self._true = pseudo_inertia(self.p_true)
-        self._true_logdet = np.linalg.slogdet(self._true)[1]
+        self._true, _ = _links(self.p_true)
         self._gain = np.asarray(bregman_gain, dtype=float)
 
     def __call__(self, p_hat):
-        return float(self._gain @ _divergences(pseudo_inertia(p_hat), self._true, self._true_logdet))
+        theta, _ = _links(p_hat)
+        divergences = np.empty(len(theta))
+        kernel.log_det_divergences(theta, self._true, divergences)
+        return float(self._gain @ divergences)
 
 
 def bregman_lyapunov_term(p_hat, p_true, bregman_gain):
@@ -264,9 +206,9 @@ def perturbed_body(parameters, spread, rng):
     ~ 2σ‖W‖ per link, a body for any σ ≥ 0 (congruence keeps J ≻ 0). Same shape as ``parameters``."""
     theta = np.asarray(parameters, dtype=float)
     pseudo = pseudo_inertia(theta)
-    noise = rng.normal(size=pseudo.shape)
-    transform = _expm_symmetric(spread * _symmetric(noise))
-    return barycentric(_symmetric(transform @ pseudo @ np.swapaxes(transform, -1, -2))).reshape(theta.shape)
+    transform = np.empty_like(pseudo)
+    kernel.expm_symmetric(spread * rng.normal(size=pseudo.shape).reshape(-1, 4, 4), transform.reshape(-1, 4, 4))
+    return barycentric(transform @ pseudo @ np.swapaxes(transform, -1, -2)).reshape(theta.shape)
 
 
 def estimate_summary(estimates, true, smallest=None):

@@ -55,7 +55,8 @@ def warm_up():
     global _warm
     if _warm:
         return
-    from robust_pid_control.core.kernels import law_terms, loop, two_link
+    from robust_pid_control.core.kernels import consistency, law_terms, loop, two_link
+    consistency.warm_up()
     law_terms.warm_up()
     two_link.warm_up()
     loop.warm_up()
