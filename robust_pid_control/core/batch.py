@@ -228,17 +228,20 @@ class LawBatch:
 
 
     def _keep_consistent(self, before, x, psi, dt, internals):
-        """The consistent scenarios' P̂_{k+1} from P̂_k (``before``) and the kernel's gradient step
-        (core.consistency.adapted_estimate), and their V with Σγᵢd(Jᵢ‖Ĵᵢ) for ½P̃ᵀΦ⁻¹P̃."""
-        n, m = self.n, self.m
-        for i, law in self.consistent:
-            p_hat = before[i]
-            self.state[i, n:n + m] = adapted_estimate(law.adaptation, p_hat, self.state[i, n:n + m], -(x[i] @ psi[i]),
-                                                      dt, law.bregman_gain, law.projection_floor)
-            term = self._bregman_terms.get(i)
-            if term is not None:
-                p_tilde = p_hat - self.truth[i, :m]
-                internals[i, -1] += term(p_hat) - 0.5 * p_tilde @ law.phi_inverse @ p_tilde
+        """The consistent scenarios' P̂_{k+1} from P̂_k (``before``) and the kernel's gradient step, and
+        their V with Σγᵢd(Jᵢ‖Ĵᵢ) for ½P̃ᵀΦ⁻¹P̃: core.consistency.adapted_estimate, one call for all."""
+        plan = getattr(self, "_consistent_plan", None)
+        if plan is None:        # the scenarios' rows and settings as the kernel's arrays, once
+            laws = [law for _, law in self.consistent]
+            plan = self._consistent_plan = (
+                np.array([i for i, _ in self.consistent], dtype=np.int64),
+                np.array([law.adaptation == "bregman" for law in laws]),
+                np.array([law.bregman_gain if law.adaptation == "bregman"
+                          else np.full(len(law.bregman_gain), law.projection_floor) for law in laws]),
+                bool(self._bregman_terms))
+        rows, bregman, settings, with_truth = plan
+        adapted_estimate(rows, bregman, settings, before, np.ascontiguousarray(x), psi, dt, self.gains, self.state,
+                         self.truth, with_truth, internals)
 
 
 _NO_MASS = np.zeros((1, 1, 1))      # an unused matrix argument

@@ -39,15 +39,19 @@ def per_link(parameters):
 def _links(parameters):
     """``per_link(parameters)`` as the kernels take it, C-contiguous (N, 10), and its (..., L) shape."""
     theta = per_link(parameters)
-    return np.ascontiguousarray(theta).reshape(-1, PARAMETERS_PER_LINK), theta.shape[:-1]
+    if not theta.flags.c_contiguous:
+        theta = np.ascontiguousarray(theta)
+    return theta.reshape(-1, PARAMETERS_PER_LINK), theta.shape[:-1]
 
 
 def _per_link_values(values, shape):
     """A value per link ((..., L) or anything broadcasting to it) as a C-contiguous (N,)."""
     values = np.asarray(values, dtype=float)
-    if values.shape != shape:
-        values = np.broadcast_to(values, shape)
-    return np.ascontiguousarray(values).reshape(-1)
+    if values.shape != shape or not values.flags.c_contiguous:
+        broadcast = np.empty(shape)
+        broadcast[...] = values
+        values = broadcast
+    return values.reshape(-1)
 
 
 def pseudo_inertia(parameters):
@@ -165,17 +169,19 @@ def affine_invariant_distance(parameters, reference):
 ADAPTATIONS = ("gradient", "projected", "bregman")
 
 
-def adapted_estimate(adaptation, p_hat, gradient_step, direction, dt, bregman_gain, projection_floor):
-    """P̂_{k+1} of one scenario by its ``adaptation``, (m,):
-    gradient — the paper's step (10), ``gradient_step`` = P̂ − T Φ Ψᵀx as is;
-    projected — that step with each link's Ĵ projected onto {J ⪰ ε 1}, ε = ``projection_floor``;
-    bregman — Ĵ̇ = γ⁻¹ Ĵ S Ĵ along the geodesic, S dual to ``direction`` = −Ψᵀx (Φ not used),
-    γ = ``bregman_gain`` (one per link)."""
-    if adaptation == "projected":
-        return project(gradient_step, projection_floor)
-    if adaptation == "bregman":
-        return bregman_step(p_hat, direction, dt / bregman_gain)
-    return gradient_step
+def adapted_estimate(rows, bregman, settings, before, x, psi, dt, gains, state, truth, with_truth, internals):
+    """P̂_{k+1} by their ``adaptation`` of a law batch's scenarios ``rows`` (C,), in place in ``state``
+    (B, S) (``kernels.law_terms``' layouts, as ``gains`` (B, G) and ``truth`` (B, m + 1)), where P̂ is
+    the paper's step (10), P̂_k − T Φ Ψᵀx, on entry:
+    projected (``bregman[c]`` False) — that step with each link's Ĵ projected onto {J ⪰ ε 1},
+    ε = settings[c, 0] (``projection_floor``);
+    bregman — Ĵ̇ = γ⁻¹ Ĵ S Ĵ stepped from P̂_k = ``before`` (B, m) by ``bregman_step``, S dual to −Ψᵀx
+    (x (B, n), Ψ (B, n, m); Φ not used), γ = settings[c] (``bregman_gain``, one per link); and
+    ``with_truth`` its V (``internals``' last column, (12)/(35)) with ``BregmanTerm``'s Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ)
+    at P̂_k in place of ½ P̃ᵀΦ⁻¹P̃.
+    One kernel call for all of them; every array C-contiguous, ``rows`` int64, ``bregman`` bool."""
+    if kernel.keep_consistent(rows, bregman, settings, before, x, psi, dt, gains, state, truth, with_truth, internals):
+        raise np.linalg.LinAlgError("a link's pseudo-inertia is not positive definite: no real body to step")
 
 
 class BregmanTerm:

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from robust_pid_control.core.kernels import njit
+from robust_pid_control.core.kernels import law_terms, njit
 
 # The Bregman flow approaches the boundary of the cone only asymptotically; in floating point an
 # eigenvalue below ~1e-16 of the largest is noise and the next step's Ĵ⁻¹ garbage. Each stepped
@@ -85,25 +85,21 @@ def cholesky(a, shift, lower):
 
 
 @njit
-def cholesky_inverse(lower, inverse):
-    """(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹ into ``inverse`` (symmetric), from a ``cholesky`` factor; log det(L Lᵀ) returned."""
-    w = np.zeros((4, 4))                                     # L⁻¹, lower triangular
-    log_det = 0.0
+def cholesky_inverse(lower, inverse, work):
+    """(L Lᵀ)⁻¹ = L⁻ᵀ L⁻¹ into ``inverse`` (symmetric) from a ``cholesky`` factor (``work`` (4, 4): L⁻¹)."""
     for j in range(4):
-        w[j, j] = 1.0 / lower[j, j]
-        log_det += 2.0 * math.log(lower[j, j])
+        work[j, j] = 1.0 / lower[j, j]
         for i in range(j + 1, 4):
-            total = lower[i, j] * w[j, j]
+            total = lower[i, j] * work[j, j]
             for k in range(j + 1, i):
-                total += lower[i, k] * w[k, j]
-            w[i, j] = -total / lower[i, i]
+                total += lower[i, k] * work[k, j]
+            work[i, j] = -total / lower[i, i]
     for i in range(4):
         for j in range(i, 4):
-            total = w[j, i] * w[j, j]
+            total = work[j, i] * work[j, j]
             for k in range(j + 1, 4):
-                total += w[k, i] * w[k, j]
+                total += work[k, i] * work[k, j]
             inverse[i, j] = inverse[j, i] = total
-    return log_det
 
 
 @njit
@@ -207,17 +203,30 @@ def _geodesic(lower, s, step, limited, work, values, vectors, out):
 
 
 @njit
-def _mirror_or_geodesic(theta, gradient, step, work, values, vectors, out):
-    """One link's ``bregman_step`` into θ ``out`` (10,); False when its Ĵ is not positive definite."""
-    pseudo, lower, inverse, s, stepped = work[0], work[1], work[2], work[3], work[4]
+def _trace(a):
+    return a[0, 0] + a[1, 1] + a[2, 2] + a[3, 3]
+
+
+@njit
+def bregman_link(theta, gradient, step, work, values, vectors, out):
+    """One link's ``bregman_step`` into θ ``out`` (10,); False when its Ĵ is not positive definite.
+    ``work`` (7, 4, 4), ``values`` (4,), ``vectors`` (4, 4): scratch."""
+    pseudo, lower, inverse, s, stepped, spare, factor = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     to_pseudo(theta, pseudo)
     if not cholesky(pseudo, 0.0, lower):
         return False
-    cholesky_inverse(lower, inverse)
+    cholesky_inverse(lower, inverse, spare)
     to_gradient_matrix(gradient, s)
     for i in range(4):
         for j in range(4):
             stepped[i, j] = inverse[i, j] - step * s[i, j]        # Ĵ⁺⁻¹ = Ĵ⁻¹ − step S
+    # Ĵ⁺⁻¹ positive definite with cond <= tr(Ĵ⁺⁻¹) tr(Ĵ⁺) <= 1/NUMERICAL_FLOOR: the floor below cannot
+    # bind, Ĵ⁺ its inverse as it is (no eigen-decomposition needed: the usual case)
+    if cholesky(stepped, 0.0, factor):
+        cholesky_inverse(factor, pseudo, spare)
+        if _trace(stepped) * _trace(pseudo) <= 1.0 / NUMERICAL_FLOOR:
+            to_barycentric(pseudo, out)
+            return True
     eigh(stepped, values, vectors)
     if min(values[0], values[1], values[2], values[3]) > 0.0:
         for i in range(4):
@@ -232,6 +241,47 @@ def _mirror_or_geodesic(theta, gradient, step, work, values, vectors, out):
     compose(vectors, values, stepped)
     to_barycentric(stepped, out)
     return True
+
+
+@njit
+def project_link(theta, floor, work, values, vectors, out):
+    """One link's θ with J(θ) projected onto {J ⪰ floor·1} into ``out`` (10,; may be ``theta``):
+    unchanged where J − floor·1 is positive definite (True returned), else its eigenvalues clipped at
+    the floor, the nearest such matrix in the Frobenius norm (False). ``work`` (2, 4, 4): scratch."""
+    pseudo, lower = work[0], work[1]
+    to_pseudo(theta, pseudo)
+    if cholesky(pseudo, floor, lower):
+        for i in range(10):
+            out[i] = theta[i]
+        return True
+    eigh(pseudo, values, vectors)
+    for i in range(4):
+        values[i] = max(values[i], floor)
+    compose(vectors, values, pseudo)
+    to_barycentric(pseudo, out)
+    return False
+
+
+@njit
+def divergence_link(theta, true, work):
+    """d(J ‖ Ĵ) = log det Ĵ − log det J + tr(Ĵ⁻¹ J) − 4 of one link's estimate θ from the truth
+    ``true`` (10,) (log det Ĵ − log det J = 2 log(Π L̂ᵢᵢ / Π Lᵢᵢ), the Cholesky factors' diagonals):
+    +inf where Ĵ is not positive definite (no body), NaN where J is not. ``work`` (4, 4, 4): scratch."""
+    estimate, lower, inverse, truth = work[0], work[1], work[2], work[3]
+    to_pseudo(true, truth)
+    if not cholesky(truth, 0.0, lower):
+        return np.nan
+    true_root_det = lower[0, 0] * lower[1, 1] * lower[2, 2] * lower[3, 3]
+    to_pseudo(theta, estimate)
+    if not cholesky(estimate, 0.0, lower):
+        return np.inf
+    root_det = lower[0, 0] * lower[1, 1] * lower[2, 2] * lower[3, 3]
+    cholesky_inverse(lower, inverse, estimate)
+    trace = 0.0
+    for i in range(4):
+        for j in range(4):
+            trace += inverse[i, j] * truth[i, j]                        # tr(Ĵ⁻¹ J), both symmetric
+    return 2.0 * math.log(root_det / true_root_det) + trace - 4.0
 
 
 # -- over N links -----------------------------------------------------------------------------
@@ -259,25 +309,10 @@ def gradient_matrix(gradient, out):
 
 @njit
 def project(theta, floor, out):
-    """θ of every link (N, 10) with J(θ) projected onto {J ⪰ floor·1} (floor (N,)) into ``out``:
-    unchanged where J − floor·1 is positive definite, else its eigenvalues clipped at the floor (the
-    nearest such matrix in the Frobenius norm). The number of links projected returned."""
-    pseudo, lower = np.empty((4, 4)), np.empty((4, 4))
-    values, vectors = np.empty(4), np.empty((4, 4))
-    projected = 0
+    """``project_link`` of every link θ (N, 10), floor (N,), into ``out`` (N, 10)."""
+    work, values, vectors = np.empty((2, 4, 4)), np.empty(4), np.empty((4, 4))
     for k in range(theta.shape[0]):
-        to_pseudo(theta[k], pseudo)
-        if cholesky(pseudo, floor[k], lower):
-            for i in range(10):
-                out[k, i] = theta[k, i]
-            continue
-        eigh(pseudo, values, vectors)
-        for i in range(4):
-            values[i] = max(values[i], floor[k])
-        compose(vectors, values, pseudo)
-        to_barycentric(pseudo, out[k])
-        projected += 1
-    return projected
+        project_link(theta[k], floor[k], work, values, vectors, out[k])
 
 
 @njit
@@ -302,14 +337,12 @@ def geodesic_step(theta, gradient, step, out):
 
 @njit
 def bregman_step(theta, gradient, step, out):
-    """One step of the log-det Bregman adaptation of every link, ``step`` (N,) = T/γ, into ``out``
-    (N, 10): Ĵ⁺⁻¹ = Ĵ⁻¹ − step S where that is positive definite, else the geodesic step of at most
-    e-fold growth; Ĵ⁺'s eigenvalues floored at NUMERICAL_FLOOR of its largest. The number of links
-    whose Ĵ is not positive definite returned (their rows NaN)."""
-    work, values, vectors = np.empty((5, 4, 4)), np.empty(4), np.empty((4, 4))
+    """``bregman_link`` of every link θ (N, 10), g (N, 10), step (N,) = T/γ, into ``out`` (N, 10).
+    The number of links whose Ĵ is not positive definite returned (their rows NaN)."""
+    work, values, vectors = np.empty((7, 4, 4)), np.empty(4), np.empty((4, 4))
     failed = 0
     for k in range(theta.shape[0]):
-        if not _mirror_or_geodesic(theta[k], gradient[k], step[k], work, values, vectors, out[k]):
+        if not bregman_link(theta[k], gradient[k], step[k], work, values, vectors, out[k]):
             out[k, :] = np.nan
             failed += 1
     return failed
@@ -317,28 +350,12 @@ def bregman_step(theta, gradient, step, out):
 
 @njit
 def log_det_divergences(theta, true, out):
-    """d(J ‖ Ĵ) = log det Ĵ − log det J + tr(Ĵ⁻¹ J) − 4 of every link's estimate θ (N, 10) from the
-    truth ``true`` (L, 10), link k against true[k mod L], into ``out`` (N,): +inf where Ĵ is not
-    positive definite (no body), NaN where J is not."""
+    """``divergence_link`` of every link's estimate θ (N, 10) from the truth ``true`` (L, 10), link k
+    against true[k mod L], into ``out`` (N,)."""
     links = true.shape[0]
-    estimate, lower, inverse, truth = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    work = np.empty((4, 4, 4))
     for k in range(theta.shape[0]):
-        to_pseudo(true[k % links], truth)
-        if not cholesky(truth, 0.0, lower):
-            out[k] = np.nan
-            continue
-        true_log_det = 2.0 * (math.log(lower[0, 0]) + math.log(lower[1, 1]) + math.log(lower[2, 2])
-                              + math.log(lower[3, 3]))
-        to_pseudo(theta[k], estimate)
-        if not cholesky(estimate, 0.0, lower):
-            out[k] = np.inf
-            continue
-        log_det = cholesky_inverse(lower, inverse)
-        trace = 0.0
-        for i in range(4):
-            for j in range(4):
-                trace += inverse[i, j] * truth[i, j]                    # tr(Ĵ⁻¹ J), both symmetric
-        out[k] = log_det - true_log_det + trace - 4.0
+        out[k] = divergence_link(theta[k], true[k % links], work)
 
 
 @njit
@@ -356,8 +373,52 @@ def expm_symmetric(matrices, out):
         compose(vectors, values, out[k])
 
 
+# -- a law batch's step ------------------------------------------------------------------------
+
+@njit
+def keep_consistent(rows, bregman, settings, before, x, psi, dt, gains, state, truth, with_truth, internals):
+    """P̂_{k+1} of the consistent scenarios ``rows`` (C,) of a batch of B (``law_terms``' layouts), in
+    place in ``state`` (B, S), whose P̂ holds the paper's step (10) on entry, from P̂_k ``before`` (B, m),
+    x (B, n), Ψ (B, n, m):
+    projected (``bregman[c]`` False) — each link of the step projected onto {J ⪰ settings[c, 0]·1};
+    bregman — each link's ``bregman_link`` from P̂_k with g = −Ψᵀx, step = dt / settings[c, l] (γ_l);
+    ``with_truth`` its V (the last internal) with Σ_l γ_l d(J_l ‖ Ĵ_l) at P̂_k in place of ½ P̃ᵀΦ⁻¹P̃
+    (``law_terms.lyapunov``'s at zero errors; J from truth (B, m + 1)).
+    The number of links whose Ĵ is not positive definite returned (their P̂ NaN)."""
+    n, m = psi.shape[1], psi.shape[2]
+    work, values, vectors = np.empty((7, 4, 4)), np.empty(4), np.empty((4, 4))
+    gradient = np.empty(10)
+    no_errors, no_mass = np.zeros((5, n)), np.zeros((n, n))
+    failed = 0
+    for c in range(rows.shape[0]):
+        b = rows[c]
+        bregman_term = 0.0
+        for at in range(0, m, 10):
+            estimate = state[b, n + at:n + at + 10]
+            if not bregman[c]:
+                project_link(estimate, settings[c, 0], work, values, vectors, estimate)
+                continue
+            p_hat = before[b, at:at + 10]
+            for j in range(10):
+                total = x[b, 0] * psi[b, 0, at + j]
+                for i in range(1, n):
+                    total += x[b, i] * psi[b, i, at + j]
+                gradient[j] = -total                                          # −Ψᵀx
+            gain = settings[c, at // 10]
+            if not bregman_link(p_hat, gradient, dt / gain, work, values, vectors, estimate):
+                estimate[:] = np.nan
+                failed += 1
+            if with_truth:
+                bregman_term += gain * divergence_link(p_hat, truth[b, at:at + 10], work)
+        if with_truth and bregman[c]:
+            quadratic = law_terms.lyapunov(gains[b], n, m, no_errors, no_errors[0], before[b], truth[b], no_mass,
+                                           False, False, 0.0, 0.0)                       # ½ P̃ᵀΦ⁻¹P̃
+            internals[b, internals.shape[1] - 1] += bregman_term - quadratic
+    return failed
+
+
 def warm_up():
-    """Compile for the argument types core.consistency passes (float64 C arrays)."""
+    """Compile for the argument types core.consistency passes (float64 C arrays; int64 rows, bool flags)."""
     theta = np.zeros((1, 10))
     theta[0, 0] = theta[0, 4] = theta[0, 6] = theta[0, 9] = 1.0
     per_link, pseudo = np.ones(1), np.empty((1, 4, 4))
@@ -369,3 +430,7 @@ def warm_up():
     bregman_step(theta, theta, per_link, np.empty((1, 10)))
     log_det_divergences(theta, theta, np.empty(1))
     expm_symmetric(pseudo, np.empty((1, 4, 4)))
+    n, m = 1, 10
+    keep_consistent(np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.bool_), np.ones((1, 1)), theta, np.zeros((1, n)),
+                    np.zeros((1, n, m)), 1e-3, np.ones((1, law_terms.gains_layout(n, m)[-1])),
+                    np.zeros((1, law_terms.state_size(n, m))), np.ones((1, m + 1)), True, np.zeros((1, 1)))
