@@ -1,9 +1,11 @@
-"""core/consistency.py against Pinocchio's PseudoInertia and the definitions it implements."""
+"""core/consistency.py against Pinocchio's PseudoInertia and the definitions it implements; its
+kernel's (core/kernels/consistency.py) eigen-decomposition, expm and Cholesky against numpy."""
 
 import numpy as np
 import pytest
 
 from robust_pid_control.core import consistency
+from robust_pid_control.core.kernels import consistency as kernels
 
 pin = pytest.importorskip("pinocchio")
 
@@ -181,3 +183,155 @@ def test_the_divergence_and_distance_are_zero_at_the_truth_and_frame_invariant()
 def test_parameters_not_ten_per_link_are_refused():
     with pytest.raises(ValueError, match="10 per link"):
         consistency.pseudo_inertia(np.zeros(15))
+
+
+# -- the kernel's own factorizations against numpy, and its batch step against the step functions --
+
+def _symmetric_matrices(rng):
+    """SPD ones of condition up to 1e14, indefinite, singular, diagonal, repeated eigenvalues, zero."""
+    matrices = []
+    for exponent in (0, 4, 8, 12, 14):
+        q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+        matrices.append(q @ np.diag(10.0 ** -rng.uniform(0, exponent, size=4)) @ q.T)
+    a = rng.normal(size=(4, 4))
+    q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+    matrices += [a + a.T, q @ np.diag([-1.0, 0.0, 1e-9, 3.0]) @ q.T, q @ np.diag([2.0, 2.0, 2.0, -5.0]) @ q.T,
+                 np.diag([3.0, -1.0, 2.0, 1e-20]), np.zeros((4, 4)), np.eye(4)]
+    return matrices
+
+
+def test_the_kernels_jacobi_eigendecomposition_is_numpys_to_full_precision():
+    rng = np.random.default_rng(10)
+    for _ in range(20):
+        for matrix in _symmetric_matrices(rng):
+            matrix = 0.5 * (matrix + matrix.T)
+            values, vectors = np.empty(4), np.empty((4, 4))
+            kernels.eigh(matrix.copy(), values, vectors)
+            expected = np.linalg.eigvalsh(matrix)
+            scale = max(np.abs(expected).max(), 1e-300)                   # the spectral norm
+            np.testing.assert_allclose(np.sort(values), expected, rtol=0, atol=2e-15 * scale)
+            np.testing.assert_allclose(vectors.T @ vectors, np.eye(4), atol=2e-15)
+            np.testing.assert_allclose(vectors @ np.diag(values) @ vectors.T, matrix, rtol=0, atol=2e-15 * scale)
+
+
+def test_the_kernels_jacobi_eigenvalues_of_an_spd_matrix_are_relatively_accurate():
+    """The one-sided Jacobi stopping rule (|a_pq| <= 1e-17 √|a_pp a_qq|): for a graded SPD matrix,
+    the tiny eigenvalues keep their relative accuracy (numpy's are only accurate to 1e-16·‖A‖)."""
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        scales = np.diag(10.0 ** rng.uniform(-6, 0, size=4))
+        q, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+        core = q @ np.diag(rng.uniform(0.5, 2.0, size=4)) @ q.T            # well conditioned
+        matrix = scales @ core @ scales
+        values, vectors = np.empty(4), np.empty((4, 4))
+        kernels.eigh(matrix.copy(), values, vectors)
+        # Cholesky's determinant is relatively accurate for such a matrix: so must the product be
+        assert np.prod(values) == pytest.approx(np.prod(np.diag(np.linalg.cholesky(matrix))) ** 2, rel=1e-12)
+
+
+def test_the_kernels_expm_of_a_symmetric_matrix_is_the_series_and_numpys_eigen_form():
+    rng = np.random.default_rng(12)
+    for norm in (1e-6, 1e-2, 0.5, 3.0):
+        a = rng.normal(size=(5, 4, 4))
+        matrices = norm * (a + np.swapaxes(a, -1, -2)) / 2
+        out = np.empty_like(matrices)
+        kernels.expm_symmetric(matrices, out)
+        for matrix, result in zip(matrices, out, strict=True):
+            values, vectors = np.linalg.eigh(matrix)
+            scale = np.abs(result).max()
+            eigen_form = vectors @ np.diag(np.exp(values)) @ vectors.T
+            np.testing.assert_allclose(result, eigen_form, rtol=0, atol=1e-14 * scale)
+            squarings = 6
+            series = np.linalg.matrix_power(taylor_expm(matrix / 2**squarings), 2**squarings)
+            np.testing.assert_allclose(result, series, rtol=0, atol=1e-13 * scale)
+
+
+def test_the_kernels_cholesky_and_inverse_are_numpys_and_refuse_what_is_not_positive_definite():
+    rng = np.random.default_rng(13)
+    lower, inverse, work = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    for matrix in _symmetric_matrices(rng):
+        positive = np.linalg.eigvalsh(matrix)[0] > 0 and np.linalg.cond(matrix) < 1e13
+        if positive:
+            assert kernels.cholesky(matrix, 0.0, lower)
+            np.testing.assert_array_equal(np.triu(lower, 1), 0.0)
+            scale, cond = np.abs(matrix).max(), np.linalg.cond(matrix)
+            np.testing.assert_allclose(lower @ lower.T, matrix, rtol=0, atol=4e-16 * scale)      # backward stable
+            np.testing.assert_allclose(lower, np.linalg.cholesky(matrix), rtol=0,
+                                       atol=1e-15 * cond * np.abs(lower).max())
+            kernels.cholesky_inverse(lower, inverse, work)
+            np.testing.assert_array_equal(inverse, inverse.T)
+            np.testing.assert_allclose(inverse @ matrix, np.eye(4), rtol=0, atol=1e-15 * cond)
+        elif np.linalg.eigvalsh(matrix)[0] < 0:
+            assert not kernels.cholesky(matrix, 0.0, lower)
+    assert not kernels.cholesky(np.full((4, 4), np.nan), 0.0, lower)
+    assert not kernels.cholesky(np.eye(4), 1.0, lower)                  # 1 − shift: not > 0
+
+
+def test_the_bregman_steps_floor_binds_where_cond_would_pass_1e12():
+    """A step that leaves Ĵ⁻¹ − step S p.d. but nearly singular (S = v vᵀ, step just under 1/vᵀĴv):
+    Ĵ⁺ = (Ĵ⁻¹ − step S)⁻¹ (the two-Cholesky route) while its condition stays small; at ~1e16 (the
+    eigen route) its eigenvalues floored at 1e-12 of the largest, which lies along Ĵ v. (There the
+    tiny eigenvalue of Ĵ⁻¹ − step S is known to ~1e-16 ‖Ĵ⁻¹‖ only, in numpy as in the kernel: the
+    floored result is compared by its spectrum, not entry by entry.)"""
+    rng = np.random.default_rng(14)
+    theta = random_bodies(rng, 1)
+    j = consistency.pseudo_inertia(theta)[0]
+    v = rng.normal(size=4)
+    gradient = np.array([v @ unit @ v for unit in consistency.pseudo_inertia(np.eye(10))])
+    s = consistency.gradient_matrix(gradient)[0]
+    np.testing.assert_allclose(s, np.outer(v, v), rtol=1e-14)
+    step = (1.0 - 1e-3) / (v @ j @ v)                         # cond(Ĵ⁺) ~ 1e4: as is
+    expected = np.linalg.inv(np.linalg.inv(j) - step * s)
+    stepped = consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, step))[0]
+    np.testing.assert_allclose(stepped, expected, rtol=1e-10, atol=1e-12 * np.abs(expected).max())
+    step = (1.0 - 1e-14) / (v @ j @ v)                        # cond ~ 1e16: floored
+    assert np.linalg.eigvalsh(np.linalg.inv(j) - step * s)[0] > 0
+    stepped = consistency.pseudo_inertia(consistency.bregman_step(theta, gradient, step))[0]
+    values, vectors = np.linalg.eigh(stepped)
+    assert values[0] > 0 and 0.5e-12 < values[0] / values[-1] < 2e-12
+    assert abs(vectors[:, -1] @ (j @ v)) / np.linalg.norm(j @ v) > 1 - 1e-9
+
+
+def test_a_batch_step_is_the_step_functions_and_its_v_the_bregman_term_for_the_quadratic():
+    """``adapted_estimate`` (the law batch's one kernel call) against ``bregman_step``, ``project`` and
+    ``BregmanTerm`` scenario by scenario: rows 0 and 2 bregman (with V), row 1 projected, row 3 not kept."""
+    from robust_pid_control.core.kernels import law_terms
+
+    rng = np.random.default_rng(15)
+    size, n, links = 4, 3, 2
+    m = 10 * links
+    before = np.array([random_bodies(rng, links) for _ in range(size)])
+    truth = np.column_stack([np.array([random_bodies(rng, links) for _ in range(size)]), np.ones(size)])
+    x, psi = rng.normal(size=(size, n)), rng.normal(size=(size, n, m))
+    gains = np.zeros((size, law_terms.gains_layout(n, m)[-1]))
+    *_, phi_at, inverse_at, _ = law_terms.gains_layout(n, m)
+    phi_inverse = []
+    for b in range(size):
+        a = rng.normal(size=(m, m))
+        phi_inverse.append(a @ a.T + m * np.eye(m))
+        gains[b, inverse_at:inverse_at + m * m] = phi_inverse[b].reshape(-1)      # DIAGONAL 0: Φ⁻¹ read
+        gains[b, phi_at:phi_at + m * m] = np.linalg.inv(phi_inverse[b]).reshape(-1)
+    state = np.zeros((size, law_terms.state_size(n, m)))
+    state[:, n:n + m] = before + 0.3 * rng.normal(size=(size, m))               # "the gradient step"
+    original = state.copy()
+    internals = rng.normal(size=(size, 7))
+    rows, bregman = np.array([0, 1, 2], dtype=np.int64), np.array([True, False, True])
+    settings = np.array([[0.5, 2.0], [1e-3, 1e-3], [1.0, 1.0]])
+    expected_v = internals[:, -1].copy()
+    consistency.adapted_estimate(rows, bregman, settings, before, x, psi, 1e-3, gains, state, truth, True, internals)
+    for c, b in enumerate(rows):
+        if bregman[c]:
+            direction = -(x[b] @ psi[b])
+            stepped = consistency.bregman_step(before[b], direction, 1e-3 / settings[c])
+            np.testing.assert_allclose(state[b, n:n + m], stepped, rtol=1e-13, atol=1e-15)
+            p_tilde = before[b] - truth[b, :m]
+            expected_v[b] += (consistency.BregmanTerm(truth[b, :m], settings[c])(before[b])
+                              - 0.5 * p_tilde @ phi_inverse[b] @ p_tilde)
+        else:
+            np.testing.assert_allclose(state[b, n:n + m], consistency.project(original[b, n:n + m], 1e-3), rtol=1e-15)
+    np.testing.assert_array_equal(state[3], original[3])
+    np.testing.assert_array_equal(np.delete(state, np.s_[n:n + m], axis=1), np.delete(original, np.s_[n:n + m], axis=1))
+    np.testing.assert_allclose(internals[:, -1], expected_v, rtol=1e-12)
+    with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
+        consistency.adapted_estimate(rows, bregman, settings, np.zeros_like(before), x, psi, 1e-3, gains, state, truth,
+                                     False, internals)
