@@ -1,12 +1,15 @@
 """Controller cost per step of the three adaptations (issue 24: bregman ≤ 1.5× gradient on the UR5),
 pair by pair in one run: closed-loop runs of the robot's shipped experiment with adaptation
 gradient, projected and bregman, the CPU time of ``ControllerStep.command`` alone per step (the
-plant excluded), median of ``--repeat`` interleaved rounds, each one's ratio to gradient.
+plant excluded), median of ``--repeat`` interleaved rounds, each one's ratio to gradient (the
+pairwise median: robust to the machine's speed drifting between rounds). The load average before
+and after is printed: above the core count, absolute µs are inflated, the ratios much less.
 
 Run: ``.venv/bin/python bench/bench_adaptation.py [--robot ur5] [--law adaptive_pd_known] [--steps N]``.
 """
 
 import argparse
+import os
 import statistics
 import time
 
@@ -48,19 +51,22 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     duration_s = args.steps * 0.0005
+    load_before = os.getloadavg()[0]
     for adaptation in ADAPTATIONS:                     # warm-up (JIT, caches)
         controller_cpu_per_step(args.robot, args.law, adaptation, 0.01)
     rounds = {adaptation: [] for adaptation in ADAPTATIONS}
     for _ in range(args.repeat):                       # interleaved: each round measures all three
         for adaptation in ADAPTATIONS:
             rounds[adaptation].append(controller_cpu_per_step(args.robot, args.law, adaptation, duration_s))
-    print(f"{args.robot}, {args.law}, {args.steps} closed-loop steps × {args.repeat} rounds: controller CPU per step")
+    print(f"{args.robot}, {args.law}, {args.steps} closed-loop steps × {args.repeat} rounds: controller CPU per step "
+          f"(load average {load_before:.2f} → {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs)")
+    ratios = {adaptation: statistics.median(a / b for a, b in zip(rounds[adaptation], rounds["gradient"], strict=True))
+              for adaptation in ADAPTATIONS}
     for adaptation in ADAPTATIONS:
         cost = statistics.median(rounds[adaptation])
-        ratios = [a / b for a, b in zip(rounds[adaptation], rounds["gradient"], strict=True)]
-        print(f"  {adaptation:9s} {cost * 1e6:8.1f} µs  ×{statistics.median(ratios):.2f} of gradient (pairwise median)")
-    bregman = statistics.median(a / b for a, b in zip(rounds["bregman"], rounds["gradient"], strict=True))
-    print(f"bregman / gradient = {bregman:.2f} (goal <= {GOAL_RATIO})")
+        print(f"  {adaptation:9s} {cost * 1e6:8.1f} µs  ×{ratios[adaptation]:.2f} of gradient (pairwise median)")
+    print(f"projected / gradient = {ratios['projected']:.2f}, bregman / gradient = {ratios['bregman']:.2f} "
+          f"(goal: bregman <= {GOAL_RATIO})")
     return 0
 
 
