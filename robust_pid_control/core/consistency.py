@@ -8,7 +8,7 @@ real body exactly when its pseudo-inertia
 
 is positive definite. Everything here works on stacks of links: ``parameters`` is a flat (10 L,)
 vector or (..., L, 10), a pseudo-inertia stack (..., L, 4, 4). The per-link 4×4 work is the compiled
-``core.kernels.consistency``'s; ``test_consistency`` checks it against ``pin.PseudoInertia``, numpy, scipy.
+``core.kernels.consistency``'s; ``test_consistency`` checks it against ``pin.PseudoInertia`` and numpy.
 
 Two ways to keep an adaptive estimate consistent:
 * ``project``: after the paper's gradient step, clip each Ĵ's eigenvalues to a floor ε.
@@ -102,6 +102,8 @@ def project(parameters, floor):
 def _stepped(step_kernel, parameters, gradient, step):
     theta, shape = _links(parameters)
     g, _ = _links(gradient)
+    if g.shape != theta.shape:
+        raise ValueError(f"a gradient of {len(g)} links for {len(theta)}")
     out = np.empty_like(theta)
     if step_kernel(theta, g, _per_link_values(step, shape), out):
         raise np.linalg.LinAlgError("a link's pseudo-inertia is not positive definite: no real body to step")
@@ -139,7 +141,8 @@ def _per_estimate(estimate, per_link_values):
 def log_det_divergence(parameters, reference):
     """Σ over links of the log-det Bregman divergence of J(θ) from J(θ_ref), the Lyapunov term of
     the Bregman adaptation: d(J_ref ‖ J) = log det(J J_ref⁻¹) + tr(J⁻¹ J_ref) − 4 (≥ 0, 0 iff equal).
-    ``parameters`` (..., 10 L) → (...): +inf for an estimate that is not a real body."""
+    ``parameters`` (..., 10 L) → (...): +inf for an estimate that is not a real body, NaN against a
+    reference that is not."""
     theta, shape = _links(parameters)
     true, true_shape = _links(reference)
     if shape[-1:] != true_shape:
@@ -152,10 +155,15 @@ def log_det_divergence(parameters, reference):
 
 def affine_invariant_distance(parameters, reference):
     """√Σ over links of ‖log(J_ref^{-½} J J_ref^{-½})‖²_F: the Riemannian distance on positive
-    definite matrices, the same in any body frame. (..., 10 L) → (...), +inf where not a real body.
-    (J_ref = C Cᵀ: C⁻¹ J C⁻ᵀ is similar to J_ref^{-½} J J_ref^{-½}, the same eigenvalues.)"""
+    definite matrices, the same in any body frame. (..., 10 L) → (...), +inf where not a real body,
+    NaN against a reference that is not. (J_ref = C Cᵀ: C⁻¹ J C⁻ᵀ is similar to J_ref^{-½} J J_ref^{-½},
+    the same eigenvalues.)"""
     estimate = pseudo_inertia(parameters)
-    inverse_factor = np.linalg.inv(np.linalg.cholesky(pseudo_inertia(reference)))
+    try:
+        inverse_factor = np.linalg.inv(np.linalg.cholesky(pseudo_inertia(reference)))
+    except np.linalg.LinAlgError:
+        result = np.full(estimate.shape[:-3], np.nan)
+        return float(result) if result.ndim == 0 else result
 
     def per_link_values(estimate):
         congruent = inverse_factor @ estimate @ np.swapaxes(inverse_factor, -1, -2)
