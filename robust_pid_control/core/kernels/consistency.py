@@ -6,7 +6,9 @@ N = B L (a scenario's L links one after another), per-link steps and floors (N,)
 of a symmetric 4×4 carry everything: ``cholesky`` (the positive-definiteness test, the inverse, log det)
 and ``eigh`` (cyclic Jacobi to full relative precision), from which f(A) = V f(Λ) Vᵀ (``compose``) gives
 expm of a symmetric matrix, eigenvalue clipping and the floors. Every matrix a function builds is
-exactly symmetric (one triangle computed, mirrored).
+exactly symmetric (one triangle computed, mirrored). The ``*_link`` functions are one link's
+equations; the kernels below them loop over links, ``keep_consistent`` over a law batch's scenarios
+(``law_terms``' row layouts).
 """
 
 import math
@@ -22,7 +24,7 @@ NUMERICAL_FLOOR = 1e-12
 
 # Jacobi: a rotation zeroes a_pq unless |a_pq| <= this · √|a_pp a_qq| already (then its effect on
 # the eigenvalues is below their last bit: relative accuracy, Demmel & Veselić 1992); a 4×4 converges
-# quadratically, in 3 to 6 sweeps; the bound only stops a NaN matrix.
+# quadratically, in a few sweeps (a NaN entry stops it at once); the sweep count only bounds the loop.
 JACOBI_TOLERANCE = 1e-17
 JACOBI_SWEEPS = 50
 
@@ -209,7 +211,10 @@ def _trace(a):
 
 @njit
 def bregman_link(theta, gradient, step, work, values, vectors, out):
-    """One link's ``bregman_step`` into θ ``out`` (10,); False when its Ĵ is not positive definite.
+    """One link's step of the log-det Bregman adaptation Ĵ̇ = Ĵ S Ĵ / γ (``core.consistency.bregman_step``),
+    ``step`` = T/γ, into θ ``out`` (10,): mirror descent, Ĵ⁺⁻¹ = Ĵ⁻¹ − step S, where that is positive
+    definite; else the geodesic step, its exponent limited to norm 1; Ĵ⁺'s eigenvalues floored at
+    NUMERICAL_FLOOR of its largest. False (``out`` untouched) when Ĵ itself is not positive definite.
     ``work`` (7, 4, 4), ``values`` (4,), ``vectors`` (4, 4): scratch."""
     pseudo, lower, inverse, s, stepped, spare, factor = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     to_pseudo(theta, pseudo)
