@@ -36,22 +36,26 @@ def per_link(parameters):
     return parameters
 
 
+def _kernel_array(array):
+    """``array`` as the kernels were compiled for (``kernels.consistency.warm_up``): C-contiguous and
+    writeable (a read-only array, as a bag's, is another type to numba: a compilation at first use)."""
+    return array if array.flags.c_contiguous and array.flags.writeable else np.array(array, order="C")
+
+
 def _links(parameters):
-    """``per_link(parameters)`` as the kernels take it, C-contiguous (N, 10), and its (..., L) shape."""
-    theta = per_link(parameters)
-    if not theta.flags.c_contiguous:
-        theta = np.ascontiguousarray(theta)
+    """``per_link(parameters)`` as the kernels take it, (N, 10), and its (..., L) shape."""
+    theta = _kernel_array(per_link(parameters))
     return theta.reshape(-1, PARAMETERS_PER_LINK), theta.shape[:-1]
 
 
 def _per_link_values(values, shape):
-    """A value per link ((..., L) or anything broadcasting to it) as a C-contiguous (N,)."""
+    """A value per link ((..., L) or anything broadcasting to it) as the kernels take it, (N,)."""
     values = np.asarray(values, dtype=float)
-    if values.shape != shape or not values.flags.c_contiguous:
+    if values.shape != shape:
         broadcast = np.empty(shape)
         broadcast[...] = values
         values = broadcast
-    return values.reshape(-1)
+    return _kernel_array(values).reshape(-1)
 
 
 def pseudo_inertia(parameters):
@@ -66,7 +70,7 @@ def barycentric(pseudo):
     """θ(J), the inverse of ``pseudo_inertia``: (..., L, 4, 4) → (..., L, 10) (I = tr(Σ) 1 − Σ)."""
     pseudo = np.asarray(pseudo, dtype=float)
     out = np.empty((*pseudo.shape[:-2], PARAMETERS_PER_LINK))
-    kernel.barycentric(np.ascontiguousarray(pseudo).reshape(-1, 4, 4), out.reshape(-1, PARAMETERS_PER_LINK))
+    kernel.barycentric(_kernel_array(pseudo).reshape(-1, 4, 4), out.reshape(-1, PARAMETERS_PER_LINK))
     return out
 
 
