@@ -423,18 +423,15 @@ def keep_consistent(rows, bregman, settings, before, x, psi, dt, gains, state, t
 
 
 def warm_up():
-    """Compile for the argument types core.consistency passes (float64 C arrays; int64 rows, bool flags)."""
+    """Compile (or load) what a law and its batch call, for the argument types they pass (float64 C
+    arrays; int64 rows, bool flags): ``pseudo_inertia`` (a law's validation), ``project`` (its
+    carry-over), ``log_det_divergences`` (``BregmanTerm``) and ``keep_consistent`` (every step). The
+    others (analysis, a sweep's scenarios, tests) compile at their first call, then load from the cache."""
     theta = np.zeros((1, 10))
     theta[0, 0] = theta[0, 4] = theta[0, 6] = theta[0, 9] = 1.0
-    per_link, pseudo = np.ones(1), np.empty((1, 4, 4))
-    pseudo_inertia(theta, pseudo)
-    barycentric(pseudo, np.empty((1, 10)))
-    gradient_matrix(theta, np.empty((1, 4, 4)))
-    project(theta, per_link, np.empty((1, 10)))
-    geodesic_step(theta, theta, per_link, np.empty((1, 10)))
-    bregman_step(theta, theta, per_link, np.empty((1, 10)))
+    pseudo_inertia(theta, np.empty((1, 4, 4)))
+    project(theta, np.ones(1), np.empty((1, 10)))
     log_det_divergences(theta, theta, np.empty(1))
-    expm_symmetric(pseudo, np.empty((1, 4, 4)))
     n, m = 1, 10
     keep_consistent(np.zeros(1, dtype=np.int64), np.ones(1, dtype=np.bool_), np.ones((1, 1)), theta, np.zeros((1, n)),
                     np.zeros((1, n, m)), 1e-3, np.ones((1, law_terms.gains_layout(n, m)[-1])),
