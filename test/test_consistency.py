@@ -1,6 +1,11 @@
 """core/consistency.py against Pinocchio's PseudoInertia and the definitions it implements; its
 kernel's (core/kernels/consistency.py) eigen-decomposition, expm and Cholesky against numpy."""
 
+import json
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -335,3 +340,43 @@ def test_a_batch_step_is_the_step_functions_and_its_v_the_bregman_term_for_the_q
     with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
         consistency.adapted_estimate(rows, bregman, settings, np.zeros_like(before), x, psi, 1e-3, gains, state, truth,
                                      False, internals)
+
+
+# The consistency kernels on fixed inputs, printed as JSON: run once compiled and once with
+# NUMBA_DISABLE_JIT=1 (their source as plain Python).
+JIT_PROBE = """
+import json, sys
+import numba
+import numpy as np
+from robust_pid_control.core import consistency
+from robust_pid_control.core.robots import load_arm
+rng = np.random.default_rng(16)
+theta = load_arm("ur5").parameters()
+gradient = 30.0 * rng.normal(size=theta.size)
+broken = theta + 0.05 * rng.normal(size=theta.size)
+steps = np.array([1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0])          # the last ones: the geodesic fallback
+out = {"jit_disabled": bool(numba.config.DISABLE_JIT),
+       "bregman": consistency.bregman_step(theta, gradient, steps).tolist(),
+       "geodesic": consistency.geodesic_step(theta, gradient, steps).tolist(),
+       "project": consistency.project(broken, 1e-3).tolist(),
+       "divergence": consistency.log_det_divergence(consistency.bregman_step(theta, gradient, 1e-3), theta),
+       "perturbed": consistency.perturbed_body(theta, 0.2, np.random.default_rng(1)).tolist()}
+json.dump(out, sys.stdout)
+"""
+
+
+def test_the_consistency_kernels_run_the_same_as_plain_python_with_numba_disable_jit():
+    environment = {key: value for key, value in os.environ.items() if key != "NUMBA_DISABLE_JIT"}
+    results = []
+    for disable_jit in (False, True):
+        if disable_jit:
+            environment["NUMBA_DISABLE_JIT"] = "1"
+        result = subprocess.run([sys.executable, "-c", JIT_PROBE], env=environment, capture_output=True, text=True,
+                                check=False, timeout=300)
+        assert result.returncode == 0, result.stderr[-3000:]
+        results.append(json.loads(result.stdout))
+    compiled, python = results
+    assert compiled.pop("jit_disabled") is False and python.pop("jit_disabled") is True
+    for name in compiled:
+        np.testing.assert_allclose(np.array(python[name]), np.array(compiled[name]), rtol=1e-13, atol=1e-15,
+                                   err_msg=name)
