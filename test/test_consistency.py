@@ -298,7 +298,7 @@ def test_the_bregman_steps_floor_binds_where_cond_would_pass_1e12():
 
 
 def test_a_batch_step_is_the_step_functions_and_its_v_the_bregman_term_for_the_quadratic():
-    """``adapted_estimate`` (the law batch's one kernel call) against ``bregman_step``, ``project`` and
+    """``consistent_step`` (the law batch's one kernel call) against ``bregman_step``, ``project`` and
     ``BregmanTerm`` scenario by scenario: rows 0 and 2 bregman (with V), row 1 projected, row 3 not kept."""
     from robust_pid_control.core.kernels import law_terms
 
@@ -323,7 +323,7 @@ def test_a_batch_step_is_the_step_functions_and_its_v_the_bregman_term_for_the_q
     rows, bregman = np.array([0, 1, 2], dtype=np.int64), np.array([True, False, True])
     settings = np.array([[0.5, 2.0], [1e-3, 1e-3], [1.0, 1.0]])
     expected_v = internals[:, -1].copy()
-    consistency.adapted_estimate(rows, bregman, settings, before, x, psi, 1e-3, gains, state, truth, True, internals)
+    consistency.consistent_step(rows, bregman, settings, before, x, psi, 1e-3, gains, state, truth, True, internals)
     for c, b in enumerate(rows):
         if bregman[c]:
             direction = -(x[b] @ psi[b])
@@ -338,7 +338,7 @@ def test_a_batch_step_is_the_step_functions_and_its_v_the_bregman_term_for_the_q
     np.testing.assert_array_equal(np.delete(state, np.s_[n:n + m], axis=1), np.delete(original, np.s_[n:n + m], axis=1))
     np.testing.assert_allclose(internals[:, -1], expected_v, rtol=1e-12)
     with pytest.raises(np.linalg.LinAlgError, match="not positive definite"):
-        consistency.adapted_estimate(rows, bregman, settings, np.zeros_like(before), x, psi, 1e-3, gains, state, truth,
+        consistency.consistent_step(rows, bregman, settings, np.zeros_like(before), x, psi, 1e-3, gains, state, truth,
                                      False, internals)
 
 

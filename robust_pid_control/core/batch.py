@@ -11,7 +11,7 @@ through its own methods, and the kernels do the rest.
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
-from robust_pid_control.core.consistency import BregmanTerm, adapted_estimate
+from robust_pid_control.core.consistency import consistent_step
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.kernels import law_terms, loop, two_link
 from robust_pid_control.core.model import TwoLinkPlanarArm
@@ -167,13 +167,17 @@ class LawBatch:
         self.two_link = isinstance(self.model, TwoLinkBatch) and isinstance(self.true_model, TwoLinkBatch)
         self.truth = (np.array([true_row(law) for law in laws]) if self.with_truth
                       else np.zeros((self.size, self.m + 1)))
-        # Scenarios whose P̂ is kept a real body (issue 24): their step replaces the kernel's
-        # gradient step afterwards, in numpy (no LAPACK inside the kernels), and their V the
-        # kernel's ½ P̃ᵀΦ⁻¹P̃ by the Bregman term.
-        self.consistent = [(i, law) for i, law in enumerate(laws)
-                           if getattr(law, "adaptation", "gradient") != "gradient"]
-        self._bregman_terms = {i: BregmanTerm(self.truth[i, :self.m], law.bregman_gain) for i, law in self.consistent
-                               if self.with_truth and law.adaptation == "bregman"}
+        # Scenarios whose P̂ is kept a real body (issue 24): one more kernel call replaces their
+        # gradient step (kernels.consistency) and their V's ½ P̃ᵀΦ⁻¹P̃ by the Bregman term. Its
+        # arrays: the rows, which are Bregman (else projected), γ per link or the floor ε.
+        consistent = [(i, law) for i, law in enumerate(laws) if getattr(law, "adaptation", "gradient") != "gradient"]
+        self.consistent = bool(consistent)
+        self._consistent_rows = np.array([i for i, _ in consistent], dtype=np.int64)
+        self._bregman = np.array([law.adaptation == "bregman" for _, law in consistent])
+        self._consistency_settings = np.array([law.bregman_gain if law.adaptation == "bregman"
+                                               else np.full(len(law.bregman_gain), law.projection_floor)
+                                               for _, law in consistent]) if consistent else None
+        self._bregman_lyapunov = self.with_truth and bool(self._bregman.any())
 
     def load(self, laws):
         """The laws' state rows into the batch."""
@@ -226,22 +230,12 @@ class LawBatch:
                                      np.ascontiguousarray(model.gravity_vector(q)), qd, internals)
         return internals
 
-
     def _keep_consistent(self, before, x, psi, dt, internals):
         """The consistent scenarios' P̂_{k+1} from P̂_k (``before``) and the kernel's gradient step, and
-        their V with Σγᵢd(Jᵢ‖Ĵᵢ) for ½P̃ᵀΦ⁻¹P̃: core.consistency.adapted_estimate, one call for all."""
-        plan = getattr(self, "_consistent_plan", None)
-        if plan is None:        # the scenarios' rows and settings as the kernel's arrays, once
-            laws = [law for _, law in self.consistent]
-            plan = self._consistent_plan = (
-                np.array([i for i, _ in self.consistent], dtype=np.int64),
-                np.array([law.adaptation == "bregman" for law in laws]),
-                np.array([law.bregman_gain if law.adaptation == "bregman"
-                          else np.full(len(law.bregman_gain), law.projection_floor) for law in laws]),
-                bool(self._bregman_terms))
-        rows, bregman, settings, with_truth = plan
-        adapted_estimate(rows, bregman, settings, before, np.ascontiguousarray(x), psi, dt, self.gains, self.state,
-                         self.truth, with_truth, internals)
+        their V with Σγᵢd(Jᵢ‖Ĵᵢ) for ½P̃ᵀΦ⁻¹P̃: one call for all (``consistency.consistent_step``)."""
+        consistent_step(self._consistent_rows, self._bregman, self._consistency_settings, before,
+                        np.ascontiguousarray(x), psi, dt, self.gains, self.state, self.truth, self._bregman_lyapunov,
+                        internals)
 
 
 _NO_MASS = np.zeros((1, 1, 1))      # an unused matrix argument

@@ -181,7 +181,7 @@ def affine_invariant_distance(parameters, reference):
 ADAPTATIONS = ("gradient", "projected", "bregman")
 
 
-def adapted_estimate(rows, bregman, settings, before, x, psi, dt, gains, state, truth, with_truth, internals):
+def consistent_step(rows, bregman, settings, before, x, psi, dt, gains, state, truth, with_truth, internals):
     """P̂_{k+1} by their ``adaptation`` of a law batch's scenarios ``rows`` (C,), in place in ``state``
     (B, S) (``kernels.law_terms``' layouts, as ``gains`` (B, G) and ``truth`` (B, m + 1)), where P̂ is
     the paper's step (10), P̂_k − T Φ Ψᵀx, on entry:

@@ -155,6 +155,7 @@ def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_
 
 def warm_up():
     c = np.ones((1, len(CONSTANTS)))
+    c[0, P1] = 2.0          # M non-singular at q = 0 (without compilation a singular one warns)
     two = np.zeros((1, 2))
     regressor_batch(c, two, two, two, two, np.empty((1, 2, 3)))
     terms_batch(c, two, two, np.empty((1, 2, 2)), np.empty((1, 2, 2)), np.empty((1, 2)))
