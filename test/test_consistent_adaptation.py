@@ -78,19 +78,24 @@ def test_the_bregman_estimate_in_the_bag_is_a_body_for_pinocchio(tmp_path):
     assert '"consistent_fraction": 1.0' in analyzed.stdout
 
 
-def test_lyapunov_12_with_the_bregman_term_does_not_increase_on_any_step():
-    """(12) with Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ) in place of ½ P̃ᵀΦ⁻¹P̃, robust_adaptive_pid_known on the UR5 with
-    its payload: V_{k+1} ≤ V_k on every step at 8 kHz, and V falls. The step itself adds only a
-    second-order term ≥ 0 to V (test_consistency's three-point identity), as (10) does; at 2 and
-    4 kHz V rises on 38 and 20 steps of 1 s, by ≤ 8.5e-6 V (adaptive_pd_known, no ∫e: 66, 64, 52, 15
-    steps at 2, 4, 8, 16 kHz, the largest rise shrinking about as T²); under gradient (10) the same
-    runs fall on every step at all four rates (docs/results.md)."""
-    log = _robot_loop("ur5", "robust_adaptive_pid_known", 1.0, 8000, effort_limit=False,
-                      controller={"adaptation": "bregman"})
+@pytest.mark.parametrize(("law", "rate_hz", "gain"), [("robust_adaptive_pid_known", 8000, 1.0),
+                                                      ("robust_adaptive_pid_known", 2000, 10.0),
+                                                      ("adaptive_pd_known", 4000, 100.0)])
+def test_lyapunov_12_with_the_bregman_term_does_not_increase_on_any_step(law, rate_hz, gain):
+    """(12) with Σᵢ γᵢ d(Jᵢ ‖ Ĵᵢ) in place of ½ P̃ᵀΦ⁻¹P̃, the known-bound laws on the UR5 with its
+    payload: V_{k+1} ≤ V_k on every step of 1 s, and V falls (by 8 % at γ = 100, where γ d(J ‖ Ĵ)
+    dominates V and moves slowly; by more than half at γ = 1). The step adds a second-order term
+    ≥ 0 to V, γ d(Ĵ ‖ Ĵ⁺) (test_consistency's three-point identity), as (10) does; it shrinks with
+    T² and with 1/γ. With γ = 1, PID at 2 and 4 kHz rises on 38 and 20 steps by ≤ 8.5e-6 V, PD on
+    66, 64, 52, 15 steps at 2, 4, 8, 16 kHz; γ = 10: PID never at 2–8 kHz, PD still 71/59/25 at
+    2/4/8 kHz; γ = 100: PD twice at 2 kHz, never at 4 and 8 (docs/results.md). Under gradient
+    (10) the same runs fall on every step at all these rates."""
+    log = _robot_loop("ur5", law, 1.0, rate_hz, effort_limit=False,
+                      controller={"adaptation": "bregman", "bregman_gain": [gain]})
     V = log.internals[:, log.labels.index("lyapunov")]
     assert np.all(np.isfinite(V))
     assert np.all(np.diff(V) <= 1e-12 * V[:-1])
-    assert V[-1] < 0.5 * V[0]
+    assert V[-1] < 0.95 * V[0]
 
 
 def test_the_bregman_lyapunov_term_is_the_log_det_divergence_weighted_by_gamma():
