@@ -1,7 +1,7 @@
 """Real-time mode, N runs: the table docs/results.md §6 shows.
 
     .venv/bin/python bench/bench_realtime.py [--runs 3] [--law adaptive_pd_known] [--duration 10]
-                                             [--config YAML ...] [--burners 0]
+                                             [--config YAML ...] [--burners 0] [--robot ur5] [--control-rate 2000]
 
 Runs ``experiment --law LAW --duration S --mode realtime`` (recorded, as a user runs it) N times
 and prints one Markdown row per run: the command delay arm_sim chose at start-up (or was given),
@@ -33,10 +33,11 @@ TIMING = re.compile(r"(finished|stopped): sim time ([0-9.]+) s .*timing: (\d+) l
                     r"state→command latency p50/p99/p99\.9/max (\d+)/(\d+)/(\d+)/(\d+) µs")
 
 
-def run(law, duration, config, output, env):
+def run(law, duration, config, output, env, robot=None, rate_hz=2000.0):
     """One real-time experiment: a dict of what it measured."""
     command = [EXPERIMENT, "--law", law, "--duration", str(duration), "--mode", "realtime", "--output", str(output),
-               "--no-plots", *(arg for path in config for arg in ("--config", path))]
+               "--no-plots", *(arg for path in config for arg in ("--config", path)),
+               *(("--robot", robot) if robot else ()), "--control-rate", f"{rate_hz:g}"]
     result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=900)
     log_path = output / "logs" / law / "arm_sim.log"
     log = log_path.read_text() if log_path.exists() else ""
@@ -74,13 +75,18 @@ def main():
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--config", nargs="*", default=[], help="--params-file YAML files for every run")
     parser.add_argument("--burners", type=int, default=0, help="CPU burners running meanwhile")
+    parser.add_argument("--robot", help="a shipped robot (its config/robots/NAME scenario) instead of the paper arm")
+    parser.add_argument("--control-rate", type=float, default=2000.0, help="control rate, Hz (default 2000)")
     options = parser.parse_args()
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "48")
     apply_ros_defaults(env)
-    lockstep = summarize(run_offline(experiment_parameters(law=options.law, duration_s=options.duration)))
+    lockstep = summarize(run_offline(experiment_parameters(law=options.law, duration_s=options.duration,
+                                                           control_rate_hz=options.control_rate, robot=options.robot)))
     reference = lockstep["metrics"]["rms_error_after_transient"]
-    print(f"{options.law}, {options.duration:g} s at 2 kHz, {options.runs} runs, {options.burners} CPU burners, "
+    print(f"{options.robot or 'paper arm'}, {options.law}, {options.duration:g} s at {options.control_rate:g} Hz, "
+          f"{options.runs} runs, "
+          f"{options.burners} CPU burners, "
           f"load average before: {os.getloadavg()[0]:.1f}; lockstep D = 0 RMS e after 1 s "
           + " / ".join(f"{value:.5f}" for value in reference) + " rad")
     print("| run | D | latency p50/p99/p99.9 µs | late steps | RMS e after 1 s [rad] (× lockstep D = 0) | exit | "
@@ -90,7 +96,8 @@ def main():
     try:
         with tempfile.TemporaryDirectory() as directory:
             for index in range(1, options.runs + 1):
-                measured = run(options.law, options.duration, options.config, Path(directory) / f"run{index}", env)
+                measured = run(options.law, options.duration, options.config, Path(directory) / f"run{index}", env,
+                               options.robot, options.control_rate)
                 print(row(index, measured, reference), flush=True)
     finally:
         for burner in burners:

@@ -113,6 +113,12 @@ def test_spin_wait_must_be_shorter_than_the_period_only_in_real_time():
         config.arm_setup({**fast, "realtime.spin_wait": -1.0})
 
 
+@pytest.mark.parametrize("margin", [-0.001, float("nan"), float("inf")])
+def test_a_delay_margin_must_be_a_finite_number_of_seconds_at_least_zero(margin):
+    with pytest.raises(ValueError, match=r"realtime.delay_margin = .*: must be a finite number >= 0 s"):
+        config.arm_setup({**config.defaults(config.ARM_SIM), "realtime.delay_margin": margin})
+
+
 def test_an_empty_list_in_a_later_file_overrides_an_earlier_value(tmp_path):
     """What the launch merges for its nodes: rcl alone reads ``p_hat0: []`` as "not set"."""
     first = write(tmp_path, "controller:\n  ros__parameters:\n    p_hat0: [0.0, 0.0, 0.0]\n")

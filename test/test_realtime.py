@@ -39,15 +39,21 @@ def test_a_wake_up_within_its_period_is_jitter_one_a_period_late_is_a_slow_step(
     assert [skipping.step(0, 0, skipped) for skipped in (1, 0, 0, 2)][-1].startswith("real-time mode cannot hold")
 
 
-@pytest.mark.parametrize(("latencies_us", "cap", "expected"), [
-    ([100] * 1000, 8, (2, 2)),               # p99.9 within one period: 2 with the margin
-    ([1000] * 1000, 8, (3, 3)),              # exactly 2 periods + the margin: 3
-    ([100] * 998 + [2100] * 2, 8, (6, 6)),   # 2.1 ms + 0.5 ms: 6 periods
-    ([100] * 998 + [9000] * 2, 8, (8, 19)),  # capped: says what it needed
+@pytest.mark.parametrize(("latencies_us", "cap", "margin_us", "expected"), [
+    ([100] * 1000, 8, 0, (2, 2)),               # p99.9 within one period: 2 with the one-period floor
+    ([1000] * 1000, 8, 0, (3, 3)),              # exactly 2 periods + a period: 3
+    ([100] * 998 + [2100] * 2, 8, 0, (6, 6)),   # 2.1 ms + 0.5 ms: 6 periods
+    ([100] * 998 + [9000] * 2, 8, 0, (8, 19)),  # capped: says what it needed
+    ([100] * 1000, 8, 2500, (6, 6)),            # 0.1 ms + a 2.5 ms margin: 6 periods
+    ([100] * 998 + [1500] * 2, 8, 2500, (8, 8)),   # 1.5 ms + 2.5 ms: 8 periods
+    ([100] * 998 + [1500] * 2, 20, 200, (4, 4)),   # a margin under a period: a period
 ])
-def test_the_chosen_delay_covers_the_p999_latency_and_a_period_in_whole_periods(latencies_us, cap, expected):
-    delay, p999, needed = choose_delay([value * 1000 for value in latencies_us], PERIOD_NS, cap)
-    assert (delay, needed) == expected and delay * PERIOD_NS >= min(p999 + PERIOD_NS, cap * PERIOD_NS)
+def test_the_chosen_delay_covers_the_p999_latency_and_the_margin_in_whole_periods(latencies_us, cap, margin_us,
+                                                                                   expected):
+    margin_ns = margin_us * 1000
+    delay, p999, needed = choose_delay([value * 1000 for value in latencies_us], PERIOD_NS, cap, margin_ns)
+    assert (delay, needed) == expected
+    assert delay * PERIOD_NS >= min(p999 + max(margin_ns, PERIOD_NS), cap * PERIOD_NS)
 
 
 def slow_step(log, k):

@@ -336,14 +336,15 @@ class ArmSimNode(Node):
     def _settle_delay(self):
         """Choose D from the warm-up's latencies (unless given), say which and why, announce it."""
         period_ns, latencies = self._period_ns, self._warmup_latency_ns
-        chosen, p999, needed = choose_delay(latencies, period_ns, self._max_auto_delay or MAX_DELAY_PERIODS)
+        margin_ns = round(self.setup.realtime.delay_margin_s * 1e9)
+        chosen, p999, needed = choose_delay(latencies, period_ns, self._max_auto_delay or MAX_DELAY_PERIODS, margin_ns)
         p50 = percentiles_us(latencies)[0]
         measured = (f"{len(latencies)} warm-up round trips: state→command latency p50 {p50:.0f} µs, p99.9 "
                     f"{p999 * 1e-3:.0f} µs")
         if self._auto_delay:
             self._delay_ns = chosen * period_ns
             why = (f"the smallest D whose {chosen} periods ({chosen * period_ns * 1e-6:g} ms) cover the p99.9 plus "
-                   "one period of margin" if chosen == needed else
+                   f"{max(margin_ns, period_ns) * 1e-6:g} ms of margin (realtime.delay_margin)" if chosen == needed else
                    f"capped at realtime.max_auto_delay = {self._max_auto_delay}: the p99.9 needs {needed}, expect "
                    "late steps")
             self.get_logger().info(f"command delay {chosen} periods, chosen from {measured}: {why}")

@@ -27,7 +27,7 @@ command answering it) and the age of the commands applied.
 
 Start-up: 200 round trips of state 0 warm the path up, 1000 more are measured, and with
 ``command_delay_periods`` 0 they choose D (``choose_delay``: the smallest D whose D periods cover
-the p99.9 latency plus one period of margin); arm_sim announces the D it applies on
+the p99.9 latency plus ``realtime.delay_margin``, at least one period); arm_sim announces the D it applies on
 ``COMMAND_DELAY_TOPIC`` (latched) and the controller follows it, so both agree without being told.
 
 SCHED_FIFO priority (``realtime.priority``, 50 by default; 0 = off) for all threads of arm_sim and
@@ -92,13 +92,14 @@ def apply_os_settings(priority, lock_memory, warn, whole_process=False):
     return granted
 
 
-def choose_delay(latencies_ns, period_ns, cap):
+def choose_delay(latencies_ns, period_ns, cap, margin_ns=0):
     """(D, p99.9 ns, needed D) for the measured state→command latencies: the smallest D whose
-    budget of D periods — from a state to the tick its answer is for — covers their p99.9 plus one
-    period of margin (the warm-up's round trips run without the stepping thread and the loop's
-    load: they understate the loop's tail), at least 1 and at most ``cap``."""
+    budget of D periods — from a state to the tick its answer is for — covers their p99.9 plus
+    ``margin_ns``, and at least one period of margin (the warm-up's round trips run without the
+    stepping thread and the loop's load: they understate the loop's tail), at least 1 and at most
+    ``cap``."""
     p999 = float(np.percentile(np.asarray(latencies_ns, dtype=float), 99.9))
-    needed = max(1, math.ceil((p999 + period_ns) / period_ns))
+    needed = max(1, math.ceil((p999 + max(margin_ns, period_ns)) / period_ns))
     return min(needed, cap), p999, needed
 
 

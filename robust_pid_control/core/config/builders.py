@@ -143,6 +143,7 @@ class RealtimeSetup:
     spin_wait_s: float
     priority: int
     lock_memory: bool
+    delay_margin_s: float
 
 
 def realtime_setup(parameters, period_ns):
@@ -156,7 +157,11 @@ def realtime_setup(parameters, period_ns):
         raise ValueError(f"realtime.spin_wait = {spin!r}: must be >= 0 s and shorter than control_period")
     if not 0 <= priority <= 99:
         raise ValueError(f"realtime.priority = {priority}: must be 0 (off) or a SCHED_FIFO priority 1..99")
-    return RealtimeSetup(fraction, spin, priority, bool(parameters["realtime.lock_memory"]))
+    margin = float(parameters["realtime.delay_margin"])
+    if not (math.isfinite(margin) and margin >= 0):
+        raise ValueError(f"realtime.delay_margin = {parameters['realtime.delay_margin']!r}: must be a finite number "
+                         ">= 0 s")
+    return RealtimeSetup(fraction, spin, priority, bool(parameters["realtime.lock_memory"]), margin)
 
 
 @dataclass

@@ -117,9 +117,13 @@ ARM_SIM = (
           "thread one above (0 = normal scheduling; a refusal by the OS is one warning saying what to set)"),
     Param("realtime.max_auto_delay", 8, "realtime with command_delay_periods 0: choose D at start-up from the "
           "warm-up round trips — the smallest D whose budget, D periods, covers p99.9 of the measured "
-          "state→command latency (one more period is the margin) — at most this many periods (1.."
+          "state→command latency plus realtime.delay_margin — at most this many periods (1.."
           f"{MAX_DELAY_PERIODS}); 0 = off (D = command_delay_periods). The controller follows the D arm_sim "
           "announces on joint_command/delay_periods"),
+    Param("realtime.delay_margin", 0.0, "realtime, D chosen at start-up: the margin, s, added to the warm-up's "
+          "p99.9 latency (>= 0; at least one period). The warm-up understates the loop's tail (idle here: loop "
+          "maxima 3.2-4.7 ms against a warm-up p99.9 of 1.3-1.5 ms), but every period of D costs the controller "
+          "one more predicted step (a URDF arm: 4 Pinocchio ABA each); docs/results.md §6 has both"),
     Param("realtime.lock_memory", False, "realtime: mlockall the process's memory (a refusal is a warning)"),
     Param("duration", 0.0, "stop after this much sim time, s (0 = run until stopped)"),
     Param("max_tracking_error", 3.0, "safety envelope: stop the run (exit 1) when any joint's |q − q_d| "
