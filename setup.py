@@ -31,6 +31,7 @@ setup(
         *((f"share/{PACKAGE}/config/robots/{Path(d).name}", glob(f"{d}/*.yaml"))
           for d in sorted(glob("config/robots/*"))),
         (f"share/{PACKAGE}/config/sweeps", glob("config/sweeps/*.yaml")),
+        (f"share/{PACKAGE}/config/realtime", glob("config/realtime/*.yaml")),
         (f"share/{PACKAGE}/urdf", glob("urdf/*.urdf")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
