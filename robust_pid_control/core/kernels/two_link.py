@@ -116,6 +116,15 @@ def _disturbance(kind, table, affine, b, s, stage, e1, e2, de1, de2):
 
 
 @njit
+def _slope(c, kind, table, affine, b, s, stage, r, at, q1, q2, v1, v2, tau1, tau2):
+    """q̈ of eq. (1) at one RK4 stage: u there (the errors against the reference r[at:at + 4]),
+    then M⁻¹(τ − u − C q̇ − G)."""
+    u1, u2 = _disturbance(kind, table, affine, b, s, stage, q1 - r[at], q2 - r[at + 1], v1 - r[at + 2],
+                          v2 - r[at + 3])
+    return acceleration(c, q1, q2, v1, v2, tau1 - u1, tau2 - u2)
+
+
+@njit
 def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_out):
     """(q, q̇) (B, 2) one control period later: eq. (1) by RK4 sub-steps with τ held.
 
@@ -130,24 +139,15 @@ def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_
         for s in range(steps.shape[0]):
             h, half, sixth = steps[s, 0], steps[s, 1], steps[s, 2]
             r = reference[s]
-            u1, u2 = _disturbance(kind, table, affine, b, s, 0, q1 - r[0], q2 - r[1],
-                                  v1 - r[2], v2 - r[3])
-            a1, b1 = acceleration(c, q1, q2, v1, v2, tau1 - u1, tau2 - u2)
+            a1, b1 = _slope(c, kind, table, affine, b, s, 0, r, 0, q1, q2, v1, v2, tau1, tau2)
             v21, v22 = v1 + half * a1, v2 + half * b1
-            p1, p2 = q1 + half * v1, q2 + half * v2
-            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[4], p2 - r[5],
-                                  v21 - r[6], v22 - r[7])
-            a2, b2 = acceleration(c, p1, p2, v21, v22, tau1 - u1, tau2 - u2)
+            a2, b2 = _slope(c, kind, table, affine, b, s, 1, r, 4, q1 + half * v1, q2 + half * v2, v21, v22, tau1,
+                            tau2)
             v31, v32 = v1 + half * a2, v2 + half * b2
-            p1, p2 = q1 + half * v21, q2 + half * v22
-            u1, u2 = _disturbance(kind, table, affine, b, s, 1, p1 - r[4], p2 - r[5],
-                                  v31 - r[6], v32 - r[7])
-            a3, b3 = acceleration(c, p1, p2, v31, v32, tau1 - u1, tau2 - u2)
+            a3, b3 = _slope(c, kind, table, affine, b, s, 1, r, 4, q1 + half * v21, q2 + half * v22, v31, v32, tau1,
+                            tau2)
             v41, v42 = v1 + h * a3, v2 + h * b3
-            p1, p2 = q1 + h * v31, q2 + h * v32
-            u1, u2 = _disturbance(kind, table, affine, b, s, 2, p1 - r[8], p2 - r[9],
-                                  v41 - r[10], v42 - r[11])
-            a4, b4 = acceleration(c, p1, p2, v41, v42, tau1 - u1, tau2 - u2)
+            a4, b4 = _slope(c, kind, table, affine, b, s, 2, r, 8, q1 + h * v31, q2 + h * v32, v41, v42, tau1, tau2)
             q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
             v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
         q_out[b, 0], q_out[b, 1], qd_out[b, 0], qd_out[b, 1] = q1, q2, v1, v2
