@@ -319,12 +319,34 @@ PERIOD_NS = 500_000
 NORMAL_PRIORITY = {"realtime.priority": 0}
 
 
-def wait_for_zero_torque_tail(session, efforts, arm, count=20):
-    """After arm_sim has exited: the last ``count`` of the ``efforts`` it published (collected by
-    ``session``) are zero torque — waited for, as this process may still be behind the stream."""
-    session.wait_until(lambda: len(efforts) >= count and all(e == [0.0, 0.0] for e in efforts[-count:]),
-                       HANG_GUARD_S, f"the last {count} states stepped with zero torque",
-                       lambda: f"{len(efforts)} states received, the last efforts {efforts[-3:]}; {arm.output()}")
+def kill_controller_in_real_time(controller_parameters, arm_parameters, qos, count=20):
+    """The controller killed while a real-time arm_sim runs: wait for states carrying its torque,
+    kill it, wait for arm_sim's zero-torque warning and its exit 1, then for the last ``count``
+    states it published (``qos``: the collecting subscription's) to be stepped with zero torque —
+    waited for, as this process may still be behind the stream. Returns arm_sim's NodeProcess."""
+    from sensor_msgs.msg import JointState
+
+    from robust_pid_control import interface
+
+    with RosSession() as session:
+        efforts = session.collect(JointState, interface.JOINT_STATES_TOPIC, qos, lambda msg: list(msg.effort))
+        with start_node(TRAJECTORY, {"duration": 60.0}), \
+                start_node(CONTROLLER, {**controller_parameters, **NORMAL_PRIORITY}) as controller, \
+                start_node(ARM_SIM, {"mode": "realtime", "min_subscribers": 2, **arm_parameters,
+                                     **NORMAL_PRIORITY}) as arm:
+            session.wait_until(lambda: any(effort != [0.0, 0.0] for effort in list(efforts)), 60,
+                               "states carrying the controller's torque (the real-time clock running)",
+                               lambda: f"{len(efforts)} states received; {arm.output()}")
+            assert arm.running(), arm.output()
+            controller.kill()
+            # (Throttled to one line in 2 s: on a loaded machine a late answer may have said it already.)
+            arm.wait_for_line(r"no command newer than 0\.01 s on /joint_command: applying zero torque", 60)
+            assert arm.wait(timeout=HANG_GUARD_S) == 1, arm.output()   # (its last states wait 10 s for acks)
+            session.wait_until(lambda: len(efforts) >= count and all(e == [0.0, 0.0] for e in efforts[-count:]),
+                               HANG_GUARD_S, f"the last {count} states stepped with zero torque",
+                               lambda: f"{len(efforts)} states received, the last efforts {efforts[-3:]}; "
+                                       f"{arm.output()}")
+    return arm
 
 
 def collect_qos():

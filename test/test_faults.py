@@ -10,7 +10,7 @@ No verdict depends on the machine's speed: every wait is for an event, with the 
 
 import time
 
-from node_helpers import HANG_GUARD_S, NORMAL_PRIORITY, RosSession, start_node, wait_for_zero_torque_tail
+from node_helpers import RosSession, kill_controller_in_real_time, start_node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
@@ -24,28 +24,14 @@ QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 # answers come several periods late (offline: the same at 200 Hz), so on a loaded machine the arm
 # is under control until the controller dies. Unpowered, the arm falls: |e| passes 1 rad within
 # about a second (offline, zero torque from the start: 2.1 rad after 1.6 s).
-GENTLE = {"law": "pd_gravity", "kp": [100.0, 40.0], "kd": [10.0, 8.0], **NORMAL_PRIORITY}
+GENTLE = {"law": "pd_gravity", "kp": [100.0, 40.0], "kd": [10.0, 8.0]}
 MAX_TRACKING_ERROR = 1.0
 
 
 def test_controller_killed_in_real_time_means_zero_torque_a_warning_and_the_envelope_stop(ros_domain):
-    with RosSession() as session:
-        efforts = session.collect(JointState, interface.JOINT_STATES_TOPIC, QOS, lambda msg: list(msg.effort))
-        with start_node(NODES["trajectory"], {"duration": 60.0}), \
-                start_node(NODES["controller"], GENTLE) as controller, \
-                start_node(NODES["arm_sim"], {"mode": "realtime", "min_subscribers": 2,
-                                              "max_tracking_error": MAX_TRACKING_ERROR,
-                                              # a slow machine must not end the run before the fault
-                                              "realtime.max_late_fraction": 0.0, **NORMAL_PRIORITY}) as arm:
-            session.wait_until(lambda: any(effort != [0.0, 0.0] for effort in list(efforts)), 60,
-                               "states carrying the controller's torque (the real-time clock running)",
-                               lambda: f"{len(efforts)} states received; {arm.output()}")
-            assert arm.running(), arm.output()
-            controller.kill()
-            # (Throttled to one line in 2 s: on a loaded machine a late answer may have said it already.)
-            arm.wait_for_line(r"no command newer than 0\.01 s on /joint_command: applying zero torque", 60)
-            assert arm.wait(timeout=HANG_GUARD_S) == 1, arm.output()   # (its last states wait 10 s for acks)
-            wait_for_zero_torque_tail(session, efforts, arm)
+    # a slow machine must not end the run before the fault: no late-step rule
+    arm = kill_controller_in_real_time(GENTLE, {"max_tracking_error": MAX_TRACKING_ERROR,
+                                                "realtime.max_late_fraction": 0.0}, QOS)
     errors = [line for line in arm.stderr.splitlines() if line.startswith("arm_sim: error:")]
     assert len(errors) == 1 and errors[0].startswith("arm_sim: error: safety envelope broken at sim time"), arm.output()
     assert f"> max_tracking_error = {MAX_TRACKING_ERROR:g} rad" in errors[0]

@@ -16,17 +16,16 @@ from node_helpers import (
     ARM_SIM,
     CONTROLLER,
     HANG_GUARD_S,
-    NORMAL_PRIORITY,
     PERIOD_NS,
     TRAJECTORY,
     NodeProcess,
     RosSession,
     collect_qos,
     first_per_stamp,
+    kill_controller_in_real_time,
     node_command,
     start_node,
     state_tuple,
-    wait_for_zero_torque_tail,
 )
 from sensor_msgs.msg import JointState
 
@@ -117,25 +116,12 @@ def test_a_controller_restarted_mid_run_resumes_the_pipeline_from_the_applied_to
 
 # As test_faults.py: a gentle PD + gravity keeps the arm within the initial error on a loaded
 # machine; unpowered, it falls past 1 rad within about a second.
-GENTLE = {"law": "pd_gravity", "kp": [100.0, 40.0], "kd": [10.0, 8.0], "command_delay_periods": DELAY,
-          **NORMAL_PRIORITY}
+GENTLE = {"law": "pd_gravity", "kp": [100.0, 40.0], "kd": [10.0, 8.0], "command_delay_periods": DELAY}
 
 
 def test_the_controller_killed_in_real_time_with_delay_means_zero_torque_after_command_timeout(ros_domain):
-    with RosSession() as session:
-        efforts = session.collect(JointState, interface.JOINT_STATES_TOPIC, COLLECT_QOS, lambda msg: list(msg.effort))
-        with start_node(TRAJECTORY, {"duration": 60.0}), start_node(CONTROLLER, GENTLE) as controller, \
-                start_node(ARM_SIM, {"mode": "realtime", "min_subscribers": 2, "command_delay_periods": DELAY,
-                                     "max_tracking_error": 1.0, "realtime.max_late_fraction": 0.0,
-                                     **NORMAL_PRIORITY}) as arm:
-            session.wait_until(lambda: any(effort != [0.0, 0.0] for effort in list(efforts)), 60,
-                               "states carrying the controller's torque (the real-time clock running)",
-                               lambda: f"{len(efforts)} states received; {arm.output()}")
-            assert arm.running(), arm.output()
-            controller.kill()
-            arm.wait_for_line(r"no command newer than 0\.01 s on /joint_command: applying zero torque", 60)
-            assert arm.wait(timeout=HANG_GUARD_S) == 1, arm.output()
-            wait_for_zero_torque_tail(session, efforts, arm)
+    arm = kill_controller_in_real_time(GENTLE, {"command_delay_periods": DELAY, "max_tracking_error": 1.0,
+                                                "realtime.max_late_fraction": 0.0}, COLLECT_QOS)
     errors = [line for line in arm.stderr.splitlines() if line.startswith("arm_sim: error:")]
     assert len(errors) == 1 and "safety envelope broken" in errors[0] and "max_tracking_error = 1 rad" in errors[0], \
         arm.output()
