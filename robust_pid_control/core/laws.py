@@ -15,8 +15,8 @@ import warnings
 import numpy as np
 
 from robust_pid_control.core.base_parameters import convert_estimate
-from robust_pid_control.core.batch import LawBatch, as_row, true_row
-from robust_pid_control.core.consistency import BregmanTerm, is_consistent, project, smallest_eigenvalues
+from robust_pid_control.core.batch import LawBatch, as_row
+from robust_pid_control.core.consistency import is_consistent, project, smallest_eigenvalues
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.law_terms import (
     BOUND,
@@ -32,7 +32,6 @@ from robust_pid_control.core.kernels.law_terms import (
     PD_GRAVITY,
     UNKNOWN_BOUND,
     gains_layout,
-    lyapunov,
     state_size,
 )
 from robust_pid_control.core.law_settings import DEFAULT_SETTINGS, GainError, checked
@@ -291,22 +290,6 @@ class _AdaptiveLaw(ControlLaw):
                        f"{self.adaptation} takes its projection onto eigenvalues >= {self.projection_floor:g}")
             estimate = project(estimate, self.projection_floor)
         self.parameter_estimate = estimate
-
-    def lyapunov(self, x, e):
-        """(12) / (35) with the true model and bound at the last update's state; the PD analogue
-        drops the ∫e terms (``kernels.law_terms.lyapunov``)."""
-        errors = np.zeros((5, self.n))
-        errors[0], errors[2] = e, x
-        n, m = self.n, self.m
-        state, truth = self.state[0], true_row(self)
-        value = lyapunov(self.gains[0], n, m, errors, state[:n], state[n:n + m], truth,
-                         self.truth[0].mass_matrix(self._q), self.integral, self.bound_adaptive,
-                         state[n + m], state[n + m + 1])
-        if self.adaptation == "bregman":        # Σγᵢd(Jᵢ‖Ĵᵢ) in place of ½ P̃ᵀΦ⁻¹P̃
-            p_tilde = state[n:n + m] - truth[:m]
-            bregman = BregmanTerm(truth[:m], self.bregman_gain)(state[n:n + m])
-            value += bregman - 0.5 * p_tilde @ self.phi_inverse @ p_tilde
-        return value
 
 
 class _KnownBound(_AdaptiveLaw):
