@@ -119,6 +119,14 @@ def test_a_delay_margin_must_be_a_finite_number_of_seconds_at_least_zero(margin)
         config.arm_setup({**config.defaults(config.ARM_SIM), "realtime.delay_margin": margin})
 
 
+def test_a_setting_only_an_adaptive_law_reads_is_refused_under_a_reference_law_too():
+    """A later switch to an adaptive law must not be the first to say: bregman on the paper's
+    closed-form arm is refused while pd_gravity runs."""
+    parameters = {**config.defaults(config.CONTROLLER), "law": "pd_gravity", "adaptation": "bregman"}
+    with pytest.raises(config.GainError, match=r"adaptation = 'bregman' needs barycentric parameters"):
+        config.law_from(parameters)
+
+
 def test_an_empty_list_in_a_later_file_overrides_an_earlier_value(tmp_path):
     """What the launch merges for its nodes: rcl alone reads ``p_hat0: []`` as "not set"."""
     first = write(tmp_path, "controller:\n  ros__parameters:\n    p_hat0: [0.0, 0.0, 0.0]\n")

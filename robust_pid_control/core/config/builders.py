@@ -22,7 +22,7 @@ from robust_pid_control.core.disturbance import DISTURBANCE_TYPES
 from robust_pid_control.core.envelope import SafetyEnvelope, envelope_from
 from robust_pid_control.core.law_settings import DEFAULT_SETTINGS, GainError
 from robust_pid_control.core.law_settings import problems as law_setting_problems
-from robust_pid_control.core.laws import law_class
+from robust_pid_control.core.laws import LAWS, law_class
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.mujoco_plant import JointEffects, MujocoEngine, paper_arm_urdf
 from robust_pid_control.core.noise import SensorNoise
@@ -282,11 +282,23 @@ def nominal_model(parameters):
     return base_parameter_model(nominal)
 
 
+# Reads every setting an adaptive law has a rule between (adaptation and the model, a consistent p_hat0).
+CHECKING_LAW = "robust_adaptive_pid_known"
+
+
 def settings_problems(model, settings, names):
-    """Every problem of the law ``settings`` for ``model``, each setting checked by its own rule
-    whichever the law (a PD law's ki too: a later switch cannot be refused for a size set now)."""
-    return law_setting_problems(SimpleNamespace(n=len(names), m=model.n_parameters, joint_names=list(names),
-                                                model=model), settings)
+    """Every problem of the law ``settings`` for ``model`` whichever the law in force (a PD law's ki
+    too, a reference law's adaptation: a later switch cannot be refused for a value set now): each
+    setting by its own rule, then, when those hold, the rules between them."""
+    found = law_setting_problems(SimpleNamespace(n=len(names), m=model.n_parameters, joint_names=list(names),
+                                                 model=model), settings)
+    if not found:
+        try:
+            LAWS[CHECKING_LAW](model, {**settings, "allow_kd_ne_ki": True}, warn=lambda _message: None,
+                               joint_names=names)
+        except GainError as error:
+            found.append(str(error))
+    return found
 
 
 def law_from(parameters, warn=None):
