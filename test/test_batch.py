@@ -15,14 +15,13 @@ from robust_pid_control.core.batch import (
     TwoLinkBatch,
     model_batch,
     rk4_step,
-    simulate_batch,
 )
 from robust_pid_control.core.disturbance import AffineDisturbance, RandomDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS, make_law
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
-from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_batch, simulate_loop
 
 pytestmark = pytest.mark.core
 
@@ -191,6 +190,31 @@ def test_any_n_joint_model_runs_through_the_same_code_alone_and_batched(name):
         assert np.array_equal(run.q[:, i], log.q) and np.array_equal(run.tau[:, i], log.tau)
     late = log.t >= 1.0
     assert np.abs(log.q - log.q_d)[late].max() < 0.05
+
+
+def test_a_scenario_that_diverges_one_by_one_is_marked_and_the_others_run_on():
+    """Batches the loop kernel cannot run go scenario by scenario through ``simulate_loop``: a
+    scenario whose state leaves its plant's limit is marked at the time simulate_loop's
+    DivergenceError names, its records NaN; the other scenario is its single run."""
+    model = ThreeMasses()
+    settings = {"kp": [100.0] * 3, "kd": [40.0] * 3, "phi": [2.0] * 3}
+    trajectory = SampledTrajectory.from_reference(CosineReference((0.5,) * 3, (1.0,) * 3, (0.0,) * 3, (0.0,) * 3),
+                                                  1.0, 0.001)
+    def plant(limit):
+        return ArmPlant(model, AffineDisturbance((0.5, 0.5, 0.5), 1.0, 1.0), trajectory, state_limit=limit)
+    with pytest.raises(DivergenceError) as diverged:
+        simulate_loop(plant(0.3), ControllerStep(make_law("adaptive_pd_known", model, settings), trajectory,
+                                                 default_period_ns=1_000_000),
+                      [0.2] * 3, [0.0] * 3, 1_000_000, 1_000_000_000, ["a", "b", "c"])
+    alone = simulate_loop(plant(1e6), ControllerStep(make_law("adaptive_pd_known", model, settings), trajectory,
+                                                     default_period_ns=1_000_000),
+                          [0.2] * 3, [0.0] * 3, 1_000_000, 1_000_000_000, ["a", "b", "c"])
+    run = simulate_batch([make_law("adaptive_pd_known", model, settings) for _ in range(2)], [plant(1e6), plant(0.3)],
+                         trajectory, [[0.2] * 3] * 2, [[0.0] * 3] * 2, 1_000_000, 1000)
+    assert np.isnan(run.diverged_at_s[0]) and run.diverged_at_s[1] == diverged.value.t_s > 0
+    assert np.array_equal(run.q[:, 0], alone.q) and np.array_equal(run.tau[:, 0], alone.tau)
+    assert np.isnan(run.q[:, 1]).all() and np.isnan(run.last["parameter_estimate"][1]).all()
+    assert np.array_equal(run.last["parameter_estimate"][0], alone.internals[-1, 15:18])
 
 
 @pytest.mark.parametrize("name", PAPER_LAWS)

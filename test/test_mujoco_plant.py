@@ -5,6 +5,7 @@ velocity-proportional torque, Coulomb friction holding a joint, limits stopping 
 
 import itertools
 import math
+import os
 import re
 import subprocess
 import sys
@@ -195,7 +196,8 @@ def test_without_mujoco_plant_mujoco_is_one_line_and_the_model_plant_runs(tmp_pa
     shim = tmp_path / "mujoco"
     shim.mkdir()
     (shim / "__init__.py").write_text("raise ModuleNotFoundError(\"No module named 'mujoco'\", name='mujoco')\n")
-    env = {"PYTHONPATH": str(tmp_path), "PATH": ""}
+    # The test's environment otherwise: its numba cache too (without it each child compiles, ~20 s).
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(tmp_path), os.environ.get("PYTHONPATH")]))}
     simulate = [sys.executable, "-m", "robust_pid_control.cli.simulate", "--duration", "0.05", "--json"]
     refused = subprocess.run([*simulate, "--plant", "mujoco"], capture_output=True, text=True, env=env, timeout=120)
     assert refused.returncode == 2 and "Traceback" not in refused.stderr

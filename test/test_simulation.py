@@ -339,13 +339,12 @@ def test_sensor_noise_is_seen_by_the_controller_only_and_is_seeded():
 JIT_PROBE = """
 import json, sys
 import numba
-from robust_pid_control.core.batch import simulate_batch
 from robust_pid_control.core.disturbance import AffineDisturbance
 from robust_pid_control.core.laws import make_law
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
-from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_loop
+from robust_pid_control.core.simulation import ArmPlant, ControllerStep, simulate_batch, simulate_loop
 arm, nominal = TwoLinkPlanarArm(), TwoLinkPlanarArm(r1=1.1)
 trajectory = SampledTrajectory.from_reference(CosineReference(), 0.2, 0.001)
 out = {"jit_disabled": bool(numba.config.DISABLE_JIT)}

@@ -16,6 +16,7 @@ import numpy as np
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.batch import (
     DisturbanceBatch,
+    LawBatch,
     PlantKernel,
     as_row,
     loop_kernel_runs,
@@ -366,3 +367,79 @@ def period_ns_from_seconds(period_s):
     if not period_ns > 0 or abs(period_ns - period_s * NS_PER_S) > 1e-3:
         raise ValueError(f"control_period = {period_s!r}: must be > 0 s and a whole number of ns")
     return period_ns
+
+
+class BatchRun:
+    """What ``simulate_batch`` returns: per-sample arrays (N, B, n) — q, q̇ (the true state) and
+    the applied τ —, the reference q_d, q̇_d (N, n) all scenarios share, the law's state at the
+    last sample (before its last update, as the snapshot holds it: P̂ (B, m), b̂, ε (B,)), and
+    ``diverged_at_s`` (B,), the sim time of the first non-finite torque or out-of-range state
+    (NaN while fine)."""
+
+    def __init__(self, **arrays):
+        self.__dict__.update(arrays)
+
+
+def batch_bytes(steps, n_joints):
+    """Bytes ``simulate_batch`` records per scenario (for sizing batches)."""
+    return steps * n_joints * 3 * 8
+
+
+def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
+    """B closed loops of ``simulate_loop``: ``laws`` (one class) and ``plants`` (``ArmPlant``s
+    sharing sub-steps and state limit) per scenario, one sampled ``trajectory``, q(0), q̇(0) (B, n).
+
+    Per step k, as ``ControllerStep.command`` and ``ArmPlant.step``: the reference at t_k, τ_k from
+    the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms
+    run together in the loop kernel (``core.batch.run_loop``): a scenario that diverges is marked
+    and carried on (its values are then meaningless). Other batches (n-joint models, mixed
+    disturbances) run scenario by scenario through ``simulate_loop`` itself, a diverged
+    scenario's records NaN from its start."""
+    size = len(laws)
+    law = LawBatch(laws)
+    model = model_batch(plant.model for plant in plants)
+    disturbance = DisturbanceBatch([plant.disturbance for plant in plants], law.n)
+    kernel = PlantKernel(model, disturbance, plants[0].substeps, period_ns)
+    limits = [plant.effort_limit for plant in plants]
+    limit = None if any(v is None for v in limits) else np.array(limits, dtype=float)
+    noise = [plant.sensor_noise for plant in plants]
+    state_limits = {float(plant.state_limit) for plant in plants}
+    t_ns = np.arange(steps, dtype=np.int64) * period_ns
+    if not (loop_kernel_runs(law, kernel, trajectory) and len(state_limits) == 1
+            and all(v is None or v.n == law.n for v in noise)):
+        return _one_by_one(laws, plants, trajectory, q0, qd0, period_ns, steps, t_ns)
+    run = run_loop(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
+                   state_limit=state_limits.pop())
+    step_s = np.arange(steps + 1) * period_ns * 1e-9
+    diverged = run.diverged_step >= 0
+    diverged_at = np.full(size, np.nan)
+    diverged_at[diverged] = step_s[run.diverged_step[diverged] + (run.diverged_kind[diverged] == BAD_STATE)]
+    return BatchRun(t_ns=t_ns, diverged_at_s=diverged_at, last=run.last, final_q=run.final_q, final_qd=run.final_qd,
+                    q=run.q, qd=run.qd, tau=run.tau, q_d=run.q_d, qd_d=run.qd_d)
+
+
+def _one_by_one(laws, plants, trajectory, q0, qd0, period_ns, steps, t_ns):
+    """``simulate_batch`` of scenarios the loop kernel cannot run: each by ``simulate_loop``."""
+    size, n, first = len(laws), laws[0].n, LawBatch(laws[:1])
+    run = {name: np.full((steps, size, n), np.nan) for name in ("q", "qd", "tau")}
+    final = np.full((2, size, n), np.nan)
+    state = np.full((size, first.state.shape[1]), np.nan)       # as LawBatch.state: ∫e, P̂, b̂, ε
+    diverged_at = np.full(size, np.nan)
+    for i, (law, plant) in enumerate(zip(laws, plants, strict=True)):
+        try:
+            log = simulate_loop(plant, ControllerStep(law, trajectory, default_period_ns=period_ns), q0[i], qd0[i],
+                                period_ns, steps * period_ns, [""] * n)
+        except DivergenceError as error:
+            diverged_at[i] = error.t_s
+            continue
+        for name in ("q", "qd", "tau"):
+            run[name][:, i] = getattr(log, name)
+        final[:, i] = log.final_q, log.final_qd
+        if steps:       # the snapshot's P̂, b̂, ε (those the law has) are its state before the last update
+            width = first.m * first.adaptive + 2 * first.bound_adaptive
+            state[i, n:n + width] = log.internals[-1, 5 * n:5 * n + width]
+    first.state = state
+    samples = [trajectory.sample_floats_ns(int(t)) for t in t_ns]
+    q_d, qd_d = (np.array([sample[j] for sample in samples], dtype=float).reshape(steps, n) for j in range(2))
+    return BatchRun(t_ns=t_ns, diverged_at_s=diverged_at, last=first.state_columns(), final_q=final[0],
+                    final_qd=final[1], q_d=q_d, qd_d=qd_d, **run)

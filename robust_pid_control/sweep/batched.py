@@ -1,6 +1,6 @@
 """The batched engine of a sweep: the scenarios of a chunk that share what one batch must share
 (law, control period, duration, RK4 sub-steps, reference, disturbance model) run as one
-``core.batch.simulate_batch``; each scenario keeps its own plant, nominal model, gains,
+``core.simulation.simulate_batch``; each scenario keeps its own plant, nominal model, gains,
 disturbance size, effort limit, initial state and sensor noise.
 
 Every scenario is built by ``build_loop`` from the same node parameters as a single run, and the
@@ -11,10 +11,9 @@ batched arithmetic follows the scalar path's operation order, so its row is the 
 import json
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
-from robust_pid_control.core.batch import batch_bytes, simulate_batch
 from robust_pid_control.core.config import trajectory_from
 from robust_pid_control.core.offline import build_loop, summary_of
-from robust_pid_control.core.simulation import DivergenceError
+from robust_pid_control.core.simulation import DivergenceError, batch_bytes, simulate_batch
 from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import envelope_breach, make_row, run_single
 from robust_pid_control.sweep.scenarios import scenario_parameters, settings
