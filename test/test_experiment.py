@@ -211,6 +211,15 @@ def test_a_failing_node_stops_the_others_and_is_named(tmp_path):
     assert nodes and not [pid for pid in nodes if alive(pid)]
 
 
+def test_without_law_experiment_runs_the_law_its_config_selects_as_simulate_does(tmp_path):
+    chosen = tmp_path / "law.yaml"
+    chosen.write_text(yaml.safe_dump({"controller": {"ros__parameters": {"law": "pd_gravity"}}}))
+    result = run([str(BIN / "experiment"), "--config", str(chosen), "--duration", "0.2", "--no-plots",
+                  "--output", str(tmp_path / "runs")])
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert [path.name for path in (tmp_path / "runs").iterdir() if (path / "metadata.yaml").exists()] == ["pd_gravity"]
+
+
 def test_invalid_parameters_are_rejected_before_any_node_starts(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text(yaml.safe_dump({"controller": {"ros__parameters": {"kp": [-1.0, 400.0]}}}))

@@ -86,7 +86,8 @@ def parser():
     p = argparse.ArgumentParser(prog="experiment", description="Run the closed loop on ROS 2 nodes, "
                                 "record, analyze and report.", epilog=__doc__.split("Exit status:")[1].join(
                                     ["Exit status:", ""]), formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--law", required=True, help=f"a law ({', '.join(LAWS)}) or 'all' for the paper's comparison")
+    p.add_argument("--law", help=f"a law ({', '.join(LAWS)}) or 'all' for the paper's comparison (default, as "
+                   "simulate: the config's, else robust_adaptive_pid_known)")
     p.add_argument("--config", action="append", default=[], metavar="YAML",
                    help="parameter file(s) (--params-file layout) applied after the defaults")
     p.add_argument("--robot", metavar="NAME|FILE.urdf",
@@ -248,6 +249,8 @@ def run_law(law, parameters, output, env, interrupted, overwrite=False):
 
 def experiment(argv):
     args = parser().parse_args(argv)
+    if args.law is None:        # as simulate: the law the config files select, else the controller's default
+        args.law = experiment_parameters(None, args.config, robot=args.robot)["controller"]["law"]
     laws = ALL_LAWS if args.law == "all" else (args.law,)
     if args.law != "all" and args.law not in LAWS:
         raise CliError(f"--law {args.law!r}: unknown; valid: all, {', '.join(LAWS)}")
