@@ -54,3 +54,36 @@ def test_summary_shape_and_duration():
     assert s["metrics"]["parameter_estimate_final"] == [1.0, 2.0] and s["metrics"]["parameter_true"] == [1.0, 2.5]
     with pytest.raises(ValueError, match="no samples"):
         tracking_metrics([], np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 2)))
+
+
+def test_the_one_pass_kernel_equals_numpys_reductions_and_a_batch_equals_each_run():
+    """kernels.run_metrics against the same measures written as numpy reductions along the time
+    axis (the code it replaced): the same bits for n >= 2 joints, also with NaN and a transient
+    beyond the run; a batch (N, B, n) gives each run's own values."""
+    from robust_pid_control.core.metrics import metric_arrays
+
+    rng = np.random.default_rng(4)
+    for n, transient in ((2, 0.2), (6, 0.0), (3, 9.0)):
+        t = np.cumsum(rng.uniform(1e-4, 1e-3, 700))
+        e, de, tau = (rng.normal(0, 3.0, (700, 4, n)) for _ in range(3))
+        e[5, 1, 0] = np.nan                            # scenario 1, joint 0: NaN propagates as in numpy
+        batch = metric_arrays(t, e, de, tau, transient)
+        w = np.append(np.diff(t), t[-1] - t[-2])[:, None]
+        late = t >= t[0] + transient
+        for b in range(4):
+            x, v, u = e[:, b], de[:, b], tau[:, b]
+            expected = {
+                "rms_error": np.sqrt((x**2 * w).sum(axis=0) / w.sum()),
+                "rms_error_after_transient": (np.sqrt((x[late]**2 * w[late]).sum(axis=0) / w[late].sum())
+                                              if late.any() else np.full(n, np.nan)),
+                "max_error_after_transient": np.abs(x[late]).max(axis=0) if late.any() else np.full(n, np.nan),
+                "iae": (np.abs(x) * w).sum(axis=0),
+                "rms_velocity_error": np.sqrt((v**2 * w).sum(axis=0) / w.sum()),
+                "rms_torque": np.sqrt((u**2 * w).sum(axis=0) / w.sum()),
+                "max_torque": np.abs(u).max(axis=0),
+                "torque_variation_per_s": np.abs(np.diff(u, axis=0)).sum(axis=0) / (t[-1] - t[0]),
+            }
+            alone = metric_arrays(t, x, v, u, transient)
+            for name in METRIC_NAMES:
+                assert np.array_equal(batch[name][b], expected[name], equal_nan=True), (n, b, name)
+                assert np.array_equal(alone[name], expected[name], equal_nan=True), (n, b, name)

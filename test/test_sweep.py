@@ -257,11 +257,12 @@ def test_without_pyarrow_the_sweep_refuses_in_one_line_before_running(tmp_path):
 
 
 def test_the_batched_engine_gives_the_rows_of_simulates_own_code(tmp_path):
-    """Every column, to the bit, for all six laws, with sensor noise, a random nominal error and a
-    rate at which the loop breaks the safety envelope."""
-    document = {**SMALL, "laws": list(config.LAWS), "duration": 0.6, "samples": 2, "chunk_size": 8,
+    """Every column, to the bit, for all six laws, with sensor noise, a random nominal error, a
+    rate at which the loop breaks the safety envelope and two transients in one batch (its metrics
+    are reduced over the scenario axis, one reduction per transient)."""
+    document = {**SMALL, "laws": list(config.LAWS), "duration": 0.6, "samples": 2, "chunk_size": 16,
                 "factors": {"control_rate_hz": {"values": [1000, 2000]}, "nominal_error.r1": {"uniform": [-0.2, 0.2]},
-                            "velocity_noise_sigma": {"values": [0.0, 0.01]}}}
+                            "velocity_noise_sigma": {"values": [0.0, 0.01]}, "transient": {"values": [0.2, 0.4]}}}
     spec = normalize(document)
     for engine in ("single", "batched"):
         run_sweep(spec, tmp_path / engine, workers=1, engine=engine, stream=open(os.devnull, "w"))

@@ -7,6 +7,8 @@ RMS(s) = sqrt(Σ s_k² Δt_k / Σ Δt_k), IAE = Σ |e_k| Δt_k, torque variation
 
 import numpy as np
 
+from robust_pid_control.core.kernels.run_metrics import run_metrics
+
 METRIC_NAMES = ("rms_error", "rms_error_after_transient", "max_error_after_transient", "iae",
                 "rms_velocity_error", "rms_torque", "max_torque", "torque_variation_per_s")
 DEFAULT_TRANSIENT_S = 1.0
@@ -17,38 +19,30 @@ def _weights(t):
     return np.append(dt, dt[-1] if dt.size else 1.0)
 
 
-def _rms(signal, weights):
-    return np.sqrt((signal**2 * weights[:, None]).sum(axis=0) / weights.sum())
-
-
-def tracking_metrics(t, error, velocity_error, torque, transient_s=DEFAULT_TRANSIENT_S):
-    """{metric: per-joint list} for time t (N,) s, e (N, n) rad, ė (N, n) rad/s, τ (N, n) N·m.
+def metric_arrays(t, error, velocity_error, torque, transient_s=DEFAULT_TRANSIENT_S):
+    """{metric: array (..., n)} for time t (N,) s and e, ė, τ (N, ..., n): a scenario axis after
+    time gives each scenario's measures as it alone would (``kernels.run_metrics``, one pass; a
+    sweep's batch calls it scenario by scenario: contiguous samples stream faster than a strided
+    scenario axis).
 
     "after transient" uses the samples with t >= t_0 + transient_s (all NaN if there are none)."""
     t = np.asarray(t, dtype=float)
-    error, velocity_error, torque = (np.asarray(a, dtype=float) for a in (error, velocity_error, torque))
     if t.size == 0:
         raise ValueError("no samples to compute metrics from")
+    shape = np.shape(error)
+    error, velocity_error, torque = (np.ascontiguousarray(a, dtype=float).reshape(len(t), -1, shape[-1])
+                                     for a in (error, velocity_error, torque))
     weights = _weights(t)
     late = t >= t[0] + transient_s
-    n = error.shape[1]
-    if late.any():
-        rms_late = _rms(error[late], weights[late])
-        max_late = np.abs(error[late]).max(axis=0)
-    else:
-        rms_late = max_late = np.full(n, np.nan)
-    span = t[-1] - t[0]
-    variation = np.abs(np.diff(torque, axis=0)).sum(axis=0) / span if span > 0 else np.full(n, np.nan)
-    metrics = {
-        "rms_error": _rms(error, weights),
-        "rms_error_after_transient": rms_late,
-        "max_error_after_transient": max_late,
-        "iae": (np.abs(error) * weights[:, None]).sum(axis=0),
-        "rms_velocity_error": _rms(velocity_error, weights),
-        "rms_torque": _rms(torque, weights),
-        "max_torque": np.abs(torque).max(axis=0),
-        "torque_variation_per_s": variation,
-    }
+    out = np.empty((len(METRIC_NAMES), *error.shape[1:]))
+    run_metrics(weights, late, error, velocity_error, torque, weights.sum(), weights[late].sum() if late.any()
+                else np.nan, t[-1] - t[0], out)
+    return {name: out[row].reshape(shape[1:]) for row, name in enumerate(METRIC_NAMES)}
+
+
+def tracking_metrics(t, error, velocity_error, torque, transient_s=DEFAULT_TRANSIENT_S):
+    """{metric: per-joint list} for time t (N,) s, e (N, n) rad, ė (N, n) rad/s, τ (N, n) N·m."""
+    metrics = metric_arrays(t, error, velocity_error, torque, transient_s)
     return {name: [float(v) for v in metrics[name]] for name in METRIC_NAMES}
 
 
