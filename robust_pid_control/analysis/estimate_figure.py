@@ -10,7 +10,7 @@ and every entry's final value against the truth, grouped by link.
 import numpy as np
 from matplotlib.figure import Figure
 
-from robust_pid_control.analysis.consistency import consistency_series, parameter_groups
+from robust_pid_control.analysis.consistency import parameter_groups
 from robust_pid_control.analysis.plotting import FIGURE_WIDTH, figure_legend, grid, plot
 
 PANELS_UP_TO = 6
@@ -106,7 +106,7 @@ def _last_finite(values):
 def consistency_figure(run):
     """Is P̂ a real body? Each link's smallest pseudo-inertia eigenvalue over time (above 0: a
     body) and, with P known, the affine-invariant distance of P̂ to P (defined while P̂ is one)."""
-    series = consistency_series(run)
+    series = run.consistency
     if series is None:
         return None
     panels = 2 if series.distance is not None else 1

@@ -14,6 +14,7 @@ recomputed error and a difference above ``INTERNALS_TOLERANCE`` is reported.
 
 import json
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -90,6 +91,12 @@ class RunSignals:
     def internal(self, label):
         """(M,) values of one internals label (NaN where the law did not publish it), or None."""
         return self.internals.get(label)
+
+    @cached_property
+    def consistency(self):
+        """``consistency_series`` of this run (None without a barycentric estimate), computed once
+        for the summary and the figure: the eigenvalues of every sample's pseudo-inertias."""
+        return consistency_series(self)
 
     def estimate_labels(self):
         """The p̂ labels in order (``p_hat/p1`` ...)."""
@@ -488,7 +495,7 @@ def summarize_run(run, transient_s=DEFAULT_TRANSIENT_S):
         summary["lost"] = dict(run.lost)
     if run.timing is not None:
         summary["timing"] = {key: value for key, value in run.timing.items() if key != "series"}
-    series = consistency_series(run)
+    series = run.consistency
     if series is not None:
         summary["consistency"] = consistency_summary(series)
     if run.warnings:
