@@ -368,6 +368,8 @@ def probe_run(disable_jit):
     result = subprocess.run([sys.executable, "-c", JIT_PROBE], env=environment, capture_output=True, text=True,
                             check=False, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
+    # Nothing on stderr: without JIT the kernels' start-up warm-up (dummy arguments) must not run.
+    assert not result.stderr.strip(), result.stderr[-3000:]
     return json.loads(result.stdout)
 
 

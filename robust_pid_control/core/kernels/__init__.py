@@ -52,9 +52,10 @@ def warm_up():
     """Compile (or load from the cache) every kernel the laws and the plant call, with the
     argument types they are called with; once per process (a law and a plant call it when they
     are built: a node's start-up, never its first control step). Seconds the first time on a
-    machine, a few hundred ms from the cache."""
+    machine, a few hundred ms from the cache. Without JIT there is nothing to compile (and the
+    warm-up's dummy arguments would only print numpy's warnings)."""
     global _warm
-    if _warm:
+    if _warm or jit_disabled():
         return
     from robust_pid_control.core.kernels import consistency, law_terms, loop, two_link
     consistency.warm_up()
