@@ -242,3 +242,14 @@ def test_experiment_runs_a_real_time_arm_sim_with_asynchronous_publication_unles
     assert node_environment("arm_sim", "lockstep", env) == env      # lockstep's speed is measured synchronous
     chosen = {**env, "RMW_FASTRTPS_PUBLICATION_MODE": "SYNCHRONOUS"}
     assert node_environment("arm_sim", "realtime", chosen) == chosen
+
+
+def test_the_bare_stepper_probe_runs_arm_sims_stepping_code_and_judges_it_by_the_same_rule():
+    """bench/wake_latency.py (is it the host?) runs the stepper alone for the steps asked and prints
+    one row per run: its verdict depends on the machine, its shape does not."""
+    result = subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "bench" / "wake_latency.py"),
+                             "--runs", "1", "--seconds", "0.2", "--priority", "0"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    row = result.stdout.strip().splitlines()[-1]
+    assert re.fullmatch(r"\| 1 \| 400 \| \d+/\d+/\d+ \| \d+ \| (holds|at .* cannot hold 2000 Hz: .*) \|", row), row
