@@ -5,7 +5,8 @@ sweep's batch) on plain float arrays: state and gains packed per scenario (``law
 layouts). ``law_terms`` holds the laws' equations (3), (7)/(31), (9), (32), (10), (33), (34),
 (12)/(35); ``two_link`` the paper arm (40)–(44) and the RK4 of eq. (1); ``loop`` the closed
 loop of B paper arms over many steps (what ``simulate`` and a sweep's batches run);
-``consistency`` the per-link pseudo-inertia work of the consistent adaptations (issue 24).
+``consistency`` the per-link pseudo-inertia work of the consistent adaptations (issue 24);
+``run_metrics`` the measures of a run (``core.metrics``).
 
 Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
 ``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba``
