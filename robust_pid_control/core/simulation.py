@@ -393,7 +393,8 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
     the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms
     run together in the loop kernel (``core.batch.run_loop``): a scenario that diverges is marked
     and carried on (its values are then meaningless). Other batches (n-joint models, mixed
-    disturbances) run scenario by scenario through ``simulate_loop`` itself, a diverged
+    disturbances) run scenario by scenario through ``simulate_loop`` itself (which steps the law
+    objects given, where the kernel steps copies: give each call its own laws), a diverged
     scenario's records NaN from its start."""
     size = len(laws)
     law = LawBatch(laws)
