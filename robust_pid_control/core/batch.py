@@ -13,7 +13,7 @@ import numpy as np
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.consistency import consistent_step
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
-from robust_pid_control.core.kernels import law_terms, loop, two_link
+from robust_pid_control.core.kernels import law_terms, loop, rk4_stages, two_link
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.noise import BLOCK
 from robust_pid_control.core.reference import NS_PER_S
@@ -239,6 +239,7 @@ class LawBatch:
 
 
 _NO_MASS = np.zeros((1, 1, 1))      # an unused matrix argument
+_NO_U = np.zeros((1, 1))            # unused u arguments of kernels.rk4_stages
 
 
 class DisturbanceBatch:
@@ -350,28 +351,38 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
     kernel = kernel or PlantKernel(model, disturbance, substeps, period_ns)
     if kernel.available and (trajectory is not None or disturbance.kernel_kind != two_link.AFFINE):
         return kernel.step(t_ns, trajectory, q, qd, tau)
-    reference = trajectory is not None and disturbance.uses_errors
+    return _rk4_stages(model, disturbance, trajectory, kernel.plan, t_ns, q, qd, tau)
 
-    def acceleration(stage_ns, p, v):
-        if reference:
-            r, w, _ = trajectory.sample_ns(stage_ns)       # cached arrays: stages share times
-            u = disturbance(stage_ns * 1e-9, p - r, v - w)
-        else:
-            u = disturbance(stage_ns * 1e-9, None, None)
-        return model.forward_dynamics(p, v, tau - u)
 
-    for t0, h, half, sixth, t_half, t_end in kernel.plan:
-        t0, t_half, t_end = t_ns + t0, t_ns + t_half, t_ns + t_end
-        # dq/dt = q̇, so the position stages are the velocity stages of the previous slope.
-        a1 = acceleration(t0, q, qd)
-        v2 = qd + half * a1
-        a2 = acceleration(t_half, q + half * qd, v2)
-        v3 = qd + half * a2
-        a3 = acceleration(t_half, q + half * v2, v3)
-        v4 = qd + h * a3
-        a4 = acceleration(t_end, q + h * v3, v4)
-        q = q + sixth * (qd + 2.0 * (v2 + v3) + v4)
-        qd = qd + sixth * (a1 + 2.0 * (a2 + a3) + a4)
+def _rk4_stages(model, disturbance, trajectory, plan, t_ns, q, qd, tau):
+    """``rk4_step`` for models whose q̈ comes from their own ``forward_dynamics`` (Pinocchio):
+    ``kernels.rk4_stages`` makes each stage's point and τ − u, the model its q̈."""
+    q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
+    size, n = q.shape
+    with_errors = trajectory is not None and disturbance.uses_errors
+    affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
+    unused_rows, unused_column, unused_joints = np.zeros((size, n)), np.zeros((size, 1)), np.zeros(n)
+    constant, error_gain, velocity_error_gain = ((disturbance.constant, disturbance.error_gain,
+                                                  disturbance.velocity_error_gain) if affine else
+                                                 (unused_rows, unused_column, unused_column))
+    u_kind = rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U
+    velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
+    point, velocity, net_torque, q_out, qd_out = (np.empty((size, n)) for _ in range(5))
+    for t0, h, half, sixth, t_half, t_end in plan:
+        for stage, offset in enumerate((t0, t_half, t_half, t_end)):
+            stage_ns = t_ns + offset
+            reference, reference_velocity = (trajectory.sample_ns(stage_ns)[:2] if with_errors
+                                             else (unused_joints, unused_joints))
+            given = unused_rows if with_errors else np.ascontiguousarray(disturbance(stage_ns * 1e-9, None, None),
+                                                                         dtype=float)
+            rk4_stages.stage_point(stage, h, half, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
+                                   velocity_error_gain, reference, reference_velocity, given, point, velocity,
+                                   net_torque)
+            if with_errors and not affine:      # mixed kinds: each one's u of the errors at this point
+                net_torque = tau - disturbance(stage_ns * 1e-9, point - reference, velocity - reference_velocity)
+            slopes[stage] = model.forward_dynamics(point, velocity, net_torque)
+        rk4_stages.combine(sixth, q, qd, velocities, slopes, q_out, qd_out)
+        q, qd = q_out.copy(), qd_out.copy()
     return q, qd
 
 
