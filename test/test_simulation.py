@@ -448,3 +448,45 @@ def test_a_diverging_loop_stops_with_the_same_error_in_the_kernel_and_per_step()
         assert seen == list(range(len(seen))) and 10 < len(seen) < 1000
         results.append((str(raised.value), raised.value.t_s, len(seen)))
     assert results[0] == results[1]
+
+
+# Builds a law and a plant (their start-up warm-up), notes every kernel's compiled signatures,
+# then runs closed-loop steps: the paper arm and the UR5 (Pinocchio), with delay prediction.
+NO_COMPILE_PROBE = """
+import json, numba
+import numpy as np
+from robust_pid_control.core import kernels
+from robust_pid_control.core.config import loop_parameters
+from robust_pid_control.core.offline import build_loop, experiment_parameters
+loops = [build_loop(loop_parameters(experiment_parameters(law, robot=robot, duration_s=0.01, command_delay=delay)),
+                    warn=False) for law, robot, delay in (("robust_adaptive_pid_unknown", None, 0),
+                                                        ("adaptive_pd_known", "ur5", 2), ("computed_torque", "ur5", 0))]
+def dispatchers():
+    import robust_pid_control.core.kernels as package, pkgutil, importlib
+    found = {}
+    for info in pkgutil.iter_modules(package.__path__):
+        module = importlib.import_module(f"robust_pid_control.core.kernels.{info.name}")
+        for name, value in vars(module).items():
+            if isinstance(value, numba.core.registry.CPUDispatcher):
+                found[f"{info.name}.{name}"] = len(value.signatures)
+    return found
+before = dispatchers()
+for plant, controller, arm in loops:
+    q, qd = np.array(arm.initial_position, dtype=float), np.array(arm.initial_velocity, dtype=float)
+    for k in range(3):
+        tau = controller.command(k * arm.period_ns, q, qd)
+        q, qd = plant.step(k * arm.period_ns, arm.period_ns, q, qd, plant.applied_torque(tau))
+after = dispatchers()
+print(json.dumps({name: [before.get(name, 0), count] for name, count in after.items() if count != before.get(name, 0)}))
+"""
+
+
+def test_no_kernel_compiles_after_a_law_and_a_plant_are_built():
+    """The nodes' rule: compiled at start-up, never in a control step (a first compilation takes
+    seconds). Every kernel a closed-loop step of the paper arm or a URDF arm calls, with delay
+    prediction, has its argument types compiled by ``kernels.warm_up``."""
+    environment = {key: value for key, value in os.environ.items() if key != "NUMBA_DISABLE_JIT"}
+    result = subprocess.run([sys.executable, "-c", NO_COMPILE_PROBE], env=environment, capture_output=True,
+                            text=True, check=False, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert json.loads(result.stdout) == {}, "compiled during the steps: " + result.stdout

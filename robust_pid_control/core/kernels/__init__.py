@@ -6,7 +6,8 @@ layouts). ``law_terms`` holds the laws' equations (3), (7)/(31), (9), (32), (10)
 (12)/(35); ``two_link`` the paper arm (40)–(44) and the RK4 of eq. (1); ``loop`` the closed
 loop of B paper arms over many steps (what ``simulate`` and a sweep's batches run);
 ``consistency`` the per-link pseudo-inertia work of the consistent adaptations (issue 24);
-``run_metrics`` the measures of a run (``core.metrics``).
+``rk4_stages`` the RK4 around a model's own q̈ (Pinocchio); ``run_metrics`` the measures of a
+run (``core.metrics``).
 
 Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
 ``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba``
@@ -58,8 +59,9 @@ def warm_up():
     global _warm
     if _warm or jit_disabled():
         return
-    from robust_pid_control.core.kernels import consistency, law_terms, loop, two_link
+    from robust_pid_control.core.kernels import consistency, law_terms, loop, rk4_stages, two_link
     consistency.warm_up()
+    rk4_stages.warm_up()
     law_terms.warm_up()
     two_link.warm_up()
     loop.warm_up()

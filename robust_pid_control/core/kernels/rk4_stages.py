@@ -8,6 +8,8 @@ u is affine in the errors against the reference at the stage time (``affine``: c
 k_ė (B, 1)), or given there (``given`` (B, n), a u of time alone).
 """
 
+import numpy as np
+
 from robust_pid_control.core.kernels import njit
 
 AFFINE_U, GIVEN_U = 0, 1
@@ -48,3 +50,12 @@ def combine(sixth, q, qd, velocities, slopes, q_out, qd_out):
                                              + velocities[3, b, i])
             qd_out[b, i] = qd[b, i] + sixth * (slopes[0, b, i] + 2.0 * (slopes[1, b, i] + slopes[2, b, i])
                                                + slopes[3, b, i])
+
+
+def warm_up():
+    """Compile for the argument types ``core.batch.rk4_step`` passes."""
+    rows, column, joints, stages = np.zeros((1, 2)), np.zeros((1, 1)), np.zeros(2), np.zeros((4, 1, 2))
+    for u_kind in (AFFINE_U, GIVEN_U):
+        stage_point(0, 1e-3, 5e-4, rows, rows, stages, stages, rows, u_kind, rows, column, column, joints, joints,
+                    rows, np.empty((1, 2)), np.empty((1, 2)), np.empty((1, 2)))
+    combine(1e-3 / 6.0, rows, rows, stages, stages, np.empty((1, 2)), np.empty((1, 2)))
