@@ -239,7 +239,6 @@ class LawBatch:
 
 
 _NO_MASS = np.zeros((1, 1, 1))      # an unused matrix argument
-_NO_U = np.zeros((1, 1))            # unused u arguments of kernels.rk4_stages
 
 
 class DisturbanceBatch:
@@ -362,9 +361,10 @@ def _rk4_stages(model, disturbance, trajectory, plan, t_ns, q, qd, tau):
     with_errors = trajectory is not None and disturbance.uses_errors
     affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
     unused_rows, unused_column, unused_joints = np.zeros((size, n)), np.zeros((size, 1)), np.zeros(n)
-    constant, error_gain, velocity_error_gain = ((disturbance.constant, disturbance.error_gain,
-                                                  disturbance.velocity_error_gain) if affine else
-                                                 (unused_rows, unused_column, unused_column))
+    # Float C arrays whatever the disturbance was built from: the types kernels.warm_up compiled.
+    constant, error_gain, velocity_error_gain = (tuple(np.ascontiguousarray(a, dtype=float) for a in (
+        disturbance.constant, disturbance.error_gain, disturbance.velocity_error_gain)) if affine else
+        (unused_rows, unused_column, unused_column))
     u_kind = rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U
     velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
     point, velocity, net_torque, q_out, qd_out = (np.empty((size, n)) for _ in range(5))
