@@ -15,20 +15,19 @@ from robust_pid_control.core.kernels import njit
 RMS_E, RMS_E_LATE, MAX_E_LATE, IAE, RMS_DE, RMS_TAU, MAX_TAU, TAU_VARIATION = range(8)
 
 
-def _larger(current, value):
-    """max that keeps a NaN, as numpy's does."""
+@njit
+def _nan_max(current, value):
+    """max that keeps a NaN, as numpy's ``max`` does (law_terms' ``_larger`` is Python's max)."""
     return value if value > current or value != value else current
-
-
-larger = njit(_larger)
 
 
 @njit
 def run_metrics(weights, late, error, velocity_error, torque, weight_sum, late_weight_sum, span, out):
     """``out`` (8, B, n) from e, ė, τ (N, B, n), the rectangle weights Δt_k (N,), the samples after
-    the transient ``late`` (N,) bool, Σ Δt_k, Σ_late Δt_k and t_{N−1} − t_0 (≤ 0: no variation)."""
+    the transient ``late`` (N,) bool, Σ Δt_k, Σ_late Δt_k (NaN: no sample is late) and t_{N−1} − t_0
+    (≤ 0: no variation)."""
     samples, size, n = error.shape
-    any_late = late_weight_sum == late_weight_sum and late.any()
+    any_late = late_weight_sum == late_weight_sum
     for b in range(size):
         for i in range(n):
             squares = late_squares = absolute = velocity_squares = torque_squares = variation = 0.0
@@ -39,10 +38,10 @@ def run_metrics(weights, late, error, velocity_error, torque, weight_sum, late_w
                 absolute += abs(e) * w
                 velocity_squares += velocity_error[k, b, i] * velocity_error[k, b, i] * w
                 torque_squares += tau * tau * w
-                torque_max = larger(torque_max, abs(tau))
+                torque_max = _nan_max(torque_max, abs(tau))
                 if late[k]:
                     late_squares += e * e * w
-                    late_max = larger(late_max, abs(e))
+                    late_max = _nan_max(late_max, abs(e))
                 if k:
                     variation += abs(tau - torque[k - 1, b, i])
             out[RMS_E, b, i] = np.sqrt(squares / weight_sum)
