@@ -25,14 +25,13 @@ LAW_TERMS = "robust_pid_control/core/kernels/law_terms.py"      # the laws' equa
 # (name, file, text, replacement): the text must occur exactly once.
 BUGS = [
     ("bound_leakage sign flipped", LAW_TERMS,
-     "xi * x_norm - g[scalars + LEAKAGE] * b_hat)", "xi * x_norm + g[scalars + LEAKAGE] * b_hat)"),
+     "- gains[b, scalars + LEAKAGE] * b_hat)", "+ gains[b, scalars + LEAKAGE] * b_hat)"),
     ("epsilon_floor ignored", LAW_TERMS,
-     "s[n + m + 1] = _larger(decayed, g[scalars + FLOOR])", "s[n + m + 1] = decayed"),
+     "state[b, n + m + 1] = _larger(decayed, gains[b, scalars + FLOOR])", "state[b, n + m + 1] = decayed"),
     ("xi without the norm of the integral error ((32) and (33))", LAW_TERMS,
      "_larger(_larger(_larger(1.0, e_norm), de_norm), ie_norm)", "_larger(_larger(1.0, e_norm), de_norm)"),
     ("PD + gravity without G(q)", LAW_TERMS,
-     "out[4 * n + i] = -g[i] * e[i] - g[n + i] * de[i] + gravity[b, i]",
-     "out[4 * n + i] = -g[i] * e[i] - g[n + i] * de[i]"),
+     "internals[b, 4 * n + i] = feedback + gravity[b, i]", "internals[b, 4 * n + i] = feedback"),
 ]
 
 

@@ -40,6 +40,9 @@ import numba  # noqa: E402  (after NUMBA_CACHE_DIR is set)
 # error_model "numpy": x / 0.0 is ±inf or NaN, as in numpy arrays (a diverged state must reach the
 # divergence checks, not raise inside a kernel).
 njit = numba.njit(cache=True, error_model="numpy")
+# Helpers that take arrays are inlined into their kernels: a call passes each array with a
+# reference count taken and given back (two atomic calls per array) that costs more than the helper.
+njit_inline = numba.njit(cache=True, error_model="numpy", inline="always")
 
 
 def jit_disabled():

@@ -388,12 +388,11 @@ def keep_consistent(rows, bregman, settings, before, x, psi, dt, gains, state, t
     projected (``bregman[c]`` False) — each link of the step projected onto {J ⪰ settings[c, 0]·1};
     bregman — each link's ``bregman_link`` from P̂_k with g = −Ψᵀx, step = dt / settings[c, l] (γ_l);
     ``with_truth`` its V (the last internal) with Σ_l γ_l d(J_l ‖ Ĵ_l) at P̂_k in place of ½ P̃ᵀΦ⁻¹P̃
-    (``law_terms.lyapunov``'s at zero errors; J from truth (B, m + 1)).
+    (``law_terms.parameter_term``; J from truth (B, m + 1)).
     The number of links whose Ĵ is not positive definite returned (their P̂ NaN)."""
     n, m = psi.shape[1], psi.shape[2]
     work, values, vectors = np.empty((7, 4, 4)), np.empty(4), np.empty((4, 4))
     gradient = np.empty(10)
-    no_errors, no_mass = np.zeros((5, n)), np.zeros((n, n))
     failed = 0
     for c in range(rows.shape[0]):
         b = rows[c]
@@ -416,8 +415,7 @@ def keep_consistent(rows, bregman, settings, before, x, psi, dt, gains, state, t
             if with_truth:
                 bregman_term += gain * divergence_link(p_hat, truth[b, at:at + 10], work)
         if with_truth and bregman[c]:
-            quadratic = law_terms.lyapunov(gains[b], n, m, no_errors, no_errors[0], before[b], truth[b], no_mass,
-                                           False, False, 0.0, 0.0)                       # ½ P̃ᵀΦ⁻¹P̃
+            quadratic = 0.5 * law_terms.parameter_term(gains, b, n, m, before, b, 0, truth)     # ½ P̃ᵀΦ⁻¹P̃
             internals[b, internals.shape[1] - 1] += bregman_term - quadratic
     return failed
 

@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from robust_pid_control.core.kernels import njit, two_link
+from robust_pid_control.core.kernels import njit, njit_inline, two_link
 
 KNOWN_BOUND, UNKNOWN_BOUND, PD_GRAVITY, COMPUTED_TORQUE = range(4)
 
@@ -40,7 +40,7 @@ def state_size(n, m):
     return n + m + 2
 
 
-@njit
+@njit_inline
 def _offsets(n, m):
     scalars = 5 * n
     return scalars, scalars + 11, scalars + 11 + m * m
@@ -72,11 +72,14 @@ def tracking_errors(q, qd, q_d, qd_d, qdd_d, gains, state, integral, errors):
             errors[b, 0, i], errors[b, 1, i] = e, de
 
 
-@njit
-def _norm(v):
-    total = v[0] * v[0]
-    for i in range(1, v.shape[0]):
-        total += v[i] * v[i]
+@njit_inline
+def _norm(a, b, start, count):
+    """‖a[b, start:start + count]‖, summed in index order. The kernels index their 2-D arrays by
+    row (here and below) rather than take row views: numba counts a reference for each view, two
+    atomic calls that it cannot prune inside these loops and that cost more than the arithmetic."""
+    total = a[b, start] * a[b, start]
+    for i in range(start + 1, start + count):
+        total += a[b, i] * a[b, i]
     return math.sqrt(total)
 
 
@@ -92,64 +95,95 @@ def _sign(v):
     return 1.0 if v > 0.0 else -1.0 if v < 0.0 else v * 0.0
 
 
-@njit
-def robust_known(g, scalars, x, e_norm, de_norm, ie_norm, out):
-    """V of (9): v_i = −(b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖) sgn(x_i), or sat(x_i/φ) with a boundary layer φ."""
-    gain = g[scalars + BOUND] + g[scalars + BOUND + 1] * e_norm + g[scalars + BOUND + 2] * de_norm \
-        + g[scalars + BOUND + 3] * ie_norm
-    layer = g[scalars + LAYER]
-    for i in range(x.shape[0]):
-        if layer > 0:
-            ratio = x[i] / layer
-            out[i] = -gain * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
-        else:
-            out[i] = -gain * _sign(x[i])
+@njit_inline
+def robust_known(g, b, scalars, x, e_norm, de_norm, ie_norm, layer):
+    """v_i of (9) for x_i: −(b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖) sgn(x_i), or sat(x_i/φ) with a boundary
+    layer φ (``g`` the gains rows, b the scenario)."""
+    gain = g[b, scalars + BOUND] + g[b, scalars + BOUND + 1] * e_norm + g[b, scalars + BOUND + 2] * de_norm \
+        + g[b, scalars + BOUND + 3] * ie_norm
+    if layer > 0:
+        ratio = x / layer
+        return -gain * (1.0 if ratio > 1.0 else -1.0 if ratio < -1.0 else ratio)
+    return -gain * _sign(x)
 
 
 @njit
-def robust_unknown(b_hat, epsilon, xi, x, x_norm, out):
-    """V of (32): −(b̂ξ)² / ((b̂ξ)‖x‖ + ε²) x, 0 for 0/0."""
+def robust_unknown_factor(b_hat, epsilon, xi, x_norm):
+    """f of (32)'s v = −f x: (b̂ξ)² / ((b̂ξ)‖x‖ + ε²), 0 for 0/0."""
     bxi = b_hat * xi
     denominator = bxi * x_norm + epsilon * epsilon
-    factor = 0.0 if denominator == 0.0 else bxi * bxi / denominator
-    for i in range(x.shape[0]):
-        out[i] = -factor * x[i]
+    return 0.0 if denominator == 0.0 else bxi * bxi / denominator
 
 
-@njit
-def lyapunov(g, n, m, errors_b, ie, p_hat, truth_b, mass_b, integral, bound_adaptive, b_hat, epsilon):
-    """V of (12) (known bound) / (35) (unknown bound) at the state τ was computed for:
-    ½ (xᵀMx + eᵀ(K_P + γK_D)e + ∫eᵀ(K_P + γK_I)∫e + p̃ᵀΦ⁻¹p̃ [+ b̃²/λ1 + ε²/λ2]); PD: no ∫e."""
-    scalars, phi_at, inverse_at = _offsets(n, m)
-    x = errors_b[2]
-    value = 0.0
+@njit_inline
+def parameter_term(g, b, n, m, estimate, row, at, truth):
+    """P̃ᵀΦ⁻¹P̃ of scenario b for P̂ = estimate[row, at:at + m] and P = truth[b, :m]. (Each form is its
+    own function: with both loops in one body the compiled code ran ten times slower.)"""
+    if g[b, 5 * n + DIAGONAL] != 0.0:
+        return _diagonal_quadratic(g, b, n, m, estimate, row, at, truth)
+    return _full_quadratic(g, b, n, m, estimate, row, at, truth)
+
+
+@njit_inline
+def _diagonal_quadratic(g, b, n, m, estimate, row, at, truth):
+    """P̃ᵀΦ⁻¹P̃ for a diagonal Φ: Σ p̃_j² / Φ_jj."""
+    _, phi_at, _ = _offsets(n, m)
+    total = 0.0
+    for j in range(m):
+        t = estimate[row, at + j] - truth[b, j]
+        total += t * t / g[b, phi_at + j * m + j]
+    return total
+
+
+@njit_inline
+def _full_quadratic(g, b, n, m, estimate, row, at, truth):
+    """P̃ᵀΦ⁻¹P̃ with the stored Φ⁻¹."""
+    _, _, inverse_at = _offsets(n, m)
+    total = 0.0
+    for j in range(m):
+        weighted = 0.0
+        for k in range(m):
+            weighted += g[b, inverse_at + j * m + k] * (estimate[row, at + k] - truth[b, k])
+        total += (estimate[row, at + j] - truth[b, j]) * weighted
+    return total
+
+
+@njit_inline
+def _mass_row(mass, b, i, x, at, n):
+    """(M x)_i of scenario b for x = x[b, at:at + n]."""
+    total = mass[b, i, 0] * x[b, at]
+    for j in range(1, n):
+        total += mass[b, i, j] * x[b, at + j]
+    return total
+
+
+@njit_inline
+def _add_weighted_squares(total, g, b, at, a, start, n):
+    """total + Σ_i g[b, at + i] a[b, start + i]² (i < n), added term by term."""
     for i in range(n):
-        row = mass_b[i, 0] * x[0]
-        for j in range(1, n):
-            row += mass_b[i, j] * x[j]
-        value = x[i] * row if i == 0 else value + x[i] * row
-    for i in range(n):
-        value += g[3 * n + i] * errors_b[0, i] * errors_b[0, i]
-    p_term = 0.0
-    if g[scalars + DIAGONAL] != 0.0:
-        for j in range(m):
-            t = p_hat[j] - truth_b[j]
-            p_term += t * t / g[phi_at + j * m + j]
-    else:
-        for j in range(m):
-            row = 0.0
-            for k in range(m):
-                row += g[inverse_at + j * m + k] * (p_hat[k] - truth_b[k])
-            p_term += (p_hat[j] - truth_b[j]) * row
-    value += p_term
+        total += g[b, at + i] * a[b, start + i] * a[b, start + i]
+    return total
+
+
+@njit_inline
+def lyapunov(g, b, n, m, errors, state, truth, mass, integral, bound_adaptive):
+    """V of (12) (known bound) / (35) (unknown bound) of scenario b at the state τ was computed
+    for: ½ (xᵀMx + eᵀ(K_P + γK_D)e + ∫eᵀ(K_P + γK_I)∫e + p̃ᵀΦ⁻¹p̃ [+ b̃²/λ1 + ε²/λ2]); PD: no ∫e.
+    ``errors`` (B, 5n) as ``tracking_errors``' rows, ``state`` (B, S), ``mass`` (B, n, n)."""
+    scalars = 5 * n
+    value = errors[b, 2 * n] * _mass_row(mass, b, 0, errors, 2 * n, n)
+    for i in range(1, n):
+        value += errors[b, 2 * n + i] * _mass_row(mass, b, i, errors, 2 * n, n)
+    value = _add_weighted_squares(value, g, b, 3 * n, errors, 0, n)                # eᵀ(K_P + γK_D)e
+    value += parameter_term(g, b, n, m, state, b, n, truth)
     if integral:
-        ie_term = g[4 * n] * ie[0] * ie[0]
-        for i in range(1, n):
-            ie_term += g[4 * n + i] * ie[i] * ie[i]
-        value += ie_term
+        value += _add_weighted_squares(g[b, 4 * n] * state[b, 0] * state[b, 0], g, b, 4 * n + 1, state, 1,
+                                       n - 1)                                      # ∫eᵀ(K_P + γK_I)∫e
     if bound_adaptive:
-        b_tilde = truth_b[m] - b_hat
-        return 0.5 * (value + (b_tilde * b_tilde / g[scalars + LAMBDA1] + epsilon * epsilon / g[scalars + LAMBDA2]))
+        b_tilde = truth[b, m] - state[b, n + m]
+        epsilon = state[b, n + m + 1]
+        return 0.5 * (value + (b_tilde * b_tilde / g[b, scalars + LAMBDA1]
+                               + epsilon * epsilon / g[b, scalars + LAMBDA2]))
     return 0.5 * (value + 0.0)
 
 
@@ -161,66 +195,80 @@ def adaptive_update(errors, psi, gains, state, truth, true_mass, kind, integral,
     ``psi`` (B, n, m) is Ψ(q, q̇, q̇k, q̈k) at the errors' q̇k, q̈k; ``true_mass`` (B, n, n) M(q) of
     the true model (read only ``with_truth``)."""
     size, n, m = psi.shape
-    scalars, phi_at, _ = _offsets(n, m)
+    scalars = 5 * n
     bound_adaptive = kind == UNKNOWN_BOUND
-    robust = np.empty(n)
+    rows = errors.reshape((size, 5 * n))        # e, ė, x, q̇k, q̈k at columns 0, n, 2n, 3n, 4n
     psi_t_x = np.empty(m)
+    rate = np.empty(m)
     for b in range(size):
-        g, s, errors_b, psi_b, out = gains[b], state[b], errors[b], psi[b], internals[b]
-        e, de, x = errors_b[0], errors_b[1], errors_b[2]
-        ie, p_hat = s[:n], s[n:n + m]
-        e_norm, de_norm = _norm(e), _norm(de)
-        ie_norm = _norm(ie) if integral else 0.0
-        b_hat, epsilon = s[n + m], s[n + m + 1]
-        xi = x_norm = 0.0
+        e_norm, de_norm = _norm(rows, b, 0, n), _norm(rows, b, n, n)
+        ie_norm = _norm(state, b, 0, n) if integral else 0.0
+        b_hat, epsilon = state[b, n + m], state[b, n + m + 1]
+        xi = x_norm = factor = 0.0
         if bound_adaptive:
-            xi, x_norm = _larger(_larger(_larger(1.0, e_norm), de_norm), ie_norm), _norm(x)
-            robust_unknown(b_hat, epsilon, xi, x, x_norm, robust)
-        else:
-            robust_known(g, scalars, x, e_norm, de_norm, ie_norm, robust)
+            xi, x_norm = _larger(_larger(_larger(1.0, e_norm), de_norm), ie_norm), _norm(rows, b, 2 * n, n)
+            factor = robust_unknown_factor(b_hat, epsilon, xi, x_norm)
+        layer = gains[b, scalars + LAYER]
         for i in range(n):
-            feedback = -g[i] * e[i] - g[n + i] * de[i]
+            e, de, x = rows[b, i], rows[b, n + i], rows[b, 2 * n + i]
+            ie = state[b, i]
+            feedback = -gains[b, i] * e - gains[b, n + i] * de
             if integral:
-                feedback = feedback - g[2 * n + i] * ie[i]
+                feedback = feedback - gains[b, 2 * n + i] * ie
             estimate = 0.0
             for j in range(m):
-                estimate += psi_b[i, j] * p_hat[j]
-            out[i], out[n + i], out[2 * n + i], out[3 * n + i] = e[i], de[i], ie[i], x[i]
-            out[4 * n + i] = feedback + estimate + robust[i]                   # (7) / (31)
+                estimate += psi[b, i, j] * state[b, n + j]
+            robust = -factor * x if bound_adaptive else robust_known(gains, b, scalars, x, e_norm, de_norm, ie_norm,
+                                                                     layer)
+            internals[b, i], internals[b, n + i], internals[b, 2 * n + i], internals[b, 3 * n + i] = e, de, ie, x
+            internals[b, 4 * n + i] = feedback + estimate + robust                   # (7) / (31)
         for j in range(m):
-            out[5 * n + j] = p_hat[j]
+            internals[b, 5 * n + j] = state[b, n + j]
         at = 5 * n + m
         if bound_adaptive:
-            out[at], out[at + 1] = b_hat, epsilon
+            internals[b, at], internals[b, at + 1] = b_hat, epsilon
             at += 2
         if with_truth:
-            out[at] = lyapunov(g, n, m, errors_b, ie, p_hat, truth[b], true_mass[b], integral, bound_adaptive,
-                               b_hat, epsilon)
+            internals[b, at] = lyapunov(gains, b, n, m, rows, state, truth, true_mass, integral, bound_adaptive)
         # (10), forward Euler: P̂ ← P̂ − dt Φ Ψᵀx.
         for j in range(m):
-            total = x[0] * psi_b[0, j]
+            total = rows[b, 2 * n] * psi[b, 0, j]
             for i in range(1, n):
-                total += x[i] * psi_b[i, j]
+                total += rows[b, 2 * n + i] * psi[b, i, j]
             psi_t_x[j] = total
-        if g[scalars + DIAGONAL] != 0.0:
-            for j in range(m):
-                p_hat[j] = p_hat[j] - dt * (g[phi_at + j * m + j] * psi_t_x[j])
+        if gains[b, scalars + DIAGONAL] != 0.0:
+            _diagonal_gradient_step(gains, b, n, m, psi_t_x, dt, state)
         else:
-            rate = np.empty(m)
-            for j in range(m):
-                total = 0.0
-                for k in range(m):
-                    total += g[phi_at + j * m + k] * psi_t_x[k]
-                rate[j] = total
-            for j in range(m):
-                p_hat[j] = p_hat[j] - dt * rate[j]
+            _full_gradient_step(gains, b, n, m, psi_t_x, dt, rate, state)
         if integral:
             for i in range(n):
-                ie[i] = ie[i] + dt * e[i]
+                state[b, i] = state[b, i] + dt * rows[b, i]
         if bound_adaptive:
-            s[n + m] = b_hat + dt * (g[scalars + LAMBDA1] * xi * x_norm - g[scalars + LEAKAGE] * b_hat)   # (33)
-            decayed = epsilon * math.exp(-g[scalars + LAMBDA2] * dt)                                    # (34)
-            s[n + m + 1] = _larger(decayed, g[scalars + FLOOR])
+            state[b, n + m] = b_hat + dt * (gains[b, scalars + LAMBDA1] * xi * x_norm
+                                            - gains[b, scalars + LEAKAGE] * b_hat)                      # (33)
+            decayed = epsilon * math.exp(-gains[b, scalars + LAMBDA2] * dt)                            # (34)
+            state[b, n + m + 1] = _larger(decayed, gains[b, scalars + FLOOR])
+
+
+@njit_inline
+def _diagonal_gradient_step(g, b, n, m, psi_t_x, dt, state):
+    """P̂ ← P̂ − dt Φ Ψᵀx of (10) for a diagonal Φ."""
+    _, phi_at, _ = _offsets(n, m)
+    for j in range(m):
+        state[b, n + j] = state[b, n + j] - dt * (g[b, phi_at + j * m + j] * psi_t_x[j])
+
+
+@njit_inline
+def _full_gradient_step(g, b, n, m, psi_t_x, dt, rate, state):
+    """P̂ ← P̂ − dt Φ Ψᵀx of (10); ``rate`` (m,) scratch."""
+    _, phi_at, _ = _offsets(n, m)
+    for j in range(m):
+        total = 0.0
+        for k in range(m):
+            total += g[b, phi_at + j * m + k] * psi_t_x[k]
+        rate[j] = total
+    for j in range(m):
+        state[b, n + j] = state[b, n + j] - dt * rate[j]
 
 
 @njit
@@ -231,23 +279,24 @@ def classic_torque(errors, qdd_d, gains, kind, mass, coriolis, gravity, qd, inte
     shared = qdd_d.shape[0] == 1
     acceleration = np.empty(n)
     for b in range(size):
-        g, e, de, out = gains[b], errors[b, 0], errors[b, 1], internals[b]
         r = 0 if shared else b
         for i in range(n):
-            out[i], out[n + i], out[2 * n + i], out[3 * n + i] = e[i], de[i], 0.0, errors[b, 2, i]
+            internals[b, i], internals[b, n + i] = errors[b, 0, i], errors[b, 1, i]
+            internals[b, 2 * n + i], internals[b, 3 * n + i] = 0.0, errors[b, 2, i]
         if kind == PD_GRAVITY:
             for i in range(n):
-                out[4 * n + i] = -g[i] * e[i] - g[n + i] * de[i] + gravity[b, i]
+                feedback = -gains[b, i] * errors[b, 0, i] - gains[b, n + i] * errors[b, 1, i]
+                internals[b, 4 * n + i] = feedback + gravity[b, i]
         else:
             for i in range(n):
-                acceleration[i] = qdd_d[r, i] - g[n + i] * de[i] - g[i] * e[i]
+                acceleration[i] = qdd_d[r, i] - gains[b, n + i] * errors[b, 1, i] - gains[b, i] * errors[b, 0, i]
             for i in range(n):
                 inertial = mass[b, i, 0] * acceleration[0]
                 bias = coriolis[b, i, 0] * qd[b, 0]
                 for j in range(1, n):
                     inertial += mass[b, i, j] * acceleration[j]
                     bias += coriolis[b, i, j] * qd[b, j]
-                out[4 * n + i] = inertial + bias + gravity[b, i]
+                internals[b, 4 * n + i] = inertial + bias + gravity[b, i]
 
 
 # -- the paper arm: everything in one call ---------------------------------------------------
@@ -262,9 +311,10 @@ def two_link_adaptive_step(q, qd, q_d, qd_d, qdd_d, model, true_model, gains, st
     psi = np.empty((size, 2, 3))
     true_mass = np.empty((size, 2, 2))
     for b in range(size):
-        k, a = errors[b, 3], errors[b, 4]
-        two_link.regressor(model[b], q[b, 0], q[b, 1], qd[b, 0], qd[b, 1], k[0], k[1], a[0], a[1], psi[b])
-        if with_truth:
+        two_link.regressor(model[b], q[b, 0], q[b, 1], qd[b, 0], qd[b, 1], errors[b, 3, 0], errors[b, 3, 1],
+                           errors[b, 4, 0], errors[b, 4, 1], psi[b])
+    if with_truth:      # a loop of its own: in the regressor's loop, this branch slowed both
+        for b in range(size):
             m11, m12, m22 = two_link.mass(true_model[b], q[b, 1])
             true_mass[b, 0, 0], true_mass[b, 0, 1], true_mass[b, 1, 0], true_mass[b, 1, 1] = m11, m12, m12, m22
     adaptive_update(errors, psi, gains, state, truth, true_mass, kind, integral, with_truth, dt, internals)

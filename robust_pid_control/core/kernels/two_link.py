@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from robust_pid_control.core.kernels import njit
+from robust_pid_control.core.kernels import njit, njit_inline
 
 # p1, p2, p3 of (44); g; (m1 + m2) r1 and m2 r2 of G (41); g / r1 of Ψ (44); m2 r1 r2 of C (40).
 CONSTANTS = ("p1", "p2", "p3", "g", "g1", "g2", "g_over_r1", "h")
@@ -24,28 +24,28 @@ def constants_of(arm):
                      m2 * r1 * r2))
 
 
-@njit
+@njit_inline
 def mass(c, q2):
     """(M11, M12, M22) of (41) at q₂ (M21 = M12)."""
     c2 = math.cos(q2)
     return c[P1] + c[P2] + 2.0 * c[P3] * c2, c[P2] + c[P3] * c2, c[P2]
 
 
-@njit
+@njit_inline
 def coriolis(c, q2, v1, v2):
     """(C11, C12, C21, C22) of (40): [[−h q̇₂, −h (q̇₁ + q̇₂)], [h q̇₁, 0]], h = m2 r1 r2 sin q₂."""
     h = c[H] * math.sin(q2)
     return -h * v2, -h * (v1 + v2), h * v1, 0.0 * h
 
 
-@njit
+@njit_inline
 def gravity(c, q1, q2):
     """(G1, G2) of (41), cos q₁ in G1."""
     c12 = math.cos(q1 + q2)
     return c[GRAVITY] * (c[G1] * math.cos(q1) + c[G2] * c12), c[GRAVITY] * (c[G2] * c12)
 
 
-@njit
+@njit_inline
 def regressor(c, q1, q2, v1, v2, k1, k2, a1, a2, psi):
     """Ψ(q, q̇, q̇k, q̈k) of (44) into ``psi`` (2, 3), ψ₁₁ with cos q₁."""
     s2, c2 = math.sin(q2), math.cos(q2)
@@ -59,7 +59,7 @@ def regressor(c, q1, q2, v1, v2, k1, k2, a1, a2, psi):
     psi[1, 2] = v1 * k1 * s2 + a1 * c2 + g12
 
 
-@njit
+@njit_inline
 def acceleration(c, q1, q2, v1, v2, f1, f2):
     """q̈ = M⁻¹ (f − C q̇ − G) of eq. (1) for the net torque f = τ − u, by Cramer's rule."""
     c2, s2 = math.cos(q2), math.sin(q2)
@@ -106,7 +106,7 @@ def acceleration_batch(constants, q, qd, net_torque, out):
 TABULATED, AFFINE = 0, 1     # how the kernel gets u: given at the stage times, or u = c + k_e e + k_ė ė
 
 
-@njit
+@njit_inline
 def _disturbance(kind, table, affine, b, s, stage, e1, e2, de1, de2):
     """u (u1, u2) of scenario b at stage time ``stage`` (0: t0, 1: t0 + h/2, 2: t0 + h) of sub-step s."""
     if kind == AFFINE:
@@ -115,7 +115,7 @@ def _disturbance(kind, table, affine, b, s, stage, e1, e2, de1, de2):
     return table[b, s, stage, 0], table[b, s, stage, 1]
 
 
-@njit
+@njit_inline
 def _slope(c, kind, table, affine, b, s, stage, r, at, q1, q2, v1, v2, tau1, tau2):
     """q̈ of eq. (1) at one RK4 stage: u there (the errors against the reference r[at:at + 4]),
     then M⁻¹(τ − u − C q̇ − G)."""
