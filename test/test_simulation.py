@@ -8,10 +8,12 @@ import os
 import pickle
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from robust_pid_control.core import kernels
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
 from robust_pid_control.core.laws import make_law
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
@@ -490,3 +492,21 @@ def test_no_kernel_compiles_after_a_law_and_a_plant_are_built():
                             text=True, check=False, timeout=600)
     assert result.returncode == 0, result.stderr[-3000:]
     assert json.loads(result.stdout) == {}, "compiled during the steps: " + result.stdout
+
+
+def test_the_default_kernel_cache_is_one_per_version_of_all_kernel_sources(tmp_path, monkeypatch):
+    """numba invalidates a cached kernel when its own file changes, not when a kernel it calls from
+    another file does: the loop kernel (loop.py) would run an edited law (law_terms.py) as its old
+    machine code. The default cache directory is named for all the kernels' sources together."""
+    sources = Path(kernels.__file__).parent
+    copy = tmp_path / "kernels"
+    copy.mkdir()
+    for path in sources.glob("*.py"):
+        (copy / path.name).write_bytes(path.read_bytes())
+    assert kernels.sources_digest(copy) == kernels.sources_digest(sources)
+    law_terms_source = copy / "law_terms.py"
+    law_terms_source.write_text(law_terms_source.read_text().replace("x / layer", "x / (2.0 * layer)"))
+    assert kernels.sources_digest(copy) != kernels.sources_digest(sources)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    assert Path(kernels.default_cache_dir()) == tmp_path / "cache" / "robust_pid_control" / "numba" / \
+        kernels.sources_digest(sources)

@@ -10,23 +10,36 @@ loop of B paper arms over many steps (what ``simulate`` and a sweep's batches ru
 run (``core.metrics``).
 
 Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
-``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba``
-(``~/.cache/robust_pid_control/numba``) so that a read-only install tree (a colcon install, a
-system package) still caches; set ``NUMBA_CACHE_DIR`` to put it elsewhere. ``NUMBA_DISABLE_JIT=1``
+``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba/<digest>``
+(``~/.cache/robust_pid_control/numba/…``) so that a read-only install tree (a colcon install, a
+system package) still caches; set ``NUMBA_CACHE_DIR`` to put it elsewhere. ``<digest>`` is that of
+these kernels' sources (``sources_digest``): numba invalidates a cached kernel when its own file
+changes, not when a kernel it calls from another file does (the loop kernel inlines the laws), so
+an edited law would otherwise run its old machine code inside the loop. ``NUMBA_DISABLE_JIT=1``
 runs the same source as plain Python (debugging, coverage, mutation tools; slow).
 ``warm_up()`` compiles (or loads from the cache) every kernel: the nodes call it at start-up, so
 that no control step pays for compilation.
 """
 
+import hashlib
 import os
 import sys
 from pathlib import Path
 
 
+def sources_digest(directory=Path(__file__).parent):
+    """A digest of the kernel modules' sources in ``directory`` (names and bytes)."""
+    digest = hashlib.sha256()
+    for path in sorted(directory.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
+
+
 def default_cache_dir():
-    """Where compiled kernels are cached when ``NUMBA_CACHE_DIR`` is not set."""
+    """Where compiled kernels are cached when ``NUMBA_CACHE_DIR`` is not set: one directory per
+    version of the kernels' sources."""
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return str(Path(base) / "robust_pid_control" / "numba")
+    return str(Path(base) / "robust_pid_control" / "numba" / sources_digest())
 
 
 if not os.environ.get("NUMBA_CACHE_DIR"):
