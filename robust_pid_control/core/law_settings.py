@@ -90,9 +90,10 @@ def gain_matrix(key, value, law):
     else:
         raise GainError(f"{key} has {raw.size} entries: give {size} (diagonal), {size * size} "
                         f"(row-major {size}x{size} matrix) or 1 (the same for every parameter)")
-    if not np.all(np.isfinite(matrix)) or not np.allclose(matrix, matrix.T, rtol=0, atol=1e-12):
+    if not np.all(np.isfinite(matrix)) or not np.abs(matrix - matrix.T).max() <= 1e-12:
         raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite (not symmetric)")
-    smallest = np.linalg.eigvalsh(matrix).min()
+    # A diagonal Φ's eigenvalues are its entries (a sweep builds thousands of laws).
+    smallest = matrix.diagonal().min() if raw.size <= size else np.linalg.eigvalsh(matrix).min()
     if smallest <= 0:
         raise GainError(f"{key} = {matrix.tolist()}: must be symmetric positive definite "
                         f"(smallest eigenvalue {smallest:.3g} <= 0)")

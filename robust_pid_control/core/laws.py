@@ -103,7 +103,7 @@ class ControlLaw:
             row[scalars + BOUND:scalars + BOUND + 4] = self.bound
             row[scalars + DIAGONAL] = float(np.array_equal(self.phi, np.diag(np.diag(self.phi))))
             row[phi_at:phi_at + m * m] = self.phi.reshape(-1)
-            row[inverse_at:inverse_at + m * m] = np.linalg.inv(self.phi).reshape(-1)
+            row[inverse_at:inverse_at + m * m] = self.phi_inverse.reshape(-1)
             if self.bound_adaptive:
                 row[scalars + LAMBDA1], row[scalars + LAMBDA2] = self.lambda1, self.lambda2
                 row[scalars + FLOOR], row[scalars + LEAKAGE] = self.epsilon_floor, self.bound_leakage
@@ -206,7 +206,9 @@ class _AdaptiveLaw(ControlLaw):
 
     def _validate(self, s):
         super()._validate(s)
-        self.phi_inverse = np.linalg.inv(self.phi)
+        # Φ⁻¹ of V's p̃ᵀΦ⁻¹p̃: a diagonal Φ's is its reciprocal entries (a sweep builds thousands of laws).
+        diagonal = np.array_equal(self.phi, np.diag(np.diag(self.phi)))
+        self.phi_inverse = np.diag(1.0 / np.diag(self.phi)) if diagonal else np.linalg.inv(self.phi)
         self.p_hat0 = np.zeros(self.m) if self.p_hat0 is None else self.p_hat0      # [] = P̂(0) = 0
         if self.integral:
             self.ki = self.kd.copy() if self.ki is None else self.ki                # [] = K_I = K_D, (28)
