@@ -3,12 +3,15 @@ arm and a ghost at the reference pose differ where the run's tracking error does
 a missing GL context are one line."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from robust_pid_control.core.kernels import default_cache_dir
 
 pytest.importorskip("mujoco", reason="mujoco is optional: pip install mujoco")
 imageio = pytest.importorskip("imageio.v2", reason="imageio is optional: pip install imageio")
@@ -54,7 +57,9 @@ def test_render_refuses_another_format_before_running():
 
 
 def test_render_without_a_gl_context_names_the_mujoco_gl_to_try(tmp_path):
-    env = {"MUJOCO_GL": "osmesa", "PATH": "", "PYOPENGL_PLATFORM": "osmesa", "LD_LIBRARY_PATH": str(tmp_path)}
+    # No GL anywhere, but the numba cache kept: without it this run compiled every kernel anew (30 s).
+    env = {"MUJOCO_GL": "osmesa", "PATH": "", "PYOPENGL_PLATFORM": "osmesa", "LD_LIBRARY_PATH": str(tmp_path),
+           "NUMBA_CACHE_DIR": os.environ.get("NUMBA_CACHE_DIR") or default_cache_dir()}
     result = simulate("--render", str(tmp_path / "run.gif"), env=env)
     if result.returncode == 0:
         pytest.skip("OSMesa is installed here: no failing GL context to test")

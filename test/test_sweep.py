@@ -180,13 +180,21 @@ def test_the_envelope_on_a_whole_log_agrees_with_the_nodes_check_state_by_state(
         assert (None if breach is None else breach[0]) == expected, trial
 
 
-@pytest.mark.parametrize("law_index", [0, 1])
-def test_simulate_config_of_a_printed_scenario_reproduces_its_row(tmp_path, law_index):
-    spec_path = write_spec(tmp_path / "spec.yaml", {**SMALL, "factors": {
+@pytest.fixture(scope="module")
+def noisy_sweep(tmp_path_factory):
+    """The output directory of a small sweep with a random nominal r1 and sensor noise (2 workers)."""
+    directory = tmp_path_factory.mktemp("noisy_sweep")
+    spec_path = write_spec(directory / "spec.yaml", {**SMALL, "factors": {
         **SMALL["factors"], "nominal_error.r1": {"uniform": [-0.2, 0.2]}, "position_noise_sigma": {"values": [1e-4]}}})
-    out = tmp_path / "run"
+    out = directory / "run"
     result = sweep_cli(spec_path, "--output", out, "--workers", "2")
     assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.mark.parametrize("law_index", [0, 1])
+def test_simulate_config_of_a_printed_scenario_reproduces_its_row(tmp_path, noisy_sweep, law_index):
+    out = noisy_sweep
     row = rows(out)[4 * law_index + 3]
     printed = sweep_cli("--scenario", row["scenario_id"], out)
     assert printed.returncode == 0, printed.stderr
