@@ -166,15 +166,23 @@ def _add_weighted_squares(total, g, b, at, a, start, n):
 
 
 @njit_inline
-def lyapunov(g, b, n, m, errors, state, truth, mass, integral, bound_adaptive):
+def kinetic_terms(mass, errors, n, out):
+    """xᵀMx of (12)/(35) for each scenario: M (B, n, n), x of ``errors`` (B, 5n) rows. (A loop of
+    its own: inside the adaptation's loop the same arithmetic took ~70 ns per scenario.)"""
+    for b in range(out.shape[0]):
+        value = errors[b, 2 * n] * _mass_row(mass, b, 0, errors, 2 * n, n)
+        for i in range(1, n):
+            value += errors[b, 2 * n + i] * _mass_row(mass, b, i, errors, 2 * n, n)
+        out[b] = value
+
+
+@njit_inline
+def lyapunov(g, b, n, m, errors, state, truth, kinetic, integral, bound_adaptive):
     """V of (12) (known bound) / (35) (unknown bound) of scenario b at the state τ was computed
     for: ½ (xᵀMx + eᵀ(K_P + γK_D)e + ∫eᵀ(K_P + γK_I)∫e + p̃ᵀΦ⁻¹p̃ [+ b̃²/λ1 + ε²/λ2]); PD: no ∫e.
-    ``errors`` (B, 5n) as ``tracking_errors``' rows, ``state`` (B, S), ``mass`` (B, n, n)."""
+    ``errors`` (B, 5n) as ``tracking_errors``' rows, ``state`` (B, S), ``kinetic`` xᵀMx."""
     scalars = 5 * n
-    value = errors[b, 2 * n] * _mass_row(mass, b, 0, errors, 2 * n, n)
-    for i in range(1, n):
-        value += errors[b, 2 * n + i] * _mass_row(mass, b, i, errors, 2 * n, n)
-    value = _add_weighted_squares(value, g, b, 3 * n, errors, 0, n)                # eᵀ(K_P + γK_D)e
+    value = _add_weighted_squares(kinetic, g, b, 3 * n, errors, 0, n)              # eᵀ(K_P + γK_D)e
     value += parameter_term(g, b, n, m, state, b, n, truth)
     if integral:
         value += _add_weighted_squares(g[b, 4 * n] * state[b, 0] * state[b, 0], g, b, 4 * n + 1, state, 1,
@@ -200,6 +208,9 @@ def adaptive_update(errors, psi, gains, state, truth, true_mass, kind, integral,
     rows = errors.reshape((size, 5 * n))        # e, ė, x, q̇k, q̈k at columns 0, n, 2n, 3n, 4n
     psi_t_x = np.empty(m)
     rate = np.empty(m)
+    kinetic = np.empty(size)
+    if with_truth:
+        kinetic_terms(true_mass, rows, n, kinetic)
     for b in range(size):
         e_norm, de_norm = _norm(rows, b, 0, n), _norm(rows, b, n, n)
         ie_norm = _norm(state, b, 0, n) if integral else 0.0
@@ -229,7 +240,7 @@ def adaptive_update(errors, psi, gains, state, truth, true_mass, kind, integral,
             internals[b, at], internals[b, at + 1] = b_hat, epsilon
             at += 2
         if with_truth:
-            internals[b, at] = lyapunov(gains, b, n, m, rows, state, truth, true_mass, integral, bound_adaptive)
+            internals[b, at] = lyapunov(gains, b, n, m, rows, state, truth, kinetic[b], integral, bound_adaptive)
         # (10), forward Euler: P̂ ← P̂ − dt Φ Ψᵀx.
         for j in range(m):
             total = rows[b, 2 * n] * psi[b, 0, j]
