@@ -166,8 +166,17 @@ def test_the_envelope_on_a_whole_log_agrees_with_the_nodes_check_state_by_state(
         q = q_d + rng.normal(scale=0.3, size=(steps, 2)) * (rng.random((steps, 1)) < 0.99)
         qd = rng.normal(scale=8.0, size=(steps, 2))
         tau = np.where(rng.random((steps, 2)) < 0.05 * (trial % 4), 2000.0, rng.normal(size=(steps, 2)))
+        if trial % 3 == 0:      # a NaN state breaks the envelope; a NaN torque is not pinned
+            q[rng.integers(1, steps), rng.integers(2)] = np.nan
+            tau[rng.integers(steps), 0] = np.nan
+        if trial % 2:           # a scenario's columns of a batch's (N, B, n) records: strided
+            q, qd = (np.stack([np.zeros_like(a), a], axis=1)[:, 1] for a in (q, qd))
         limits = [(3.0 * rng.random(), 30.0 * rng.random() + 20, 0.02 * rng.random())[i] * (trial % 5 != i)
                   for i in range(3)]
+        if trial % 8 == 7:      # pinned for exactly the allowed time, then one period more
+            limits = [0.0, 0.0, 10 * period_ns * 1e-9]
+            tau[:] = 0.0
+            tau[20:30, 0] = tau[50:61, 1] = 2000.0
         envelope = envelope_from(*limits, (2000.0, 2000.0), ("joint1", "joint2"))
         expected = None
         for k in range(1, steps):

@@ -12,6 +12,7 @@ import numpy as np
 
 from robust_pid_control.core import config
 from robust_pid_control.core.consistency import estimate_summary
+from robust_pid_control.core.kernels.envelope_scan import first_breach
 from robust_pid_control.core.metrics import METRIC_NAMES
 from robust_pid_control.core.offline import run_offline, summarize
 from robust_pid_control.core.simulation import DivergenceError
@@ -60,22 +61,17 @@ def summary_values(summary):
 
 def envelope_breach(envelope, period_ns, q, qd, q_d, tau):
     """(t s, reason) of the first state k >= 1 outside ``envelope`` (a ``SafetyEnvelope``), or None:
-    ``SafetyEnvelope.check`` on the whole log at once — state k = (q, q̇)[k] against q_d[k], with
-    the torque tau[k − 1] applied over the period before it (test_sweep.py checks the two agree)."""
-    broken = np.zeros(len(q), dtype=bool)
-    if envelope.max_tracking_error:
-        broken[1:] |= ~(np.abs(q[1:] - q_d[1:]) <= envelope.max_tracking_error).all(axis=1)
-    if envelope.max_velocity:
-        broken[1:] |= ~(np.abs(qd[1:]) <= envelope.max_velocity).all(axis=1)
-    if envelope.max_saturated_ns:
-        pinned = np.zeros(len(q), dtype=bool)
-        pinned[1:] = (np.abs(tau[:-1]) >= np.asarray(envelope.effort_limit)).any(axis=1)
-        # Length of the run of pinned states ending at k (0 where not pinned).
-        starts = np.maximum.accumulate(np.where(pinned, 0, np.arange(len(q))))
-        broken |= pinned & ((np.arange(len(q)) - starts) * period_ns > envelope.max_saturated_ns)
-    if not broken.any():
+    ``SafetyEnvelope.check`` on the whole log at once (``kernels.envelope_scan``) — state k = (q, q̇)[k]
+    against q_d[k], with the torque tau[k − 1] applied over the period before it (test_sweep.py
+    checks the two agree)."""
+    effort_limit = np.asarray(envelope.effort_limit, dtype=float)
+    if envelope.max_saturated_ns and effort_limit.shape != (q.shape[1],):
+        raise ValueError(f"effort_limit = {effort_limit.tolist()}: the saturation check needs one per joint "
+                         f"({q.shape[1]})")
+    k = first_breach(q, qd, q_d, tau, float(envelope.max_tracking_error), float(envelope.max_velocity), effort_limit,
+                     int(envelope.max_saturated_ns), int(period_ns))
+    if k < 0:
         return None
-    k = int(np.argmax(broken))
     return k * period_ns * 1e-9, "safety envelope broken (max_tracking_error, max_velocity or max_saturated_time)"
 
 
