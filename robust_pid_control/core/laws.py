@@ -101,7 +101,7 @@ class ControlLaw:
                 row[ie_weight_at:ie_weight_at + n] = self.kp + self.gamma * self.ki
             row[e_weight_at:e_weight_at + n] = self.kp + self.gamma * self.kd
             row[scalars + BOUND:scalars + BOUND + 4] = self.bound
-            row[scalars + DIAGONAL] = float(np.array_equal(self.phi, np.diag(np.diag(self.phi))))
+            row[scalars + DIAGONAL] = float(self.phi_diagonal)
             row[phi_at:phi_at + m * m] = self.phi.reshape(-1)
             row[inverse_at:inverse_at + m * m] = self.phi_inverse.reshape(-1)
             if self.bound_adaptive:
@@ -207,8 +207,8 @@ class _AdaptiveLaw(ControlLaw):
     def _validate(self, s):
         super()._validate(s)
         # Φ⁻¹ of V's p̃ᵀΦ⁻¹p̃: a diagonal Φ's is its reciprocal entries (a sweep builds thousands of laws).
-        diagonal = np.array_equal(self.phi, np.diag(np.diag(self.phi)))
-        self.phi_inverse = np.diag(1.0 / np.diag(self.phi)) if diagonal else np.linalg.inv(self.phi)
+        self.phi_diagonal = np.array_equal(self.phi, np.diag(np.diag(self.phi)))
+        self.phi_inverse = np.diag(1.0 / np.diag(self.phi)) if self.phi_diagonal else np.linalg.inv(self.phi)
         self.p_hat0 = np.zeros(self.m) if self.p_hat0 is None else self.p_hat0      # [] = P̂(0) = 0
         if self.integral:
             self.ki = self.kd.copy() if self.ki is None else self.ki                # [] = K_I = K_D, (28)
