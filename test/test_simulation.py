@@ -457,7 +457,6 @@ def test_a_diverging_loop_stops_with_the_same_error_in_the_kernel_and_per_step()
 NO_COMPILE_PROBE = """
 import json, numba
 import numpy as np
-from robust_pid_control.core import kernels
 from robust_pid_control.core.config import loop_parameters
 from robust_pid_control.core.offline import build_loop, experiment_parameters
 loops = [build_loop(loop_parameters(experiment_parameters(law, robot=robot, duration_s=0.01, command_delay=delay)),

@@ -12,6 +12,10 @@ matters") to errors of several rad with the torque at ±effort_limit.
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from robust_pid_control.core.kernels.envelope_scan import first_breach
+
 
 @dataclass
 class SafetyEnvelope:
@@ -48,6 +52,18 @@ class SafetyEnvelope:
                                     f"{self.saturated_ns * 1e-9:.4g} s",
                                     f"max_saturated_time = {self.max_saturated_ns * 1e-9:g} s")
         return None
+
+    def first_breach(self, period_ns, q, qd, q_d, tau):
+        """k of the first state k >= 1 of a whole run that ``check`` would stop, or None: state k =
+        (q, q̇)[k] against q_d[k] with tau[k − 1] applied before it, arrays (N, n), from a fresh
+        envelope (nothing pinned before state 1; ``kernels.envelope_scan``, one pass)."""
+        effort_limit = np.asarray(self.effort_limit, dtype=float)
+        if self.max_saturated_ns and effort_limit.shape != (q.shape[1],):
+            raise ValueError(f"effort_limit = {effort_limit.tolist()}: the saturation check needs one per joint "
+                             f"({q.shape[1]})")
+        k = first_breach(q, qd, q_d, tau, float(self.max_tracking_error), float(self.max_velocity), effort_limit,
+                         int(self.max_saturated_ns), int(period_ns))
+        return None if k < 0 else k
 
     @staticmethod
     def _broken(t_ns, what, limit):

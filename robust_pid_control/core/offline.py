@@ -124,13 +124,10 @@ def _envelope_check(envelope, trajectory, period_ns):
         previous[:] = [tau.tolist()]
 
     def quiet(q, qd, tau, q_d):
-        """True when no state of a whole run (arrays (N, n)) comes near a limit, so that every
-        ``check`` would return None (NaN is never quiet): simulate_loop then skips the calls."""
-        with np.errstate(invalid="ignore"):
-            return bool((not envelope.max_tracking_error or np.all(np.abs(q - q_d)[1:] <= envelope.max_tracking_error))
-                        and (not envelope.max_velocity or np.all(np.abs(qd[1:]) <= envelope.max_velocity))
-                        and (not envelope.max_saturated_ns
-                             or np.all(np.abs(tau[:-1]) < np.asarray(envelope.effort_limit, dtype=float))))
+        """True when no state of a whole run (arrays (N, n)) breaks the envelope, so that every
+        ``check`` would return None (NaN breaks it): simulate_loop then skips the calls."""
+        return envelope.first_breach(period_ns, q, qd, q_d, tau) is None
+
     check.quiet = quiet
     return check
 

@@ -8,11 +8,8 @@ kept): the time and the reason are in ``divergence_time_s`` and ``failure``."""
 import math
 import warnings
 
-import numpy as np
-
 from robust_pid_control.core import config
 from robust_pid_control.core.consistency import estimate_summary
-from robust_pid_control.core.kernels.envelope_scan import first_breach
 from robust_pid_control.core.metrics import METRIC_NAMES
 from robust_pid_control.core.offline import run_offline, summarize
 from robust_pid_control.core.simulation import DivergenceError
@@ -61,16 +58,10 @@ def summary_values(summary):
 
 def envelope_breach(envelope, period_ns, q, qd, q_d, tau):
     """(t s, reason) of the first state k >= 1 outside ``envelope`` (a ``SafetyEnvelope``), or None:
-    ``SafetyEnvelope.check`` on the whole log at once (``kernels.envelope_scan``) — state k = (q, q̇)[k]
-    against q_d[k], with the torque tau[k − 1] applied over the period before it (test_sweep.py
-    checks the two agree)."""
-    effort_limit = np.asarray(envelope.effort_limit, dtype=float)
-    if envelope.max_saturated_ns and effort_limit.shape != (q.shape[1],):
-        raise ValueError(f"effort_limit = {effort_limit.tolist()}: the saturation check needs one per joint "
-                         f"({q.shape[1]})")
-    k = first_breach(q, qd, q_d, tau, float(envelope.max_tracking_error), float(envelope.max_velocity), effort_limit,
-                     int(envelope.max_saturated_ns), int(period_ns))
-    if k < 0:
+    ``SafetyEnvelope.first_breach`` of the whole log — state k = (q, q̇)[k] against q_d[k], with the
+    torque tau[k − 1] applied over the period before it (test_sweep.py checks it agrees with ``check``)."""
+    k = envelope.first_breach(period_ns, q, qd, q_d, tau)
+    if k is None:
         return None
     return k * period_ns * 1e-9, "safety envelope broken (max_tracking_error, max_velocity or max_saturated_time)"
 
