@@ -251,9 +251,10 @@ class DisturbanceBatch:
         self.uses_errors = any(getattr(d, "uses_errors", True) for d in self.items)
         self.kind = kinds.pop() if len(kinds) == 1 else None
         if self.kind is not None and issubclass(self.kind, AffineDisturbance):
+            # Float C arrays whatever the disturbances were built from: the types kernels.warm_up compiled.
             self.constant = np.array([d.constant for d in self.items], dtype=float)
-            self.error_gain = np.array([d.error_gain for d in self.items])[:, None]
-            self.velocity_error_gain = np.array([d.velocity_error_gain for d in self.items])[:, None]
+            self.error_gain = np.array([[d.error_gain] for d in self.items], dtype=float)
+            self.velocity_error_gain = np.array([[d.velocity_error_gain] for d in self.items], dtype=float)
         elif self.kind is SinusoidalDisturbance:
             self.amplitude = np.array([d.amplitude for d in self.items], dtype=float)
             self.omega = np.array([d.omega for d in self.items])[:, None]
@@ -361,10 +362,9 @@ def _rk4_stages(model, disturbance, trajectory, plan, t_ns, q, qd, tau):
     with_errors = trajectory is not None and disturbance.uses_errors
     affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
     unused_rows, unused_column, unused_joints = np.zeros((size, n)), np.zeros((size, 1)), np.zeros(n)
-    # Float C arrays whatever the disturbance was built from: the types kernels.warm_up compiled.
-    constant, error_gain, velocity_error_gain = (tuple(np.ascontiguousarray(a, dtype=float) for a in (
-        disturbance.constant, disturbance.error_gain, disturbance.velocity_error_gain)) if affine else
-        (unused_rows, unused_column, unused_column))
+    constant, error_gain, velocity_error_gain = ((disturbance.constant, disturbance.error_gain,
+                                                  disturbance.velocity_error_gain) if affine else
+                                                 (unused_rows, unused_column, unused_column))
     u_kind = rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U
     velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
     point, velocity, net_torque, q_out, qd_out = (np.empty((size, n)) for _ in range(5))
