@@ -8,7 +8,7 @@ loop of B paper arms over many steps (what ``simulate`` and a sweep's batches ru
 ``consistency`` the per-link pseudo-inertia work of the consistent adaptations (issue 24);
 ``rk4_stages`` the RK4 around a model's own q̈ (Pinocchio); ``run_metrics`` the measures of a
 run (``core.metrics``); ``envelope_scan`` a whole run's first state outside arm_sim's safety
-envelope (a sweep's rows).
+envelope (``SafetyEnvelope.first_breach``).
 
 Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
 ``NUMBA_CACHE_DIR``, which defaults here to ``$XDG_CACHE_HOME/robust_pid_control/numba/<digest>``
