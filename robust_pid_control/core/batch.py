@@ -321,6 +321,18 @@ class PlantKernel:
         self.no_reference = np.zeros((substeps, 12))
         self.zero_table = np.zeros((size, substeps, 3, 2))
         self.affine = disturbance.affine_rows if disturbance.kernel_kind == two_link.AFFINE else np.zeros((size, 4))
+        self._workspace = {}
+
+    def workspace(self, size, n):
+        """Scratch arrays of ``rk4_stages_step`` for B = ``size`` states of n joints, kept between
+        steps (a plant's own: nodes and runs in other threads have theirs)."""
+        work = self._workspace.get((size, n))
+        if work is None:
+            work = self._workspace[(size, n)] = {
+                "unused_rows": np.zeros((size, n)), "unused_column": np.zeros((size, 1)),
+                "unused_joints": np.zeros(n), "velocities": np.empty((4, size, n)), "slopes": np.empty((4, size, n)),
+                "point": np.empty((size, n)), "velocity": np.empty((size, n)), "net_torque": np.empty((size, n))}
+        return work
 
     def step(self, t_ns, trajectory, q, qd, tau):
         """``rk4_step`` of (B, 2) float arrays."""
@@ -351,28 +363,34 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
     kernel = kernel or PlantKernel(model, disturbance, substeps, period_ns)
     if kernel.available and (trajectory is not None or disturbance.kernel_kind != two_link.AFFINE):
         return kernel.step(t_ns, trajectory, q, qd, tau)
-    return _rk4_stages(model, disturbance, trajectory, kernel.plan, t_ns, q, qd, tau)
+    return rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau)
 
 
-def _rk4_stages(model, disturbance, trajectory, plan, t_ns, q, qd, tau):
+def rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau, stage_reference=None):
     """``rk4_step`` for models whose q̈ comes from their own ``forward_dynamics`` (Pinocchio):
-    ``kernels.rk4_stages`` makes each stage's point and τ − u, the model its q̈."""
+    ``kernels.rk4_stages`` makes each stage's point and τ − u, the model its q̈. The reference
+    at the stage times is sampled here, or given: ``stage_reference`` (S, 4, 2, n), (q_d, q̇_d) per
+    sub-step and stage (``core.model_loop`` samples a run's at once)."""
     q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
     size, n = q.shape
     with_errors = trajectory is not None and disturbance.uses_errors
     affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
-    unused_rows, unused_column, unused_joints = np.zeros((size, n)), np.zeros((size, 1)), np.zeros(n)
+    work = kernel.workspace(size, n)
+    unused_rows, unused_column, unused_joints = work["unused_rows"], work["unused_column"], work["unused_joints"]
     constant, error_gain, velocity_error_gain = ((disturbance.constant, disturbance.error_gain,
                                                   disturbance.velocity_error_gain) if affine else
                                                  (unused_rows, unused_column, unused_column))
     u_kind = rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U
-    velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
-    point, velocity, net_torque, q_out, qd_out = (np.empty((size, n)) for _ in range(5))
-    for t0, h, half, sixth, t_half, t_end in plan:
+    velocities, slopes, point, velocity, net_torque = (work[name] for name in _STAGE_ARRAYS)
+    for substep, (t0, h, half, sixth, t_half, t_end) in enumerate(kernel.plan):
         for stage, offset in enumerate((t0, t_half, t_half, t_end)):
             stage_ns = t_ns + offset
-            reference, reference_velocity = (trajectory.sample_ns(stage_ns)[:2] if with_errors
-                                             else (unused_joints, unused_joints))
+            if not with_errors:
+                reference = reference_velocity = unused_joints
+            elif stage_reference is None:
+                reference, reference_velocity = trajectory.sample_ns(stage_ns)[:2]
+            else:
+                reference, reference_velocity = stage_reference[substep, stage]
             given = unused_rows if with_errors else np.ascontiguousarray(disturbance(stage_ns * 1e-9, None, None),
                                                                          dtype=float)
             rk4_stages.stage_point(stage, h, half, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
@@ -381,9 +399,13 @@ def _rk4_stages(model, disturbance, trajectory, plan, t_ns, q, qd, tau):
             if with_errors and not affine:      # mixed kinds: each one's u of the errors at this point
                 net_torque = tau - disturbance(stage_ns * 1e-9, point - reference, velocity - reference_velocity)
             slopes[stage] = model.forward_dynamics(point, velocity, net_torque)
+        q_out, qd_out = np.empty((size, n)), np.empty((size, n))      # fresh: callers keep the states
         rk4_stages.combine(sixth, q, qd, velocities, slopes, q_out, qd_out)
-        q, qd = q_out.copy(), qd_out.copy()
+        q, qd = q_out, qd_out
     return q, qd
+
+
+_STAGE_ARRAYS = ("velocities", "slopes", "point", "velocity", "net_torque")
 
 
 class LoopRun:

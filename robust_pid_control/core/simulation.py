@@ -26,6 +26,7 @@ from robust_pid_control.core.batch import (
 )
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.loop import BAD_STATE, BAD_TORQUE
+from robust_pid_control.core.model_loop import model_loop_runs, run_model_loop
 from robust_pid_control.core.reference import NS_PER_S
 
 
@@ -328,13 +329,19 @@ def _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_s
     law, trajectory = controller.law, controller.trajectory
     law_batch = law.batch()
     plant_kernel = plant.kernel(period_ns)[6]
-    if trajectory is not plant.trajectory or not loop_kernel_runs(law_batch, plant_kernel, trajectory):
+    if trajectory is not plant.trajectory:
+        return None
+    if loop_kernel_runs(law_batch, plant_kernel, trajectory):
+        runner = run_loop
+    elif model_loop_runs(law_batch, plant_kernel, trajectory):
+        runner = run_model_loop
+    else:
         return None
     limits = [None if limit is None else limit[None] for limit in (controller.effort_limit, plant.effort_limit)]
     try:
-        run = run_loop(law_batch, plant_kernel, trajectory, [q0], [qd0], period_ns, steps, [plant.sensor_noise],
-                          *limits, state_limit=float(plant.state_limit),
-                          dt_first=controller.default_period_ns * 1e-9, stop=True, internals=True)
+        run = runner(law_batch, plant_kernel, trajectory, [q0], [qd0], period_ns, steps, [plant.sensor_noise],
+                     *limits, state_limit=float(plant.state_limit), dt_first=controller.default_period_ns * 1e-9,
+                     stop=True, internals=True)
     except (ValueError, OverflowError):     # math.cos(inf) without JIT
         raise DivergenceError(f"the arm's state diverged (a non-finite value) within {steps * period_ns * 1e-9:.4f} "
                               "s: the loop is unstable — raise the control rate or lower the gains") from None

@@ -13,12 +13,12 @@ run raises there), else a diverged scenario is carried on (its values are then m
 
 import numpy as np
 
-from robust_pid_control.core.kernels import law_terms, njit, two_link
+from robust_pid_control.core.kernels import law_terms, njit, njit_inline, two_link
 
 FINE, BAD_TORQUE, BAD_STATE = 0, 1, 2
 
 
-@njit
+@njit_inline
 def _clip(tau, limit):
     for b in range(tau.shape[0]):
         for i in range(tau.shape[1]):
@@ -28,6 +28,55 @@ def _clip(tau, limit):
                 tau[b, i] = -bound
             elif value > bound:
                 tau[b, i] = bound
+
+
+@njit_inline
+def measure(k, q, qd, noisy, noise, sigma, measured_q, measured_qd):
+    """The measured state of step k (of ``noise``'s rows): q + σ_q z, q̇ + σ_q̇ z where noisy."""
+    size, n = q.shape
+    for b in range(size):
+        for i in range(n):
+            if noisy[b]:
+                measured_q[b, i] = q[b, i] + sigma[b, 0] * noise[b, k, i]
+                measured_qd[b, i] = qd[b, i] + sigma[b, 1] * noise[b, k, n + i]
+            else:
+                measured_q[b, i], measured_qd[b, i] = q[b, i], qd[b, i]
+
+
+@njit_inline
+def take_torque(step, internals, controller_limit, plant_limit, tau, diverged_step, diverged_kind):
+    """τ (B, n) of the law's internals (columns 4n:5n), clipped at the controller's and then the
+    plant's effort limits; a non-finite τ marks its scenario diverged at ``step`` (BAD_TORQUE).
+    Returns whether one did."""
+    size, n = tau.shape
+    found = False
+    for b in range(size):
+        for i in range(n):
+            tau[b, i] = internals[b, 4 * n + i]
+            if not np.isfinite(tau[b, i]) and diverged_step[b] < 0:
+                diverged_step[b], diverged_kind[b] = step, BAD_TORQUE
+                found = True
+    if controller_limit.shape[0]:
+        _clip(tau, controller_limit)
+    if plant_limit.shape[0]:
+        _clip(tau, plant_limit)
+    return found
+
+
+@njit_inline
+def mark_state(step, q, qd, state_limit, diverged_step, diverged_kind):
+    """A state out of range (or NaN) marks its scenario diverged at ``step`` (BAD_STATE).
+    Returns whether one did."""
+    size, n = q.shape
+    found = False
+    for b in range(size):
+        fine = True
+        for i in range(n):
+            fine = fine and abs(q[b, i]) < state_limit and abs(qd[b, i]) < state_limit
+        if not fine and diverged_step[b] < 0:
+            diverged_step[b], diverged_kind[b] = step, BAD_STATE
+            found = True
+    return found
 
 
 @njit
@@ -49,13 +98,7 @@ def closed_loop(first_step, q, qd, law_kind, integral, with_truth, law_model, tr
     width = record_internals.shape[2]
     internals = np.empty((size, width))
     for k in range(reference.shape[0]):
-        for b in range(size):
-            for i in range(2):
-                if noisy[b]:
-                    measured_q[b, i] = q[b, i] + sigma[b, 0] * noise[b, k, i]
-                    measured_qd[b, i] = qd[b, i] + sigma[b, 1] * noise[b, k, 2 + i]
-                else:
-                    measured_q[b, i], measured_qd[b, i] = q[b, i], qd[b, i]
+        measure(k, q, qd, noisy, noise, sigma, measured_q, measured_qd)
         r = reference[k]
         step_dt = dt_first if first_step + k == 0 else dt
         if adaptive:
@@ -64,35 +107,25 @@ def closed_loop(first_step, q, qd, law_kind, integral, with_truth, law_model, tr
         else:
             law_terms.two_link_classic_step(measured_q, measured_qd, r[0:1], r[1:2], r[2:3], law_model, gains, state,
                                             law_kind, internals)
-        halt = False
-        for b in range(size):
-            for i in range(2):
-                tau[b, i] = internals[b, 8 + i]
-                if not np.isfinite(tau[b, i]) and diverged_step[b] < 0:
-                    diverged_step[b], diverged_kind[b] = first_step + k, BAD_TORQUE
-                    halt = stop
-        if halt:
+        if take_torque(first_step + k, internals, controller_limit, plant_limit, tau, diverged_step, diverged_kind) \
+                and stop:
             return k
-        if controller_limit.shape[0]:
-            _clip(tau, controller_limit)
-        if plant_limit.shape[0]:
-            _clip(tau, plant_limit)
         record_q[k], record_qd[k], record_tau[k], record_internals[k] = q, qd, tau, internals
         two_link.rk4(plant_model, q, qd, tau, steps, stage_reference[k], disturbance_kind,
                      table[:, min(k, table.shape[1] - 1)], affine, q_next, qd_next)
         q[:], qd[:] = q_next, qd_next
-        for b in range(size):
-            if not (abs(q[b, 0]) < state_limit and abs(q[b, 1]) < state_limit and abs(qd[b, 0]) < state_limit
-                    and abs(qd[b, 1]) < state_limit) and diverged_step[b] < 0:
-                diverged_step[b], diverged_kind[b] = first_step + k, BAD_STATE
-                halt = stop
-        if halt:
+        if mark_state(first_step + k, q, qd, state_limit, diverged_step, diverged_kind) and stop:
             return k + 1
     return reference.shape[0]
 
 
 def warm_up():
-    """Compile for the argument types ``core.loop`` passes."""
+    """Compile for the argument types ``core.batch.run_loop`` and ``core.model_loop`` pass."""
+    rows, never = np.zeros((1, 2)), np.full(1, -1)
+    measure(0, rows, rows, np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 4)), rows, np.empty((1, 2)), np.empty((1, 2)))
+    take_torque(0, np.zeros((1, 10)), np.zeros((0, 2)), np.zeros((0, 2)), np.empty((1, 2)), never,
+                np.zeros(1, dtype=np.int64))
+    mark_state(0, rows, rows, 1e6, never, np.zeros(1, dtype=np.int64))
     constants = np.ones((1, len(two_link.CONSTANTS)))
     n, m = 2, 3
     gains = np.ones((1, law_terms.gains_layout(n, m)[-1]))
