@@ -58,9 +58,13 @@ class ModelBatch:
     def coriolis_matrix(self, q, qd):
         return self._each("coriolis_matrix", q, qd)
 
-    def forward_dynamics(self, q, qd, net_torque):
-        """q̈ (B, n) of eq. (1) for net torques τ − u (B, n)."""
-        return self._each("forward_dynamics", q, qd, net_torque)
+    def forward_dynamics(self, q, qd, net_torque, out=None):
+        """q̈ (B, n) of eq. (1) for net torques τ − u (B, n), into ``out`` when given."""
+        accelerations = self._each("forward_dynamics", q, qd, net_torque)
+        if out is None:
+            return accelerations
+        out[:] = accelerations
+        return out
 
 
 class SingleModelBatch(ModelBatch):
@@ -83,8 +87,12 @@ class SingleModelBatch(ModelBatch):
     def coriolis_matrix(self, q, qd):
         return _one(self.model.coriolis_matrix(q[0], qd[0]))
 
-    def forward_dynamics(self, q, qd, net_torque):
-        return _one(self.model.forward_dynamics(q[0], qd[0], net_torque[0]))
+    def forward_dynamics(self, q, qd, net_torque, out=None):
+        acceleration = self.model.forward_dynamics(q[0], qd[0], net_torque[0])
+        if out is None:
+            return _one(acceleration)
+        out[0] = acceleration
+        return out
 
 
 class TwoLinkBatch(ModelBatch):
@@ -116,9 +124,9 @@ class TwoLinkBatch(ModelBatch):
     def gravity_vector(self, q):
         return self._terms(q, np.zeros_like(q))[2]
 
-    def forward_dynamics(self, q, qd, net_torque):
+    def forward_dynamics(self, q, qd, net_torque, out=None):
         """q̈ = M⁻¹(f − C q̇ − G) of eq. (1) by Cramer's rule."""
-        out = np.empty((len(q), 2))
+        out = np.empty((len(q), 2)) if out is None else out
         two_link.acceleration_batch(self.constants, *map(np.ascontiguousarray, (q, qd, net_torque)), out)
         return out
 
@@ -398,7 +406,7 @@ def rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau, st
                                    net_torque)
             if with_errors and not affine:      # mixed kinds: each one's u of the errors at this point
                 net_torque = tau - disturbance(stage_ns * 1e-9, point - reference, velocity - reference_velocity)
-            slopes[stage] = model.forward_dynamics(point, velocity, net_torque)
+            model.forward_dynamics(point, velocity, net_torque, slopes[stage])
         q_out, qd_out = np.empty((size, n)), np.empty((size, n))      # fresh: callers keep the states
         rk4_stages.combine(sixth, q, qd, velocities, slopes, q_out, qd_out)
         q, qd = q_out, qd_out
