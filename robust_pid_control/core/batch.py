@@ -74,6 +74,8 @@ class SingleModelBatch(ModelBatch):
     def __init__(self, models):
         super().__init__(models)
         self.model = self.models[0]
+        # A model's q̈ written straight into a row (a URDF arm's; else its forward_dynamics copied in).
+        self._forward_dynamics_into = getattr(self.model, "forward_dynamics_into", None)
 
     def regressor(self, q, qd, qd_k, qdd_k):
         return _one(self.model.regressor(q[0], qd[0], qd_k[0], qdd_k[0]))
@@ -88,10 +90,12 @@ class SingleModelBatch(ModelBatch):
         return _one(self.model.coriolis_matrix(q[0], qd[0]))
 
     def forward_dynamics(self, q, qd, net_torque, out=None):
-        acceleration = self.model.forward_dynamics(q[0], qd[0], net_torque[0])
         if out is None:
-            return _one(acceleration)
-        out[0] = acceleration
+            return _one(self.model.forward_dynamics(q[0], qd[0], net_torque[0]))
+        if self._forward_dynamics_into is None:
+            out[0] = self.model.forward_dynamics(q[0], qd[0], net_torque[0])
+        else:
+            self._forward_dynamics_into(q[0], qd[0], net_torque[0], out[0])
         return out
 
 
@@ -186,6 +190,7 @@ class LawBatch:
                                                else np.full(len(law.bregman_gain), law.projection_floor)
                                                for _, law in consistent]) if consistent else None
         self._bregman_lyapunov = self.with_truth and bool(self._bregman.any())
+        self._errors = np.empty((self.size, 5, self.n))      # step's scratch: e, ė, x, q̇k, q̈k
 
     def load(self, laws):
         """The laws' state rows into the batch."""
@@ -219,7 +224,9 @@ class LawBatch:
                 law_terms.two_link_classic_step(q, qd, q_d, qd_d, qdd_d, self.model.constants, self.gains, self.state,
                                                 self.kind, internals)
             return internals
-        errors = np.empty((len(q), 5, self.n))
+        errors = self._errors
+        if errors.shape[0] != len(q):
+            errors = self._errors = np.empty((len(q), 5, self.n))
         law_terms.tracking_errors(q, qd, q_d, qd_d, qdd_d, self.gains, self.state, self.integral, errors)
         model = self.model
         if self.adaptive:
@@ -329,18 +336,29 @@ class PlantKernel:
         self.no_reference = np.zeros((substeps, 12))
         self.zero_table = np.zeros((size, substeps, 3, 2))
         self.affine = disturbance.affine_rows if disturbance.kernel_kind == two_link.AFFINE else np.zeros((size, 4))
-        self._workspace = {}
+        # rk4_stages_step's plan: (h, h/2, h/6, ((stage, its time offset), ...)) per sub-step.
+        self.stage_plan = [(h, half, sixth, ((0, t0), (1, t_half), (2, t_half), (3, t_end)))
+                           for t0, h, half, sixth, t_half, t_end in self.plan]
+        self._stage_arguments = {}
 
-    def workspace(self, size, n):
-        """Scratch arrays of ``rk4_stages_step`` for B = ``size`` states of n joints, kept between
+    def stage_arguments(self, size, n, with_errors):
+        """``rk4_stages_step``'s u arguments for this disturbance (affine in the errors inside the
+        kernel, else given) and its scratch arrays for B = ``size`` states of n joints, kept between
         steps (a plant's own: nodes and runs in other threads have theirs)."""
-        work = self._workspace.get((size, n))
-        if work is None:
-            work = self._workspace[(size, n)] = {
-                "unused_rows": np.zeros((size, n)), "unused_column": np.zeros((size, 1)),
-                "unused_joints": np.zeros(n), "velocities": np.empty((4, size, n)), "slopes": np.empty((4, size, n)),
-                "point": np.empty((size, n)), "velocity": np.empty((size, n)), "net_torque": np.empty((size, n))}
-        return work
+        key = (size, n, with_errors)
+        arguments = self._stage_arguments.get(key)
+        if arguments is None:
+            disturbance = self.disturbance
+            affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
+            unused_rows, unused_column = np.zeros((size, n)), np.zeros((size, 1))
+            velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
+            arguments = self._stage_arguments[key] = (
+                rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U,
+                *((disturbance.constant, disturbance.error_gain, disturbance.velocity_error_gain) if affine
+                  else (unused_rows, unused_column, unused_column)),
+                unused_rows, np.zeros(n), velocities, slopes, list(slopes), np.empty((size, n)), np.empty((size, n)),
+                np.empty((size, n)))
+        return arguments
 
     def step(self, t_ns, trajectory, q, qd, tau):
         """``rk4_step`` of (B, 2) float arrays."""
@@ -371,49 +389,43 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
     kernel = kernel or PlantKernel(model, disturbance, substeps, period_ns)
     if kernel.available and (trajectory is not None or disturbance.kernel_kind != two_link.AFFINE):
         return kernel.step(t_ns, trajectory, q, qd, tau)
+    q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
     return rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau)
 
 
 def rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau, stage_reference=None):
-    """``rk4_step`` for models whose q̈ comes from their own ``forward_dynamics`` (Pinocchio):
-    ``kernels.rk4_stages`` makes each stage's point and τ − u, the model its q̈. The reference
-    at the stage times is sampled here, or given: ``stage_reference`` (S, 4, 2, n), (q_d, q̇_d) per
-    sub-step and stage (``core.model_loop`` samples a run's at once)."""
-    q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
+    """``rk4_step`` of float C arrays for models whose q̈ comes from their own ``forward_dynamics``
+    (Pinocchio): ``kernels.rk4_stages`` makes each stage's point and τ − u, the model its q̈. The
+    reference at the stage times is sampled here, or given: ``stage_reference`` (S, 4, 2, n),
+    (q_d, q̇_d) per sub-step and stage (``core.model_loop`` samples a run's at once)."""
     size, n = q.shape
     with_errors = trajectory is not None and disturbance.uses_errors
-    affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
-    work = kernel.workspace(size, n)
-    unused_rows, unused_column, unused_joints = work["unused_rows"], work["unused_column"], work["unused_joints"]
-    constant, error_gain, velocity_error_gain = ((disturbance.constant, disturbance.error_gain,
-                                                  disturbance.velocity_error_gain) if affine else
-                                                 (unused_rows, unused_column, unused_column))
-    u_kind = rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U
-    velocities, slopes, point, velocity, net_torque = (work[name] for name in _STAGE_ARRAYS)
-    for substep, (t0, h, half, sixth, t_half, t_end) in enumerate(kernel.plan):
-        for stage, offset in enumerate((t0, t_half, t_half, t_end)):
-            stage_ns = t_ns + offset
+    (u_kind, constant, error_gain, velocity_error_gain, unused_rows, unused_joints, velocities, slopes, slope_rows,
+     point, velocity, net_torque) = kernel.stage_arguments(size, n, with_errors)
+    mixed = with_errors and u_kind == rk4_stages.GIVEN_U      # each disturbance's u of the errors, in numpy
+    stage_point, forward_dynamics = rk4_stages.stage_point, model.forward_dynamics
+    for substep, (h, half, sixth, stages) in enumerate(kernel.stage_plan):
+        for stage, offset in stages:
             if not with_errors:
                 reference = reference_velocity = unused_joints
-            elif stage_reference is None:
-                reference, reference_velocity = trajectory.sample_ns(stage_ns)[:2]
+                given = np.ascontiguousarray(disturbance((t_ns + offset) * 1e-9, None, None), dtype=float)
             else:
-                reference, reference_velocity = stage_reference[substep, stage]
-            given = unused_rows if with_errors else np.ascontiguousarray(disturbance(stage_ns * 1e-9, None, None),
-                                                                         dtype=float)
-            rk4_stages.stage_point(stage, h, half, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
-                                   velocity_error_gain, reference, reference_velocity, given, point, velocity,
-                                   net_torque)
-            if with_errors and not affine:      # mixed kinds: each one's u of the errors at this point
-                net_torque = tau - disturbance(stage_ns * 1e-9, point - reference, velocity - reference_velocity)
-            model.forward_dynamics(point, velocity, net_torque, slopes[stage])
+                given = unused_rows
+                if stage_reference is None:
+                    reference, reference_velocity = trajectory.sample_ns(t_ns + offset)[:2]
+                else:
+                    reference, reference_velocity = stage_reference[substep, stage]
+            stage_point(stage, h, half, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
+                        velocity_error_gain, reference, reference_velocity, given, point, velocity, net_torque)
+            if mixed:
+                forward_dynamics(point, velocity, tau - disturbance((t_ns + offset) * 1e-9, point - reference,
+                                                                    velocity - reference_velocity), slope_rows[stage])
+            else:
+                forward_dynamics(point, velocity, net_torque, slope_rows[stage])
         q_out, qd_out = np.empty((size, n)), np.empty((size, n))      # fresh: callers keep the states
         rk4_stages.combine(sixth, q, qd, velocities, slopes, q_out, qd_out)
         q, qd = q_out, qd_out
     return q, qd
-
-
-_STAGE_ARRAYS = ("velocities", "slopes", "point", "velocity", "net_torque")
 
 
 class LoopRun:

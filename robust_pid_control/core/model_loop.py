@@ -45,6 +45,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
     with_errors = trajectory is not None and disturbance.uses_errors
     offsets = np.array([(t0, t_half, t_half, t_end) for t0, _, _, _, t_half, t_end in plan], dtype=np.int64)
     tau, measured_q, measured_qd = np.empty((size, n)), np.empty((size, n)), np.empty((size, n))
+    noisy_any = bool(noisy.any())
     last, steps_run, halted = None, 0, False
     for start in range(0, steps, SEGMENT):
         end = min(start + SEGMENT, steps)
@@ -52,11 +53,12 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
         reference = np.ascontiguousarray(np.stack(trajectory.sample_many_ns(t_ns), axis=1))   # (K, 3, n)
         for i in range(3):
             references[i][start:end] = reference[:, i]
+        reference_rows = reference[:, :, None]      # (K, 3, 1, n): each step's q_d, q̇_d, q̈_d as (1, n) rows
         stage_reference = None
         if with_errors:     # (K, S, 4, 2, n): (q_d, q̇_d) at each sub-step's four stage times
             positions, velocities, _ = trajectory.sample_many_ns((t_ns[:, None, None] + offsets[None]).reshape(-1))
             stage_reference = np.stack((positions, velocities), axis=1).reshape(end - start, *offsets.shape, 2, n)
-        if noisy.any():
+        if noisy_any:
             block = start // BLOCK
             noise = np.stack([np.zeros((end - start, 2 * n)) if item is None else
                               item.block(block)[start - block * BLOCK:end - block * BLOCK] for item in noises])
@@ -64,18 +66,17 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
             step = start + k
             if step == steps - 1:       # the law's state before its last update: LoopRun.last
                 last = law.state_columns()
-            if noisy.any():
+            if noisy_any:
                 loop.measure(k, q, qd, noisy, noise, sigma, measured_q, measured_qd)
-                row = law.step(measured_q, measured_qd, *(reference[k, i:i + 1] for i in range(3)),
-                               dt_first if step == 0 else dt)
+                row = law.step(measured_q, measured_qd, *reference_rows[k], dt_first if step == 0 else dt)
             else:
-                row = law.step(q, qd, *(reference[k, i:i + 1] for i in range(3)), dt_first if step == 0 else dt)
+                row = law.step(q, qd, *reference_rows[k], dt_first if step == 0 else dt)
             if loop.take_torque(step, row, controller_limit, plant_limit, tau, diverged_step, diverged_kind) and stop:
                 halted = True
                 break
             record["q"][step], record["qd"][step], record["tau"][step] = q, qd, tau
             record_internals[step if internals else 0] = row
-            q, qd = rk4_stages_step(model, disturbance, trajectory, plant_kernel, int(t_ns[k]), q, qd, tau,
+            q, qd = rk4_stages_step(model, disturbance, trajectory, plant_kernel, step * period_ns, q, qd, tau,
                                     None if stage_reference is None else stage_reference[k])
             steps_run = step + 1
             if loop.mark_state(step, q, qd, state_limit, diverged_step, diverged_kind) and stop:

@@ -301,6 +301,10 @@ class UrdfArm(ManipulatorModel):
         return pin.aba(self.model, self.data, self.configuration(q), np.asarray(qd, dtype=float),
                        np.asarray(net_torque, dtype=float)).copy()
 
+    def forward_dynamics_into(self, q, qd, net_torque, out):
+        """``forward_dynamics`` of float arrays, written into ``out`` (n,) (the RK4 stages' slopes)."""
+        out[:] = pin.aba(self.model, self.data, self.configuration(q), qd, net_torque)
+
 
 _POLAR = 1.0 / (2.0 * math.sqrt(2.0))
 
