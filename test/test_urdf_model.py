@@ -120,6 +120,10 @@ def test_forward_dynamics_inverts_inverse_dynamics(name):
     q, qd, _, qdd = state(arm, rng.uniform(-1, 1, 4 * arm.n_joints))
     tau = arm.inverse_dynamics(q, qd, qdd)
     assert np.allclose(arm.forward_dynamics(q, qd, tau), qdd, rtol=0, atol=1e-8)
+    # The RK4 stages' form (into a slope row) is the same call: the same bits.
+    slope = np.full(arm.n_joints, np.nan)
+    arm.forward_dynamics_into(q, qd, tau, slope)
+    assert np.array_equal(slope, arm.forward_dynamics(q, qd, tau))
 
 
 def _inertial(link):
