@@ -6,7 +6,9 @@ URDF through Pinocchio and the n-DOF array path), and on the UR5 (and Panda); CP
 median of ``--repeat``, is printed with its ratio to the built-in arm's. Goal (issue 13): UR5 ≤ 4×.
 Also printed: the cost of one model call of each kind on the UR5, to show where a step's time goes,
 and each URDF robot's step against the Pinocchio calls it needs — 4 ABA (one per RK4 stage) and the
-regressor's two evaluations — timed in the same run (goal, issue 21: ≤ 2× that floor).
+regressor's two evaluations — timed in the same run (goal, issue 21: ≤ 2× that floor), and a bare
+Python loop of nothing but a UR5 step's kernel and Pinocchio calls: the least any Python-driven
+step can cost.
 Run: ``.venv/bin/python bench/bench_urdf.py [--duration S] [--repeat N] [--laws ...]``.
 """
 
@@ -62,6 +64,43 @@ def pinocchio_floor(robot, steps=2000):
     return (time.process_time() - start) / steps
 
 
+def bare_python_step(robot="ur5", steps=2000):
+    """CPU s of a step reduced to its calls: the law's two kernels around the regressor's two
+    evaluations and CRBA (V), the torque check, four RK4 stage kernels around ABA, the combination
+    and the state check — with the arguments ``core.model_loop`` passes, and no other Python."""
+    from robust_pid_control.core.batch import as_row
+    from robust_pid_control.core.kernels import law_terms, loop, rk4_stages
+    from robust_pid_control.core.offline import build_loop
+
+    plant, controller, arm = build_loop(experiment_parameters("robust_adaptive_pid_known", (), 0.01, 2000.0, robot))
+    law = controller.law.batch()
+    n, model, data = law.n, plant.model.model, plant.model.data
+    q, qd, tau = as_row(np.array(arm.initial_position, dtype=float)), np.zeros((1, n)), np.zeros((1, n))
+    reference, errors, internals = np.zeros((3, 1, n)), np.empty((1, 5, n)), np.empty((1, law.width))
+    psi, mass, no_limit = np.empty((1, n, law.m)), np.empty((1, n, n)), np.zeros((0, n))
+    diverged_step, diverged_kind, zero = np.full(1, -1), np.zeros(1, dtype=np.int64), np.zeros(n)
+    kernel = plant.kernel(arm.period_ns)[6]
+    u_kind, constant, error_gain, velocity_error_gain, *_, velocities, slopes, _, point, velocity, net = \
+        kernel.stage_arguments(1, n, True)
+    q_out, qd_out = np.empty((1, n)), np.empty((1, n))
+    start = time.process_time()
+    for _ in range(steps):
+        law_terms.tracking_errors(q, qd, *reference, law.gains, law.state, True, errors)
+        psi[0] = pin.computeJointTorqueRegressor(model, data, q[0], qd[0], errors[0, 4])
+        pin.computeJointTorqueRegressor(model, data, q[0], qd[0], zero)
+        mass[0] = pin.crba(model, data, q[0])
+        law_terms.adaptive_update(errors, psi, law.gains, law.state, law.truth, mass, law.kind, True, True, 5e-4,
+                                  internals)
+        loop.take_torque(0, internals, no_limit, no_limit, tau, diverged_step, diverged_kind)
+        for stage in range(4):
+            rk4_stages.stage_point(stage, 5e-4, 2.5e-4, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
+                                   velocity_error_gain, zero, zero, point, point, velocity, net)
+            slopes[stage, 0] = pin.aba(model, data, point[0], velocity[0], net[0])
+        rk4_stages.combine(5e-4 / 6, q, qd, velocities, slopes, q_out, qd_out)
+        loop.mark_state(0, q_out, qd_out, 1e6, diverged_step, diverged_kind)
+    return (time.process_time() - start) / steps
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=2.0, help="simulated time per run, s (default 2)")
@@ -86,6 +125,9 @@ def main(argv=None):
     print(f"UR5 worst ratio {worst:.2f}× — {verdict} the goal of {GOAL_RATIO:g}×")
     print("Pinocchio floor per step (4 ABA + 2 regressors), µs: "
           + ", ".join(f"{robot} {floor * 1e6:.1f}" for robot, floor in floors.items()))
+    bare = statistics.median(bare_python_step() for _ in range(args.repeat))
+    print(f"UR5 bare Python step (its kernel and Pinocchio calls alone): {bare * 1e6:.1f} µs, "
+          f"{bare / floors['ur5']:.2f}× its floor")
     print("UR5 model calls, µs: " + ", ".join(f"{name} {us:.1f}" for name, us in model_calls().items()))
 
 
