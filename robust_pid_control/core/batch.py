@@ -40,6 +40,8 @@ class ModelBatch:
     def __init__(self, models):
         self.models = list(models)
         self.n_joints, self.n_parameters = self.models[0].n_joints, self.models[0].n_parameters
+        # Each model's q̈ written straight into a row (a URDF arm's; else its forward_dynamics copied in).
+        self._forward_dynamics_into = [getattr(model, "forward_dynamics_into", None) for model in self.models]
 
     def _each(self, method, *arrays):
         return np.stack([np.asarray(getattr(model, method)(*(a[i] for a in arrays)), dtype=float)
@@ -60,10 +62,13 @@ class ModelBatch:
 
     def forward_dynamics(self, q, qd, net_torque, out=None):
         """q̈ (B, n) of eq. (1) for net torques τ − u (B, n), into ``out`` when given."""
-        accelerations = self._each("forward_dynamics", q, qd, net_torque)
         if out is None:
-            return accelerations
-        out[:] = accelerations
+            return self._each("forward_dynamics", q, qd, net_torque)
+        for i, (model, into) in enumerate(zip(self.models, self._forward_dynamics_into, strict=True)):
+            if into is None:
+                out[i] = model.forward_dynamics(q[i], qd[i], net_torque[i])
+            else:
+                into(q[i], qd[i], net_torque[i], out[i])
         return out
 
 
@@ -74,8 +79,6 @@ class SingleModelBatch(ModelBatch):
     def __init__(self, models):
         super().__init__(models)
         self.model = self.models[0]
-        # A model's q̈ written straight into a row (a URDF arm's; else its forward_dynamics copied in).
-        self._forward_dynamics_into = getattr(self.model, "forward_dynamics_into", None)
 
     def regressor(self, q, qd, qd_k, qdd_k):
         return _one(self.model.regressor(q[0], qd[0], qd_k[0], qdd_k[0]))
@@ -92,10 +95,11 @@ class SingleModelBatch(ModelBatch):
     def forward_dynamics(self, q, qd, net_torque, out=None):
         if out is None:
             return _one(self.model.forward_dynamics(q[0], qd[0], net_torque[0]))
-        if self._forward_dynamics_into is None:
+        into = self._forward_dynamics_into[0]
+        if into is None:
             out[0] = self.model.forward_dynamics(q[0], qd[0], net_torque[0])
         else:
-            self._forward_dynamics_into(q[0], qd[0], net_torque[0], out[0])
+            into(q[0], qd[0], net_torque[0], out[0])
         return out
 
 

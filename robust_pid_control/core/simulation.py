@@ -398,11 +398,12 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
 
     Per step k, as ``ControllerStep.command`` and ``ArmPlant.step``: the reference at t_k, τ_k from
     the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms
-    run together in the loop kernel (``core.batch.run_loop``): a scenario that diverges is marked
-    and carried on (its values are then meaningless). Other batches (n-joint models, mixed
-    disturbances) run scenario by scenario through ``simulate_loop`` itself (which steps the law
-    objects given, where the kernel steps copies: give each call its own laws), a diverged
-    scenario's records NaN from its start."""
+    run together in the loop kernel (``core.batch.run_loop``), other models (URDF arms) in
+    ``core.model_loop`` (Pinocchio scenario by scenario between the kernels over the batch): a
+    scenario that diverges is marked and carried on (its values are then meaningless). Batches of
+    plants with different state limits run scenario by scenario through ``simulate_loop`` itself
+    (which steps the law objects given, where the loops step copies: give each call its own
+    laws), a diverged scenario's records NaN from its start."""
     size = len(laws)
     law = LawBatch(laws)
     model = model_batch(plant.model for plant in plants)
@@ -413,11 +414,12 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
     noise = [plant.sensor_noise for plant in plants]
     state_limits = {float(plant.state_limit) for plant in plants}
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
-    if not (loop_kernel_runs(law, kernel, trajectory) and len(state_limits) == 1
-            and all(v is None or v.n == law.n for v in noise)):
+    runner = run_loop if loop_kernel_runs(law, kernel, trajectory) else \
+        run_model_loop if model_loop_runs(law, kernel, trajectory) else None
+    if runner is None or len(state_limits) != 1 or not all(v is None or v.n == law.n for v in noise):
         return _one_by_one(laws, plants, trajectory, q0, qd0, period_ns, steps, t_ns)
-    run = run_loop(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
-                   state_limit=state_limits.pop())
+    run = runner(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
+                 state_limit=state_limits.pop())
     step_s = np.arange(steps + 1) * period_ns * 1e-9
     diverged = run.diverged_step >= 0
     diverged_at = np.full(size, np.nan)
