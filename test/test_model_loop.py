@@ -7,7 +7,7 @@ import pytest
 from test_simulation import PerStep
 
 from robust_pid_control.core.offline import _envelope_check, build_loop, experiment_parameters
-from robust_pid_control.core.simulation import DivergenceError, simulate_loop
+from robust_pid_control.core.simulation import DivergenceError, simulate_batch, simulate_loop
 
 pytestmark = pytest.mark.core
 
@@ -92,3 +92,41 @@ def test_a_failing_urdf_run_stops_with_the_same_line_at_the_same_step(rate_hz, e
     assert whole == per_step
     assert whole_seen == per_step_seen == list(range(len(whole_seen))) and 0 < len(whole_seen) < 300
     assert envelope or np.array_equal(whole_state, per_step_state)
+
+
+def test_a_urdf_batch_gives_each_scenarios_single_run_and_marks_the_one_that_diverges():
+    """``simulate_batch`` of UR5 scenarios (the sweep's batches) runs them together through the
+    model loop: each scenario's q, q̇, τ and final P̂ are its single run's to the bit (sensor noise
+    of its own seed, its own effort limit and payload); the one whose effort limits are lifted at 50 Hz
+    diverges, is marked at the time its single run's DivergenceError names, and the others are
+    unaffected."""
+    noise = {"sensor_noise.position_sigma": 1e-3}
+    changes = [({**noise, "sensor_noise.seed": 1}, {}),
+               ({**noise, "sensor_noise.seed": 2, "effort_limit": [20.0] * 6, "payload.mass": 1.0},
+                {"effort_limit": [20.0] * 6}),
+               ({"effort_limit": [1e9] * 6}, {"effort_limit": [1e9] * 6})]
+
+    def loops():
+        return [_loop("ur5", "robust_adaptive_pid_known", 1.0, 50.0, arm_sim=arm_sim, controller=controller)
+                for arm_sim, controller in changes]
+
+
+    singles = []
+    for plant, controller, arm in loops():
+        try:
+            singles.append(simulate_loop(plant, controller, np.array(arm.initial_position),
+                                         np.array(arm.initial_velocity), arm.period_ns, 10**9, arm.joint_names))
+        except DivergenceError as error:
+            singles.append(error.t_s)
+    assert isinstance(singles[2], float) and not isinstance(singles[0], float)
+    plants, controllers, arms = zip(*loops(), strict=True)
+    run = simulate_batch([controller.law for controller in controllers], plants, controllers[0].trajectory,
+                         [arm.initial_position for arm in arms], [arm.initial_velocity for arm in arms],
+                         arms[0].period_ns, 50)
+    for i in (0, 1):
+        for field in ("q", "qd", "tau"):
+            assert np.array_equal(getattr(run, field)[:, i], getattr(singles[i], field)), (i, field)
+        assert np.isnan(run.diverged_at_s[i])
+        assert np.array_equal(run.last["parameter_estimate"][i], singles[i].internals[-1, 30:90])
+    assert run.diverged_at_s[2] == singles[2]
+    assert not np.array_equal(run.tau[:, 0], run.tau[:, 1])      # the limits and the noise made a difference
