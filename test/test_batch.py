@@ -192,29 +192,43 @@ def test_any_n_joint_model_runs_through_the_same_code_alone_and_batched(name):
     assert np.abs(log.q - log.q_d)[late].max() < 0.05
 
 
-def test_a_scenario_that_diverges_one_by_one_is_marked_and_the_others_run_on():
-    """Batches the loop kernel cannot run go scenario by scenario through ``simulate_loop``: a
-    scenario whose state leaves its plant's limit is marked at the time simulate_loop's
-    DivergenceError names, its records NaN; the other scenario is its single run."""
+def test_an_n_joint_scenario_that_diverges_is_marked_and_the_others_run_on():
+    """A batch of a model without batched methods runs in the model loop: the scenario whose gains
+    are too high for the period diverges and is marked at the time its single run's DivergenceError
+    names (its values then carried on, meaningless); the other scenario is its single run."""
     model = ThreeMasses()
-    settings = {"kp": [100.0] * 3, "kd": [40.0] * 3, "phi": [2.0] * 3}
     trajectory = SampledTrajectory.from_reference(CosineReference((0.5,) * 3, (1.0,) * 3, (0.0,) * 3, (0.0,) * 3),
                                                   1.0, 0.001)
-    def plant(limit):
-        return ArmPlant(model, AffineDisturbance((0.5, 0.5, 0.5), 1.0, 1.0), trajectory, state_limit=limit)
-    with pytest.raises(DivergenceError) as diverged:
-        simulate_loop(plant(0.3), ControllerStep(make_law("adaptive_pd_known", model, settings), trajectory,
-                                                 default_period_ns=1_000_000),
-                      [0.2] * 3, [0.0] * 3, 1_000_000, 1_000_000_000, ["a", "b", "c"])
-    alone = simulate_loop(plant(1e6), ControllerStep(make_law("adaptive_pd_known", model, settings), trajectory,
+    calm, wild = ({"kp": [kp] * 3, "kd": [kd] * 3, "phi": [2.0] * 3} for kp, kd in ((100.0, 40.0), (1e5, 4e3)))
+
+    def plant():
+        return ArmPlant(model, AffineDisturbance((0.5, 0.5, 0.5), 1.0, 1.0), trajectory)
+
+    def alone(settings):
+        return simulate_loop(plant(), ControllerStep(make_law("adaptive_pd_known", model, settings), trajectory,
                                                      default_period_ns=1_000_000),
-                          [0.2] * 3, [0.0] * 3, 1_000_000, 1_000_000_000, ["a", "b", "c"])
-    run = simulate_batch([make_law("adaptive_pd_known", model, settings) for _ in range(2)], [plant(1e6), plant(0.3)],
-                         trajectory, [[0.2] * 3] * 2, [[0.0] * 3] * 2, 1_000_000, 1000)
+                             [0.2] * 3, [0.0] * 3, 1_000_000, 1_000_000_000, ["a", "b", "c"])
+
+    with pytest.raises(DivergenceError) as diverged:
+        alone(wild)
+    single = alone(calm)
+    run = simulate_batch([make_law("adaptive_pd_known", model, settings) for settings in (calm, wild)],
+                         [plant(), plant()], trajectory, [[0.2] * 3] * 2, [[0.0] * 3] * 2, 1_000_000, 1000)
     assert np.isnan(run.diverged_at_s[0]) and run.diverged_at_s[1] == diverged.value.t_s > 0
-    assert np.array_equal(run.q[:, 0], alone.q) and np.array_equal(run.tau[:, 0], alone.tau)
-    assert np.isnan(run.q[:, 1]).all() and np.isnan(run.last["parameter_estimate"][1]).all()
-    assert np.array_equal(run.last["parameter_estimate"][0], alone.internals[-1, 15:18])
+    assert np.array_equal(run.q[:, 0], single.q) and np.array_equal(run.tau[:, 0], single.tau)
+    assert np.array_equal(run.last["parameter_estimate"][0], single.internals[-1, 15:18])
+
+
+def test_a_batch_of_plants_with_different_state_limits_is_refused():
+    model = ThreeMasses()
+    trajectory = SampledTrajectory.from_reference(CosineReference((0.5,) * 3, (1.0,) * 3, (0.0,) * 3, (0.0,) * 3),
+                                                  0.1, 0.001)
+    plants = [ArmPlant(model, AffineDisturbance((0.5, 0.5, 0.5), 1.0, 1.0), trajectory, state_limit=limit)
+              for limit in (1e6, 0.3)]
+    with pytest.raises(ValueError, match="share one state_limit"):
+        simulate_batch([make_law("adaptive_pd_known", model, {"kp": [100.0] * 3, "kd": [40.0] * 3, "phi": [2.0] * 3})
+                        for _ in range(2)], plants,
+                       trajectory, [[0.2] * 3] * 2, [[0.0] * 3] * 2, 1_000_000, 10)
 
 
 @pytest.mark.parametrize("name", PAPER_LAWS)

@@ -398,12 +398,10 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
 
     Per step k, as ``ControllerStep.command`` and ``ArmPlant.step``: the reference at t_k, τ_k from
     the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms
-    run together in the loop kernel (``core.batch.run_loop``), other models (URDF arms) in
-    ``core.model_loop`` (Pinocchio scenario by scenario between the kernels over the batch): a
-    scenario that diverges is marked and carried on (its values are then meaningless). Batches of
-    plants with different state limits run scenario by scenario through ``simulate_loop`` itself
-    (which steps the law objects given, where the loops step copies: give each call its own
-    laws), a diverged scenario's records NaN from its start."""
+    run together in the loop kernel (``core.batch.run_loop``), other models (URDF arms) and mixed
+    disturbance kinds in ``core.model_loop`` (Pinocchio scenario by scenario between the kernels
+    over the batch): a scenario that diverges is marked and carried on (its values are then
+    meaningless). The loops step copies of the laws' state (the law objects are left as given)."""
     size = len(laws)
     law = LawBatch(laws)
     model = model_batch(plant.model for plant in plants)
@@ -413,11 +411,14 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
     limit = None if any(v is None for v in limits) else np.array(limits, dtype=float)
     noise = [plant.sensor_noise for plant in plants]
     state_limits = {float(plant.state_limit) for plant in plants}
+    if len(state_limits) != 1 or not all(v is None or v.n == law.n for v in noise):
+        raise ValueError(f"simulate_batch: the plants must share one state_limit (got {sorted(state_limits)}) and "
+                         f"have sensor noise of {law.n} joints")
+    if not model_loop_runs(law, kernel, trajectory):
+        raise ValueError("simulate_batch: needs a trajectory with sample_many_ns (a SampledTrajectory) and laws of as "
+                         "many joints as the plants")
     t_ns = np.arange(steps, dtype=np.int64) * period_ns
-    runner = run_loop if loop_kernel_runs(law, kernel, trajectory) else \
-        run_model_loop if model_loop_runs(law, kernel, trajectory) else None
-    if runner is None or len(state_limits) != 1 or not all(v is None or v.n == law.n for v in noise):
-        return _one_by_one(laws, plants, trajectory, q0, qd0, period_ns, steps, t_ns)
+    runner = run_loop if loop_kernel_runs(law, kernel, trajectory) else run_model_loop
     run = runner(law, kernel, trajectory, q0, qd0, period_ns, steps, noise, plant_limit=limit,
                  state_limit=state_limits.pop())
     step_s = np.arange(steps + 1) * period_ns * 1e-9
@@ -426,30 +427,3 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
     diverged_at[diverged] = step_s[run.diverged_step[diverged] + (run.diverged_kind[diverged] == BAD_STATE)]
     return BatchRun(t_ns=t_ns, diverged_at_s=diverged_at, last=run.last, final_q=run.final_q, final_qd=run.final_qd,
                     q=run.q, qd=run.qd, tau=run.tau, q_d=run.q_d, qd_d=run.qd_d)
-
-
-def _one_by_one(laws, plants, trajectory, q0, qd0, period_ns, steps, t_ns):
-    """``simulate_batch`` of scenarios the loop kernel cannot run: each by ``simulate_loop``."""
-    size, n, first = len(laws), laws[0].n, LawBatch(laws[:1])
-    run = {name: np.full((steps, size, n), np.nan) for name in ("q", "qd", "tau")}
-    final = np.full((2, size, n), np.nan)
-    state = np.full((size, first.state.shape[1]), np.nan)       # as LawBatch.state: ∫e, P̂, b̂, ε
-    diverged_at = np.full(size, np.nan)
-    for i, (law, plant) in enumerate(zip(laws, plants, strict=True)):
-        try:
-            log = simulate_loop(plant, ControllerStep(law, trajectory, default_period_ns=period_ns), q0[i], qd0[i],
-                                period_ns, steps * period_ns, [""] * n)
-        except DivergenceError as error:
-            diverged_at[i] = error.t_s
-            continue
-        for name in ("q", "qd", "tau"):
-            run[name][:, i] = getattr(log, name)
-        final[:, i] = log.final_q, log.final_qd
-        if steps:       # the snapshot's P̂, b̂, ε (those the law has) are its state before the last update
-            width = first.m * first.adaptive + 2 * first.bound_adaptive
-            state[i, n:n + width] = log.internals[-1, 5 * n:5 * n + width]
-    first.state = state
-    samples = [trajectory.sample_floats_ns(int(t)) for t in t_ns]
-    q_d, qd_d = (np.array([sample[j] for sample in samples], dtype=float).reshape(steps, n) for j in range(2))
-    return BatchRun(t_ns=t_ns, diverged_at_s=diverged_at, last=first.state_columns(), final_q=final[0],
-                    final_qd=final[1], q_d=q_d, qd_d=qd_d, **run)
