@@ -16,7 +16,12 @@ from robust_pid_control.core.batch import (
     model_batch,
     rk4_step,
 )
-from robust_pid_control.core.disturbance import AffineDisturbance, RandomDisturbance, SinusoidalDisturbance
+from robust_pid_control.core.disturbance import (
+    AffineDisturbance,
+    NoDisturbance,
+    RandomDisturbance,
+    SinusoidalDisturbance,
+)
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS, make_law
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
@@ -259,3 +264,26 @@ def test_an_n_joint_law_uses_state_set_between_updates(name, change):
     q, qd, reference = states[5]
     assert np.array_equal(law.update(q, qd, reference, DT), fresh.update(q, qd, reference, DT))
     assert np.array_equal(law.snapshot(), fresh.snapshot())
+
+
+def test_a_paper_arm_batch_of_mixed_disturbance_kinds_gives_each_scenarios_single_run():
+    """The loop kernel evaluates one disturbance kind per batch; a batch mixing affine, sinusoidal
+    and no disturbance runs in the model loop (RK4 stages around the paper arm's q̈ kernel, each
+    scenario's u in numpy), and each scenario is its single run (the loop kernel's) to the bit."""
+    trajectory = SampledTrajectory.from_reference(CosineReference(), 0.5, 0.001)
+    disturbances = [AffineDisturbance((0.5, -1.0), 3.0, 2.0), SinusoidalDisturbance((3.0, 2.0), 4.0), NoDisturbance()]
+
+    def plants():
+        return [ArmPlant(ARMS[0], disturbance, trajectory, effort_limit=[300.0, 60.0]) for disturbance in disturbances]
+
+    def laws():
+        return [make_law("robust_adaptive_pid_unknown", arm) for arm in ARMS]
+
+    run = simulate_batch(laws(), plants(), trajectory, [[0.6, 0.3]] * 3, [[0.1, 0.0]] * 3, 500_000, 1000)
+    for i, (law, plant) in enumerate(zip(laws(), plants(), strict=True)):
+        single = simulate_loop(plant, ControllerStep(law, trajectory, default_period_ns=500_000), [0.6, 0.3],
+                               [0.1, 0.0], 500_000, 500_000_000, ["j1", "j2"])
+        for field in ("q", "qd", "tau"):
+            assert np.array_equal(getattr(run, field)[:, i], getattr(single, field)), (i, field)
+        assert np.array_equal(run.last["parameter_estimate"][i], single.internals[-1, 10:13])
+    assert np.isnan(run.diverged_at_s).all()
