@@ -483,7 +483,7 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
     if steps > 1:       # the last step alone: the law's state before it is BatchRun.last
         bounds[-1:] = [(bounds[-1][0], steps - 1), (steps - 1, steps)] if bounds[-1][1] - bounds[-1][0] > 1 \
             else bounds[-1:]
-    last, steps_run = None, 0
+    last, steps_run = (law.state_columns() if steps == 0 else None), 0      # no step: the state as it is
     for start, end in (bound for bound in bounds if bound[1] > bound[0]):
         if end == steps:
             last = law.state_columns()

@@ -46,7 +46,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
     offsets = np.array([(t0, t_half, t_half, t_end) for t0, _, _, _, t_half, t_end in plan], dtype=np.int64)
     tau, measured_q, measured_qd = np.empty((size, n)), np.empty((size, n)), np.empty((size, n))
     noisy_any = bool(noisy.any())
-    last, steps_run, halted = None, 0, False
+    last, steps_run, halted = (law.state_columns() if steps == 0 else None), 0, False     # as run_loop
     for start in range(0, steps, SEGMENT):
         end = min(start + SEGMENT, steps)
         t_ns = np.arange(start, end, dtype=np.int64) * period_ns
