@@ -15,7 +15,7 @@ export MPLBACKEND ?= Agg
 PYTEST_ARGS ?=
 # The suite runs in TEST_WORKERS pytest-xdist processes, a test file per worker at a time (each
 # worker reserves its own ROS domain). Node tests wait on DDS more than they compute, so a third
-# worker on 2 cores helps: on this machine size 7:28 against 8:52-9:45 with two (docs/testing.md).
+# worker on 2 cores helps: on this machine size 7:28-8:50 against 8:52-9:45 with two (docs/testing.md).
 TEST_WORKERS ?= 3
 XDIST := -n $(TEST_WORKERS) --dist loadfile
 DEMO_ARGS ?=
