@@ -283,7 +283,7 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
     law = controller.law
     if (type(controller) is ControllerStep and not plant.command_delay_periods and controller.last_t_ns is None
             and plant.engine is None):      # a MuJoCo plant steps in Python, the per-step path
-        log = _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step)
+        log = _whole_run(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step)
         if log is not None:
             return log
     command, applied_torque, step = controller.command, plant.applied_torque, plant.step
@@ -321,9 +321,10 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
                          **arrays)
 
 
-def _kernel_loop(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step):
-    """``simulate_loop`` as one kernel (``core.batch.run_loop``, B = 1: the steps the per-step
-    path runs, the same kernels in the same order), or None when the kernel cannot run it. The
+def _whole_run(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step):
+    """``simulate_loop`` over the whole run at once, B = 1: the paper arm in one kernel
+    (``core.batch.run_loop``), other models in ``core.model_loop`` — the steps the per-step path
+    runs, the same kernels in the same order —, or None when neither can run it. The
     observer ``on_step`` sees every step afterwards, in order, before a divergence is reported
     (unless its ``quiet(q, q̇, τ, q_d)`` says, from the whole run's arrays, that no call would act)."""
     law, trajectory = controller.law, controller.trajectory
