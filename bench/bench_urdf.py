@@ -80,8 +80,11 @@ def bare_python_step(robot="ur5", steps=2000):
     psi, mass, no_limit = np.empty((1, n, law.m)), np.empty((1, n, n)), np.zeros((0, n))
     diverged_step, diverged_kind, zero = np.full(1, -1), np.zeros(1, dtype=np.int64), np.zeros(n)
     kernel = plant.kernel(arm.period_ns)[6]
-    u_kind, constant, error_gain, velocity_error_gain, *_, velocities, slopes, _, point, velocity, net = \
-        kernel.stage_arguments(1, n, True)
+    arguments = kernel.stage_arguments(1, n, True)
+    u_kind, constant, error_gain, velocity_error_gain = (arguments.u_kind, arguments.constant, arguments.error_gain,
+                                                         arguments.velocity_error_gain)
+    velocities, slopes, point, velocity, net = (arguments.velocities, arguments.slopes, arguments.point,
+                                                arguments.velocity, arguments.net_torque)
     q_out, qd_out = np.empty((1, n)), np.empty((1, n))
     start = time.process_time()
     for _ in range(steps):

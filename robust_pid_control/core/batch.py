@@ -8,6 +8,9 @@ joints, e.g. a URDF model: Pinocchio cannot run inside a kernel) is evaluated sc
 through its own methods, and the kernels do the rest.
 """
 
+import functools
+from typing import NamedTuple
+
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
@@ -72,6 +75,12 @@ class ModelBatch:
         return out
 
 
+    def forward_dynamics_of(self, q, qd, net_torque, out):
+        """A call without arguments that writes ``forward_dynamics`` of these arrays, read when it
+        is called, into ``out`` (the RK4 stages' fixed scratch)."""
+        return functools.partial(self.forward_dynamics, q, qd, net_torque, out)
+
+
 class SingleModelBatch(ModelBatch):
     """One ``ManipulatorModel`` as a batch of one (a single n-joint run): its methods on row 0,
     called directly — the generic per-scenario dispatch cost as much as a Pinocchio call."""
@@ -91,6 +100,11 @@ class SingleModelBatch(ModelBatch):
 
     def coriolis_matrix(self, q, qd):
         return _one(self.model.coriolis_matrix(q[0], qd[0]))
+
+    def forward_dynamics_of(self, q, qd, net_torque, out):
+        into = self._forward_dynamics_into[0]       # a URDF arm's: the row views made once
+        return (super().forward_dynamics_of(q, qd, net_torque, out) if into is None
+                else functools.partial(into, q[0], qd[0], net_torque[0], out[0]))
 
     def forward_dynamics(self, q, qd, net_torque, out=None):
         if out is None:
@@ -314,6 +328,25 @@ class DisturbanceBatch:
                          for i, d in enumerate(self.items)])
 
 
+class StageArguments(NamedTuple):
+    """What ``rk4_stages_step`` passes each stage: how u is evaluated (``kernels.rk4_stages``), the
+    scratch arrays, and per stage the model's q̈ of the point into its slope row."""
+
+    u_kind: int
+    constant: np.ndarray
+    error_gain: np.ndarray
+    velocity_error_gain: np.ndarray
+    unused_rows: np.ndarray
+    unused_joints: np.ndarray
+    velocities: np.ndarray
+    slopes: np.ndarray
+    slope_rows: list
+    point: np.ndarray
+    velocity: np.ndarray
+    net_torque: np.ndarray
+    stage_accelerations: list
+
+
 def stage_plan(substeps, period_ns):
     """[(t0, h, h/2, h/6, t0 + h/2, t0 + h)] of the RK4 sub-steps of one period: stage time
     offsets in ns from the period's start, step sizes in s."""
@@ -356,12 +389,13 @@ class PlantKernel:
             affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
             unused_rows, unused_column = np.zeros((size, n)), np.zeros((size, 1))
             velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
-            arguments = self._stage_arguments[key] = (
+            point, velocity, net_torque = np.empty((size, n)), np.empty((size, n)), np.empty((size, n))
+            arguments = self._stage_arguments[key] = StageArguments(
                 rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U,
                 *((disturbance.constant, disturbance.error_gain, disturbance.velocity_error_gain) if affine
                   else (unused_rows, unused_column, unused_column)),
-                unused_rows, np.zeros(n), velocities, slopes, list(slopes), np.empty((size, n)), np.empty((size, n)),
-                np.empty((size, n)))
+                unused_rows, np.zeros(n), velocities, slopes, list(slopes), point, velocity, net_torque,
+                [self.model.forward_dynamics_of(point, velocity, net_torque, slope) for slope in slopes])
         return arguments
 
     def step(self, t_ns, trajectory, q, qd, tau):
@@ -405,7 +439,7 @@ def rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau, st
     size, n = q.shape
     with_errors = trajectory is not None and disturbance.uses_errors
     (u_kind, constant, error_gain, velocity_error_gain, unused_rows, unused_joints, velocities, slopes, slope_rows,
-     point, velocity, net_torque) = kernel.stage_arguments(size, n, with_errors)
+     point, velocity, net_torque, stage_accelerations) = kernel.stage_arguments(size, n, with_errors)
     mixed = with_errors and u_kind == rk4_stages.GIVEN_U      # each disturbance's u of the errors, in numpy
     stage_point, forward_dynamics = rk4_stages.stage_point, model.forward_dynamics
     for substep, (h, half, sixth, stages) in enumerate(kernel.stage_plan):
@@ -425,7 +459,7 @@ def rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau, st
                 forward_dynamics(point, velocity, tau - disturbance((t_ns + offset) * 1e-9, point - reference,
                                                                     velocity - reference_velocity), slope_rows[stage])
             else:
-                forward_dynamics(point, velocity, net_torque, slope_rows[stage])
+                stage_accelerations[stage]()        # forward_dynamics(point, velocity, net_torque, slope_rows[stage])
         q_out, qd_out = np.empty((size, n)), np.empty((size, n))      # fresh: callers keep the states
         rk4_stages.combine(sixth, q, qd, velocities, slopes, q_out, qd_out)
         q, qd = q_out, qd_out

@@ -33,6 +33,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
     dt = period_ns * 1e-9
     dt_first = dt if dt_first is None else dt_first
     record = {name: np.empty((steps, size, n)) for name in ("q", "qd", "tau")}
+    record_q, record_qd, record_tau = record["q"], record["qd"], record["tau"]
     record_internals = np.empty((steps if internals else 1, size, law.width))
     references = [np.empty((steps, n)) for _ in range(3)]
     noisy = np.array([noise is not None for noise in noises], dtype=np.bool_)
@@ -74,7 +75,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
             if loop.take_torque(step, row, controller_limit, plant_limit, tau, diverged_step, diverged_kind) and stop:
                 halted = True
                 break
-            record["q"][step], record["qd"][step], record["tau"][step] = q, qd, tau
+            record_q[step], record_qd[step], record_tau[step] = q, qd, tau
             record_internals[step if internals else 0] = row
             q, qd = rk4_stages_step(model, disturbance, trajectory, plant_kernel, step * period_ns, q, qd, tau,
                                     None if stage_reference is None else stage_reference[k])

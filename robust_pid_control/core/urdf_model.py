@@ -285,7 +285,7 @@ class UrdfArm(ManipulatorModel):
     def regressor(self, q, qd, qd_k, qdd_k):
         """Ψ(q, q̇, q̇k, q̈k) of eq. (5), (n, 10 n), by the two-evaluation polarisation (module docstring)."""
         configuration = self.configuration(q)
-        qd, qd_k, qdd_k = (np.asarray(a, dtype=float) for a in (qd, qd_k, qdd_k))
+        qd, qd_k, qdd_k = np.asarray(qd, dtype=float), np.asarray(qd_k, dtype=float), np.asarray(qdd_k, dtype=float)
         model, data = self.model, self.data
         psi = 2.0 * pin.computeJointTorqueRegressor(model, data, configuration, (qd + qd_k) * _POLAR, 0.5 * qdd_k)
         psi -= pin.computeJointTorqueRegressor(model, data, configuration, 0.5 * (qd - qd_k), self._zero)
@@ -303,7 +303,7 @@ class UrdfArm(ManipulatorModel):
 
     def forward_dynamics_into(self, q, qd, net_torque, out):
         """``forward_dynamics`` of float arrays, written into ``out`` (n,) (the RK4 stages' slopes)."""
-        out[:] = pin.aba(self.model, self.data, self.configuration(q), qd, net_torque)
+        out[:] = pin.aba(self.model, self.data, self.configuration(q) if self._continuous else q, qd, net_torque)
 
 
 _POLAR = 1.0 / (2.0 * math.sqrt(2.0))
