@@ -81,7 +81,11 @@ def test_a_controller_restarted_mid_run_resumes_the_pipeline_from_the_applied_to
             first.kill()
             with controller_on(SECOND_TOPIC, parameters) as restarted:
                 # On a failure, the restarted controller's and the trajectory's own lines too.
-                assert arm.wait(timeout=HANG_GUARD_S) == 0, arm.output() + restarted.output() + trajectory.output()
+                try:
+                    status = arm.wait(timeout=HANG_GUARD_S)
+                except AssertionError as hang:
+                    raise AssertionError(f"{hang}\n{restarted.output()}{trajectory.output()}") from None
+                assert status == 0, arm.output() + restarted.output() + trajectory.output()
                 joined = arm.wait_for_line(r"controller joined the loop at sim time", 10)
                 assert "at sim time 0.3005 s: its first command is for 0.3015 s; the 2 ticks before hold" in joined
                 took = restarted.wait_for_line(r"first state at sim time", 10)
