@@ -74,7 +74,6 @@ class ModelBatch:
                 into(q[i], qd[i], net_torque[i], out[i])
         return out
 
-
     def forward_dynamics_of(self, q, qd, net_torque, out):
         """A call without arguments that writes ``forward_dynamics`` of these arrays, read when it
         is called, into ``out`` (the RK4 stages' fixed scratch)."""
@@ -109,12 +108,7 @@ class SingleModelBatch(ModelBatch):
     def forward_dynamics(self, q, qd, net_torque, out=None):
         if out is None:
             return _one(self.model.forward_dynamics(q[0], qd[0], net_torque[0]))
-        into = self._forward_dynamics_into[0]
-        if into is None:
-            out[0] = self.model.forward_dynamics(q[0], qd[0], net_torque[0])
-        else:
-            into(q[0], qd[0], net_torque[0], out[0])
-        return out
+        return super().forward_dynamics(q, qd, net_torque, out)
 
 
 class TwoLinkBatch(ModelBatch):
@@ -428,20 +422,21 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
     if kernel.available and (trajectory is not None or disturbance.kernel_kind != two_link.AFFINE):
         return kernel.step(t_ns, trajectory, q, qd, tau)
     q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
-    return rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau)
+    return rk4_stages_step(kernel, trajectory, t_ns, q, qd, tau)
 
 
-def rk4_stages_step(model, disturbance, trajectory, kernel, t_ns, q, qd, tau, stage_reference=None):
-    """``rk4_step`` of float C arrays for models whose q̈ comes from their own ``forward_dynamics``
-    (Pinocchio): ``kernels.rk4_stages`` makes each stage's point and τ − u, the model its q̈. The
-    reference at the stage times is sampled here, or given: ``stage_reference`` (S, 4, 2, n),
-    (q_d, q̇_d) per sub-step and stage (``core.model_loop`` samples a run's at once)."""
+def rk4_stages_step(kernel, trajectory, t_ns, q, qd, tau, stage_reference=None):
+    """``rk4_step`` of float C arrays for the PlantKernel's model and disturbance, the model's q̈
+    from its own ``forward_dynamics`` (Pinocchio): ``kernels.rk4_stages`` makes each stage's point
+    and τ − u. The reference at the stage times is sampled here, or given: ``stage_reference``
+    (S, 4, 2, n), (q_d, q̇_d) per sub-step and stage (``core.model_loop`` samples a run's at once)."""
+    disturbance = kernel.disturbance
     size, n = q.shape
     with_errors = trajectory is not None and disturbance.uses_errors
     (u_kind, constant, error_gain, velocity_error_gain, unused_rows, unused_joints, velocities, slopes, slope_rows,
      point, velocity, net_torque, stage_accelerations) = kernel.stage_arguments(size, n, with_errors)
     mixed = with_errors and u_kind == rk4_stages.GIVEN_U      # each disturbance's u of the errors, in numpy
-    stage_point, forward_dynamics = rk4_stages.stage_point, model.forward_dynamics
+    stage_point, forward_dynamics = rk4_stages.stage_point, kernel.model.forward_dynamics
     for substep, (h, half, sixth, stages) in enumerate(kernel.stage_plan):
         for stage, offset in stages:
             if not with_errors:

@@ -28,7 +28,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
     """``run_loop`` (same arguments and result) for any model: ``plant_kernel.model``'s own
     methods give q̈ at each RK4 stage, the law's model Ψ (``model_loop_runs`` must hold)."""
     size, n = law.size, law.n
-    model, disturbance, plan = plant_kernel.model, plant_kernel.disturbance, plant_kernel.plan
+    disturbance, plan = plant_kernel.disturbance, plant_kernel.plan
     q, qd = np.array(q0, dtype=float).reshape(size, n), np.array(qd0, dtype=float).reshape(size, n)
     dt = period_ns * 1e-9
     dt_first = dt if dt_first is None else dt_first
@@ -77,7 +77,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
                 break
             record_q[step], record_qd[step], record_tau[step] = q, qd, tau
             record_internals[step if internals else 0] = row
-            q, qd = rk4_stages_step(model, disturbance, trajectory, plant_kernel, step * period_ns, q, qd, tau,
+            q, qd = rk4_stages_step(plant_kernel, trajectory, step * period_ns, q, qd, tau,
                                     None if stage_reference is None else stage_reference[k])
             steps_run = step + 1
             if loop.mark_state(step, q, qd, state_limit, diverged_step, diverged_kind) and stop:
