@@ -69,7 +69,7 @@ def bare_python_step(robot="ur5", steps=2000):
     evaluations and CRBA (V), the torque check, four RK4 stage kernels around ABA, the combination
     and the state check — with the arguments ``core.model_loop`` passes, and no other Python."""
     from robust_pid_control.core.batch import as_row
-    from robust_pid_control.core.kernels import law_terms, loop, rk4_stages
+    from robust_pid_control.core.kernels import law_terms, loop, rk4
     from robust_pid_control.core.offline import build_loop
 
     plant, controller, arm = build_loop(experiment_parameters("robust_adaptive_pid_known", (), 0.01, 2000.0, robot))
@@ -85,6 +85,7 @@ def bare_python_step(robot="ur5", steps=2000):
                                                          arguments.velocity_error_gain)
     velocities, slopes, point, velocity, net = (arguments.velocities, arguments.slopes, arguments.point,
                                                 arguments.velocity, arguments.net_torque)
+    stage_reference, table = (array[0] for array in kernel.inputs(plant.trajectory, 0))
     q_out, qd_out = np.empty((1, n)), np.empty((1, n))
     start = time.process_time()
     for _ in range(steps):
@@ -96,10 +97,10 @@ def bare_python_step(robot="ur5", steps=2000):
                                   internals)
         loop.take_torque(0, internals, no_limit, no_limit, tau, diverged_step, diverged_kind)
         for stage in range(4):
-            rk4_stages.stage_point(stage, 5e-4, 2.5e-4, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
-                                   velocity_error_gain, zero, zero, point, point, velocity, net)
+            rk4.stage_point(stage, 0, 5e-4, 2.5e-4, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
+                            velocity_error_gain, stage_reference, table, point, velocity, net)
             slopes[stage, 0] = pin.aba(model, data, point[0], velocity[0], net[0])
-        rk4_stages.combine(5e-4 / 6, q, qd, velocities, slopes, q_out, qd_out)
+        rk4.combine(5e-4 / 6, q, qd, velocities, slopes, q_out, qd_out)
         loop.mark_state(0, q_out, qd_out, 1e6, diverged_step, diverged_kind)
     return (time.process_time() - start) / steps
 

@@ -208,10 +208,9 @@ def test_vectorized_reference_sampling_is_bit_identical_to_the_loop(reference):
         assert np.array_equal(np.array([s[i] for s in loop]), array)
 
 
-def test_affine_disturbance_pair_form_equals_evaluate_and_the_array_call():
+def test_affine_disturbance_float_form_equals_the_array_call():
     u = AffineDisturbance((0.7, -1.1), 2.5, 4.0)
     e, de = np.array([0.3, -0.2]), np.array([-1.5, 0.25])
-    assert list(u.evaluate_pair(0.1, *e.tolist(), *de.tolist())) == u(0.1, e, de).tolist()
     assert list(u.evaluate(0.1, e.tolist(), de.tolist())) == u(0.1, e, de).tolist()
 
 
@@ -259,15 +258,6 @@ def test_acceleration_kernel_keeps_the_written_out_evaluation_order():
         copy = pickle.loads(pickle.dumps(arm))
         assert copy.acceleration(*values) == expected
         assert np.array_equal(copy.regressor(*[values[:2]] * 4), arm.regressor(*[values[:2]] * 4))
-
-
-def test_affine_disturbance_pair_closure_equals_evaluate_pair():
-    u = AffineDisturbance((0.7, -1.1), 2.5, 4.0)
-    pair = u.pair_function()
-    rng = np.random.default_rng(2)
-    for _ in range(200):
-        values = rng.uniform(-3, 3, 4).tolist()
-        assert pair(0.1, *values) == u.evaluate_pair(0.1, *values)
 
 
 @pytest.mark.parametrize("uniform", [True, False])

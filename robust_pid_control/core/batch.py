@@ -16,7 +16,7 @@ import numpy as np
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.consistency import consistent_step
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
-from robust_pid_control.core.kernels import law_terms, loop, rk4_stages, two_link
+from robust_pid_control.core.kernels import law_terms, loop, rk4, two_link
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.noise import BLOCK
 from robust_pid_control.core.reference import NS_PER_S
@@ -287,14 +287,8 @@ class DisturbanceBatch:
             self.omega = np.array([d.omega for d in self.items])[:, None]
             self.shift = self.items[0]._shift
         self.zero = np.zeros((len(self.items), n_joints))
-        # How the plant kernel evaluates u (kernels.two_link): affine rows (c1, c2, k_e, k_ė), or
-        # tabulated at the stage times for a u of t alone; None: the array form of rk4_step.
-        self.kernel_kind = None
-        if self.kind is not None and issubclass(self.kind, AffineDisturbance) and n_joints == 2:
-            self.kernel_kind = two_link.AFFINE
-            self.affine_rows = np.column_stack((self.constant, self.error_gain, self.velocity_error_gain))
-        elif not self.uses_errors:
-            self.kernel_kind = two_link.TABULATED
+        # u = c + k_e e + k_ė ė for every scenario: the RK4 kernels evaluate it at the stage points.
+        self.affine = self.kind is not None and issubclass(self.kind, AffineDisturbance)
         # u(t, e, ė) of the kind, chosen once (the plant evaluates it at every RK4 stage).
         if self.kind is NoDisturbance:
             self._evaluate = self._none
@@ -323,15 +317,16 @@ class DisturbanceBatch:
 
 
 class StageArguments(NamedTuple):
-    """What ``rk4_stages_step`` passes each stage: how u is evaluated (``kernels.rk4_stages``), the
-    scratch arrays, and per stage the model's q̈ of the point into its slope row."""
+    """What ``PlantKernel.step`` passes the RK4 stages for B states of n joints: how u is evaluated
+    (``kernels.rk4``: ``u_kind``, its affine rows; ``mixed``: each disturbance's own u of the errors,
+    at each stage point), the scratch arrays, and per stage the model's q̈ of the point into its
+    slope row (a call without arguments)."""
 
     u_kind: int
+    mixed: bool
     constant: np.ndarray
     error_gain: np.ndarray
     velocity_error_gain: np.ndarray
-    unused_rows: np.ndarray
-    unused_joints: np.ndarray
     velocities: np.ndarray
     slopes: np.ndarray
     slope_rows: list
@@ -353,112 +348,120 @@ def stage_plan(substeps, period_ns):
 
 
 class PlantKernel:
-    """RK4 of ``kernels.two_link`` for B paper arms with a disturbance it can evaluate: affine
-    (u from the errors inside the kernel) or one of the time alone (u tabulated at the stage
-    times here). ``available`` is False for other disturbances (the array form runs them)."""
+    """RK4 of eq. (1) over one control period for B arms with τ held, ``kernels.rk4``'s stages:
+    the paper arms' whole period in one kernel (``two_link.rk4``), any other model's stages
+    between the calls of its own q̈ (Pinocchio for a URDF arm).
+
+    u at each stage: affine in the errors against the reference at the stage time inside the
+    kernels, or given there — tabulated here for a u of time alone (or without a trajectory), or
+    each disturbance's own u of the errors at the stage point (a batch of several kinds: not in
+    a kernel, ``compiled`` is then not used)."""
 
     def __init__(self, model, disturbance, substeps, period_ns):
         self.model, self.disturbance = model, disturbance
-        self.available = isinstance(model, TwoLinkBatch) and disturbance.kernel_kind is not None
+        self.compiled = isinstance(model, TwoLinkBatch)       # q̈ inside the kernel
         self.plan = stage_plan(substeps, period_ns)
         self.steps = np.array([plan[1:4] for plan in self.plan])
-        self.offsets = [(plan[0], plan[4], plan[5]) for plan in self.plan]
-        size = len(model.models)
-        self.no_reference = np.zeros((substeps, 12))
-        self.zero_table = np.zeros((size, substeps, 3, 2))
-        self.affine = disturbance.affine_rows if disturbance.kernel_kind == two_link.AFFINE else np.zeros((size, 4))
-        # rk4_stages_step's plan: (h, h/2, h/6, ((stage, its time offset), ...)) per sub-step.
-        self.stage_plan = [(h, half, sixth, ((0, t0), (1, t_half), (2, t_half), (3, t_end)))
-                           for t0, h, half, sixth, t_half, t_end in self.plan]
+        self.stage_times = np.array([(plan[0], plan[4], plan[5]) for plan in self.plan], dtype=np.int64)  # (S, 3)
+        self._times = self.stage_times.tolist()
+        self._offsets = self.stage_times.ravel().tolist()
+        size, n, count = len(model.models), model.n_joints, len(self.plan)
+        self.no_reference, self.no_table = np.zeros((1, count, 3, 2, n)), np.zeros((1, count, 3, size, n))
         self._stage_arguments = {}
 
+    def in_kernel(self, trajectory):
+        """Whether a period runs in one kernel (``two_link.rk4``) with ``trajectory``."""
+        return self.compiled and not self.stage_arguments(len(self.model.models), self.model.n_joints,
+                                                          self.with_errors(trajectory)).mixed
+
+    def with_errors(self, trajectory):
+        return trajectory is not None and self.disturbance.uses_errors
+
     def stage_arguments(self, size, n, with_errors):
-        """``rk4_stages_step``'s u arguments for this disturbance (affine in the errors inside the
-        kernel, else given) and its scratch arrays for B = ``size`` states of n joints, kept between
-        steps (a plant's own: nodes and runs in other threads have theirs)."""
+        """The stages' u arguments for this disturbance and their scratch arrays for B = ``size``
+        states of n joints, kept between steps (a plant's own: nodes and runs in other threads
+        have theirs)."""
         key = (size, n, with_errors)
         arguments = self._stage_arguments.get(key)
         if arguments is None:
-            disturbance = self.disturbance
-            affine = with_errors and disturbance.kind is not None and issubclass(disturbance.kind, AffineDisturbance)
-            unused_rows, unused_column = np.zeros((size, n)), np.zeros((size, 1))
+            disturbance, unused_rows, unused_column = self.disturbance, np.zeros((size, n)), np.zeros((size, 1))
+            affine = with_errors and disturbance.affine
             velocities, slopes = np.empty((4, size, n)), np.empty((4, size, n))
             point, velocity, net_torque = np.empty((size, n)), np.empty((size, n)), np.empty((size, n))
             arguments = self._stage_arguments[key] = StageArguments(
-                rk4_stages.AFFINE_U if affine else rk4_stages.GIVEN_U,
+                rk4.AFFINE_U if affine else rk4.GIVEN_U, with_errors and not affine,
                 *((disturbance.constant, disturbance.error_gain, disturbance.velocity_error_gain) if affine
                   else (unused_rows, unused_column, unused_column)),
-                unused_rows, np.zeros(n), velocities, slopes, list(slopes), point, velocity, net_torque,
+                velocities, slopes, list(slopes), point, velocity, net_torque,
                 [self.model.forward_dynamics_of(point, velocity, net_torque, slope) for slope in slopes])
         return arguments
 
-    def step(self, t_ns, trajectory, q, qd, tau):
-        """``rk4_step`` of (B, 2) float arrays."""
-        q, qd, tau = (a if a.flags.c_contiguous and a.flags.writeable else np.array(a, dtype=float)
-                      for a in (q, qd, tau))
-        disturbance, kind = self.disturbance, self.disturbance.kernel_kind
-        reference, table = self.no_reference, self.zero_table
-        if kind == two_link.AFFINE:
-            sample = trajectory.sample_ns
-            reference = np.array([np.concatenate([part for offset in offsets for part in sample(t_ns + offset)[:2]])
-                                  for offsets in self.offsets])
-        elif disturbance.kind is not NoDisturbance:
-            table = np.ascontiguousarray(np.array(
-                [[disturbance((t_ns + offset) * 1e-9, None, None) for offset in offsets] for offsets in self.offsets],
-                dtype=float).transpose(2, 0, 1, 3))
-        q_out, qd_out = np.empty_like(q), np.empty_like(qd)
-        two_link.rk4(self.model.constants, q, qd, tau, self.steps, reference, kind, table, self.affine, q_out,
-                     qd_out)
+    def inputs(self, trajectory, t_ns):
+        """The stages' inputs for the K periods starting at ``t_ns`` (K,) ns: (q_d, q̇_d)
+        (K, S, 3, 2, n) at the stage times when u uses the errors (``sample_many_ns``), u
+        (K, S, 3, B, n) there when it is of time alone (``no_reference``, ``no_table`` if unused)."""
+        times = np.asarray(t_ns, dtype=np.int64)[:, None, None] + self.stage_times      # (K, S, 3)
+        if self.with_errors(trajectory):
+            positions, velocities, _ = trajectory.sample_many_ns(times.ravel())
+            return np.stack((positions, velocities), axis=1).reshape(*times.shape, 2, -1), self.no_table
+        return self.no_reference, self._table(times.tolist())
+
+    def _table(self, times):
+        """u (K, S, 3, B, n) of a u of time alone at ``times`` (K, S, 3) ns (``no_table`` for none)."""
+        disturbance = self.disturbance
+        if disturbance.kind is NoDisturbance:
+            return self.no_table
+        return np.array([[[disturbance(t * 1e-9, None, None) for t in stage] for stage in step] for step in times],
+                        dtype=float)
+
+    def period_inputs(self, trajectory, t_ns):
+        """``inputs`` of the one period at ``t_ns`` (an int), as (S, 3, ·) rows, sampled by
+        ``sample_ns`` (cached: the controller sampled the period's start; the same bits)."""
+        if self.with_errors(trajectory):
+            sample, shape = trajectory.sample_ns, self.no_reference.shape[1:]
+            parts = [part for offset in self._offsets for part in sample(t_ns + offset)[:2]]
+            return np.concatenate(parts).reshape(shape), self.no_table[0]
+        return self.no_reference[0], self._table([[[t_ns + offset for offset in times] for times in self._times]])[0]
+
+    def step(self, t_ns, trajectory, q, qd, tau, inputs=None):
+        """(q, q̇) (B, n) one period after ``t_ns`` from float C arrays with τ held (fresh arrays:
+        callers keep the states); ``inputs``: this period's (S, 3, ·) rows of ``inputs`` (else
+        ``period_inputs``)."""
+        size, n = q.shape
+        (u_kind, mixed, constant, error_gain, velocity_error_gain, velocities, slopes, slope_rows, point, velocity,
+         net_torque, stage_accelerations) = self.stage_arguments(size, n, self.with_errors(trajectory))
+        reference, table = self.period_inputs(trajectory, t_ns) if inputs is None else inputs
+        q_out, qd_out = np.empty((size, n)), np.empty((size, n))
+        if self.compiled and not mixed:
+            two_link.rk4(self.model.constants, q, qd, tau, self.steps, u_kind, constant, error_gain,
+                         velocity_error_gain, reference, table, velocities, slopes, point, velocity, net_torque, q_out,
+                         qd_out)
+            return q_out, qd_out
+        stage_point, forward_dynamics, disturbance = rk4.stage_point, self.model.forward_dynamics, self.disturbance
+        for substep, (h, half, sixth) in enumerate(self.steps.tolist()):
+            start_q, start_qd = (q, qd) if substep == 0 else (q_out, qd_out)
+            for stage in range(4):
+                stage_point(stage, substep, h, half, start_q, start_qd, velocities, slopes, tau, u_kind, constant,
+                            error_gain, velocity_error_gain, reference, table, point, velocity, net_torque)
+                if mixed:           # each disturbance's u of the errors, in numpy
+                    time = (stage + 1) // 2         # rk4.stage_time
+                    u = disturbance((t_ns + int(self.stage_times[substep, time])) * 1e-9,
+                                    point - reference[substep, time, 0], velocity - reference[substep, time, 1])
+                    forward_dynamics(point, velocity, tau - u, slope_rows[stage])
+                else:
+                    stage_accelerations[stage]()    # forward_dynamics(point, velocity, net_torque, slope_rows[stage])
+            rk4.combine(sixth, start_q, start_qd, velocities, slopes, q_out, qd_out)
         return q_out, qd_out
 
 
 def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, tau, kernel=None):
     """The state (q, q̇) (B, n) one period after ``t_ns`` with τ held: eq. (1) by RK4 with
     ``substeps`` sub-steps (``ArmPlant.step``); u at each stage time with the reference there.
-
-    The paper arms run ``PlantKernel`` (``kernel``: one built for these arguments, else built
-    here); other models (Pinocchio's q̈ per stage) the same stages in array form."""
+    ``kernel``: a PlantKernel built for these arguments (else built here)."""
     kernel = kernel or PlantKernel(model, disturbance, substeps, period_ns)
-    if kernel.available and (trajectory is not None or disturbance.kernel_kind != two_link.AFFINE):
-        return kernel.step(t_ns, trajectory, q, qd, tau)
-    q, qd, tau = (np.ascontiguousarray(a, dtype=float) for a in (q, qd, tau))
-    return rk4_stages_step(kernel, trajectory, t_ns, q, qd, tau)
-
-
-def rk4_stages_step(kernel, trajectory, t_ns, q, qd, tau, stage_reference=None):
-    """``rk4_step`` of float C arrays for the PlantKernel's model and disturbance, the model's q̈
-    from its own ``forward_dynamics`` (Pinocchio): ``kernels.rk4_stages`` makes each stage's point
-    and τ − u. The reference at the stage times is sampled here, or given: ``stage_reference``
-    (S, 4, 2, n), (q_d, q̇_d) per sub-step and stage (``core.model_loop`` samples a run's at once)."""
-    disturbance = kernel.disturbance
-    size, n = q.shape
-    with_errors = trajectory is not None and disturbance.uses_errors
-    (u_kind, constant, error_gain, velocity_error_gain, unused_rows, unused_joints, velocities, slopes, slope_rows,
-     point, velocity, net_torque, stage_accelerations) = kernel.stage_arguments(size, n, with_errors)
-    mixed = with_errors and u_kind == rk4_stages.GIVEN_U      # each disturbance's u of the errors, in numpy
-    stage_point, forward_dynamics = rk4_stages.stage_point, kernel.model.forward_dynamics
-    for substep, (h, half, sixth, stages) in enumerate(kernel.stage_plan):
-        for stage, offset in stages:
-            if not with_errors:
-                reference = reference_velocity = unused_joints
-                given = np.ascontiguousarray(disturbance((t_ns + offset) * 1e-9, None, None), dtype=float)
-            else:
-                given = unused_rows
-                if stage_reference is None:
-                    reference, reference_velocity = trajectory.sample_ns(t_ns + offset)[:2]
-                else:
-                    reference, reference_velocity = stage_reference[substep, stage]
-            stage_point(stage, h, half, q, qd, velocities, slopes, tau, u_kind, constant, error_gain,
-                        velocity_error_gain, reference, reference_velocity, given, point, velocity, net_torque)
-            if mixed:
-                forward_dynamics(point, velocity, tau - disturbance((t_ns + offset) * 1e-9, point - reference,
-                                                                    velocity - reference_velocity), slope_rows[stage])
-            else:
-                stage_accelerations[stage]()        # forward_dynamics(point, velocity, net_torque, slope_rows[stage])
-        q_out, qd_out = np.empty((size, n)), np.empty((size, n))      # fresh: callers keep the states
-        rk4_stages.combine(sixth, q, qd, velocities, slopes, q_out, qd_out)
-        q, qd = q_out, qd_out
-    return q, qd
+    q, qd, tau = (a if a.flags.c_contiguous and a.flags.writeable and a.dtype == np.float64
+                  else np.array(a, dtype=float) for a in (q, qd, tau))      # the types kernels.warm_up compiled for
+    return kernel.step(t_ns, trajectory, q, qd, tau)
 
 
 class LoopRun:
@@ -476,11 +479,10 @@ SEGMENT = BLOCK      # steps per kernel call: one block of sensor noise draws
 
 def loop_kernel_runs(law, plant_kernel, trajectory):
     """Whether ``run_loop`` can run a LawBatch ``law`` with a PlantKernel ``plant_kernel``:
-    paper arms on both sides, a disturbance the kernel evaluates, a trajectory with
+    paper arms on both sides, a disturbance the kernels evaluate, a trajectory with
     ``sample_many_ns``."""
-    return (law.two_link and law.n == 2 and plant_kernel.available
-            and hasattr(trajectory, "sample_many_ns")
-            and (trajectory is not None or plant_kernel.disturbance.kernel_kind != two_link.AFFINE))
+    return (law.two_link and law.n == 2 and hasattr(trajectory, "sample_many_ns")
+            and plant_kernel.in_kernel(trajectory))
 
 
 def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, controller_limit=None,
@@ -504,10 +506,9 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
     controller_limit = no_limit if controller_limit is None else np.array(controller_limit, dtype=float)
     plant_limit = no_limit if plant_limit is None else np.array(plant_limit, dtype=float)
     diverged_step, diverged_kind = np.full(size, -1, dtype=np.int64), np.zeros(size, dtype=np.int64)
-    kind, plan = plant_kernel.disturbance.kernel_kind, plant_kernel
-    offsets = np.array(plan.offsets, dtype=np.int64)                       # (S, 3) stage offsets, ns
-    no_table = np.zeros((size, 1, len(offsets), 3, 2))
-    tabulate = kind == two_link.TABULATED and plan.disturbance.kind is not NoDisturbance
+    plan = plant_kernel
+    u_kind, _, constant, error_gain, velocity_error_gain = plan.stage_arguments(size, 2,
+                                                                                plan.with_errors(trajectory))[:5]
     bounds = [(start, min(start + SEGMENT, steps)) for start in range(0, steps, SEGMENT)]
     if steps > 1:       # the last step alone: the law's state before it is BatchRun.last
         bounds[-1:] = [(bounds[-1][0], steps - 1), (steps - 1, steps)] if bounds[-1][1] - bounds[-1][0] > 1 \
@@ -520,19 +521,7 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
         reference = np.ascontiguousarray(np.stack(trajectory.sample_many_ns(t_ns), axis=1))   # (K, 3, 2)
         for i in range(3):
             references[i][start:end] = reference[:, i]
-        stage_times = t_ns[:, None, None] + offsets[None]                  # (K, S, 3)
-        if kind == two_link.AFFINE:
-            positions, velocities, _ = trajectory.sample_many_ns(stage_times.reshape(-1))
-            stage_reference = np.concatenate((positions.reshape(*stage_times.shape, 2),
-                                              velocities.reshape(*stage_times.shape, 2)), axis=3)
-            stage_reference = stage_reference.reshape(len(t_ns), len(offsets), 12)
-        else:
-            stage_reference = np.zeros((len(t_ns), len(offsets), 12))
-        table = no_table
-        if tabulate:
-            disturbance = plan.disturbance
-            table = np.array([[[disturbance(t * 1e-9, None, None) for t in stage] for stage in times]
-                              for times in stage_times.tolist()], dtype=float).transpose(3, 0, 1, 2, 4).copy()
+        stage_reference, table = plan.inputs(trajectory, t_ns)
         if noisy.any():
             block = start // BLOCK
             noise = np.stack([np.zeros((end - start, 4)) if item is None else
@@ -543,8 +532,9 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
         scratch = record_internals[rows] if internals else np.empty((end - start, size, width))
         ran = loop.closed_loop(start, q, qd, law.kind, law.integral, law.with_truth, law.model.constants,
                                law.true_model.constants, law.gains, law.state, law.truth, dt_first, dt,
-                               reference, stage_reference, plan.model.constants, plan.steps, kind, table,
-                               plan.affine, noisy, noise, sigma, controller_limit, plant_limit, state_limit, stop,
+                               reference, plan.model.constants, plan.steps, u_kind, constant, error_gain,
+                               velocity_error_gain, stage_reference, table, noisy, noise, sigma, controller_limit,
+                               plant_limit, state_limit, stop,
                                record["q"][start:end], record["qd"][start:end], record["tau"][start:end],
                                scratch, diverged_step, diverged_kind)
         if not internals and ran:

@@ -2,9 +2,7 @@
 ‖u‖ ≤ b1 + b2‖e‖ + b3‖ė‖ + b4‖∫e‖. Each model reports the tightest such (b1, b2, b3, b4).
 
 ``model(t, e, ė)`` takes and returns arrays; ``model.evaluate(t, e, ė)`` is the same value on
-Python floats (sequences in, a list out), the form the plant's RK4 calls at every stage (an
-error-dependent model may add ``evaluate_pair(t, e1, e2, ė1, ė2)`` for a 2-joint arm, and
-``pair_function()`` returning it as a closure over the model's constants).
+Python floats (sequences in, a list out: what another physics engine's step calls, e.g. MuJoCo's).
 ``uses_errors`` says whether u depends on e, ė at all (if not, e and ė may be None)."""
 
 import math
@@ -44,25 +42,8 @@ class AffineDisturbance:
         return self.constant + self.error_gain * e + self.velocity_error_gain * de
 
     def evaluate(self, t, e, de):
-        if len(e) == 2:
-            return self.evaluate_pair(t, *e, *de)
         k_e, k_de = self.error_gain, self.velocity_error_gain
         return [c + k_e * a + k_de * b for c, a, b in zip(self._constant, e, de, strict=True)]
-
-    def evaluate_pair(self, t, e1, e2, de1, de2):
-        """``evaluate`` for a 2-joint arm, errors as four floats → (u1, u2) (the plant's RK4
-        calls it at every stage)."""
-        (c1, c2), k_e, k_de = self._constant, self.error_gain, self.velocity_error_gain
-        return c1 + k_e * e1 + k_de * de1, c2 + k_e * e2 + k_de * de2
-
-    def pair_function(self):
-        """``evaluate_pair`` as a closure with c, k_e, k_ė bound (the same expressions): what the
-        plant's RK4 calls, built once per plant and disturbance."""
-        (c1, c2), k_e, k_de = self._constant, self.error_gain, self.velocity_error_gain
-
-        def pair(t, e1, e2, de1, de2):
-            return c1 + k_e * e1 + k_de * de1, c2 + k_e * e2 + k_de * de2
-        return pair
 
     def bound(self):
         return (float(np.linalg.norm(self.constant)), abs(self.error_gain), abs(self.velocity_error_gain), 0.0)

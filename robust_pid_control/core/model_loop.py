@@ -2,7 +2,7 @@
 cannot run inside a kernel), over many steps: what ``core.batch.run_loop`` runs in one kernel for
 the paper arms, here a Python loop around the same pieces in the same order — the measured state
 (``kernels.loop.measure``), the law (``LawBatch.step``), the torque check and effort limits
-(``loop.take_torque``), RK4 (``batch.rk4_stages_step``), the state check (``loop.mark_state``).
+(``loop.take_torque``), RK4 (``batch.PlantKernel.step``), the state check (``loop.mark_state``).
 
 Against the per-step path (``ControllerStep.command`` and ``ArmPlant.step`` every step) it saves the
 objects' bookkeeping and samples the reference of a segment of steps and of their RK4 stages at
@@ -12,7 +12,7 @@ its Pinocchio calls; the numbers are the same bits.
 
 import numpy as np
 
-from robust_pid_control.core.batch import SEGMENT, LoopRun, rk4_stages_step
+from robust_pid_control.core.batch import SEGMENT, LoopRun
 from robust_pid_control.core.kernels import loop
 from robust_pid_control.core.noise import BLOCK
 
@@ -28,7 +28,6 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
     """``run_loop`` (same arguments and result) for any model: ``plant_kernel.model``'s own
     methods give q̈ at each RK4 stage, the law's model Ψ (``model_loop_runs`` must hold)."""
     size, n = law.size, law.n
-    disturbance, plan = plant_kernel.disturbance, plant_kernel.plan
     q, qd = np.array(q0, dtype=float).reshape(size, n), np.array(qd0, dtype=float).reshape(size, n)
     dt = period_ns * 1e-9
     dt_first = dt if dt_first is None else dt_first
@@ -43,8 +42,6 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
     controller_limit = no_limit if controller_limit is None else np.array(controller_limit, dtype=float)
     plant_limit = no_limit if plant_limit is None else np.array(plant_limit, dtype=float)
     diverged_step, diverged_kind = np.full(size, -1, dtype=np.int64), np.zeros(size, dtype=np.int64)
-    with_errors = trajectory is not None and disturbance.uses_errors
-    offsets = np.array([(t0, t_half, t_half, t_end) for t0, _, _, _, t_half, t_end in plan], dtype=np.int64)
     tau, measured_q, measured_qd = np.empty((size, n)), np.empty((size, n)), np.empty((size, n))
     noisy_any = bool(noisy.any())
     last, steps_run, halted = (law.state_columns() if steps == 0 else None), 0, False     # as run_loop
@@ -55,10 +52,7 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
         for i in range(3):
             references[i][start:end] = reference[:, i]
         reference_rows = reference[:, :, None]      # (K, 3, 1, n): each step's q_d, q̇_d, q̈_d as (1, n) rows
-        stage_reference = None
-        if with_errors:     # (K, S, 4, 2, n): (q_d, q̇_d) at each sub-step's four stage times
-            positions, velocities, _ = trajectory.sample_many_ns((t_ns[:, None, None] + offsets[None]).reshape(-1))
-            stage_reference = np.stack((positions, velocities), axis=1).reshape(end - start, *offsets.shape, 2, n)
+        stage_reference, table = plant_kernel.inputs(trajectory, t_ns)      # (K, S, 3, ·) or (1, S, 3, ·) unused
         if noisy_any:
             block = start // BLOCK
             noise = np.stack([np.zeros((end - start, 2 * n)) if item is None else
@@ -77,8 +71,8 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
                 break
             record_q[step], record_qd[step], record_tau[step] = q, qd, tau
             record_internals[step if internals else 0] = row
-            q, qd = rk4_stages_step(plant_kernel, trajectory, step * period_ns, q, qd, tau,
-                                    None if stage_reference is None else stage_reference[k])
+            q, qd = plant_kernel.step(step * period_ns, trajectory, q, qd, tau,
+                                      (stage_reference[k % len(stage_reference)], table[k % len(table)]))
             steps_run = step + 1
             if loop.mark_state(step, q, qd, state_limit, diverged_step, diverged_kind) and stop:
                 halted = True

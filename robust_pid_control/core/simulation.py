@@ -21,7 +21,6 @@ from robust_pid_control.core.batch import (
     as_row,
     loop_kernel_runs,
     model_batch,
-    rk4_step,
     run_loop,
 )
 from robust_pid_control.core.kernels import warm_up
@@ -167,7 +166,7 @@ class ArmPlant:
 
     def step(self, t_ns, period_ns, q, qd, tau):
         """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held: the
-        plant as a batch of one (``core.batch.rk4_step``, the code a sweep's batches run), or the
+        plant as a batch of one (``core.batch.PlantKernel.step``, the code a sweep's batches run), or the
         MuJoCo engine's step."""
         if self.engine is not None:
             q, qd = self.engine.step(t_ns, period_ns, q, qd, tau, self.disturbance_at, self.substeps)
@@ -178,8 +177,7 @@ class ArmPlant:
                 or cached[3] != period_ns):
             cached = self.kernel(period_ns)
         try:
-            q, qd = rk4_step(cached[4], cached[5], self.trajectory, self.substeps, t_ns, period_ns, as_row(q),
-                             as_row(qd), as_row(tau), cached[6])
+            q, qd = cached[6].step(t_ns, self.trajectory, as_row(q), as_row(qd), as_row(tau))
         except (ValueError, OverflowError):     # math.cos(inf) without JIT: report it like any divergence
             q = qd = np.full((1, self.model.n_joints), np.nan)
         q, qd = q[0], qd[0]

@@ -3,11 +3,11 @@
 A kernel loops over B scenarios (B = 1: a node's or ``simulate``'s single run; B = thousands: a
 sweep's batch) on plain float arrays: state and gains packed per scenario (``law_terms``'s
 layouts). ``law_terms`` holds the laws' equations (3), (7)/(31), (9), (32), (10), (33), (34),
-(12)/(35); ``two_link`` the paper arm (40)–(44) and the RK4 of eq. (1); ``loop`` the closed
-loop of B paper arms over many steps (what ``simulate`` and a sweep's batches run);
-``consistency`` the per-link pseudo-inertia work of the consistent adaptations (issue 24);
-``rk4_stages`` the RK4 around a model's own q̈ (Pinocchio); ``run_metrics`` the measures of a
-run (``core.metrics``); ``envelope_scan`` a whole run's first state outside arm_sim's safety
+(12)/(35); ``rk4`` the RK4 stages of eq. (1) for any model; ``two_link`` the paper arm
+(40)–(44) and its RK4 period in one call; ``loop`` the closed loop of B paper arms over many
+steps (what ``simulate`` and a sweep's batches run); ``consistency`` the per-link pseudo-inertia
+work of the consistent adaptations (issue 24); ``run_metrics`` the measures of a run
+(``core.metrics``); ``envelope_scan`` a whole run's first state outside arm_sim's safety
 envelope (``SafetyEnvelope.first_breach``).
 
 Compiled by numba (``@njit(cache=True)``). The machine code is cached on disk under
@@ -76,9 +76,9 @@ def warm_up():
     global _warm
     if _warm or jit_disabled():
         return
-    from robust_pid_control.core.kernels import consistency, law_terms, loop, rk4_stages, two_link
+    from robust_pid_control.core.kernels import consistency, law_terms, loop, rk4, two_link
     consistency.warm_up()
-    rk4_stages.warm_up()
+    rk4.warm_up()
     law_terms.warm_up()
     two_link.warm_up()
     loop.warm_up()

@@ -14,6 +14,7 @@ run raises there), else a diverged scenario is carried on (its values are then m
 import numpy as np
 
 from robust_pid_control.core.kernels import law_terms, njit, njit_inline, two_link
+from robust_pid_control.core.kernels.rk4 import AFFINE_U
 
 FINE, BAD_TORQUE, BAD_STATE = 0, 1, 2
 
@@ -81,19 +82,22 @@ def mark_state(step, q, qd, state_limit, diverged_step, diverged_kind):
 
 @njit
 def closed_loop(first_step, q, qd, law_kind, integral, with_truth, law_model, true_model, gains, state, truth,
-                dt_first, dt, reference, stage_reference, plant_model, steps, disturbance_kind, table, affine,
-                noisy, noise, sigma, controller_limit, plant_limit, state_limit, stop, record_q, record_qd,
-                record_tau, record_internals, diverged_step, diverged_kind):
+                dt_first, dt, reference, plant_model, steps, u_kind, constant, error_gain, velocity_error_gain,
+                stage_reference, table, noisy, noise, sigma, controller_limit, plant_limit, state_limit, stop,
+                record_q, record_qd, record_tau, record_internals, diverged_step, diverged_kind):
     """Steps ``first_step`` .. ``first_step + len(reference) − 1`` of B loops; q, q̇ (B, 2) in place.
 
-    ``reference`` (K, 3, 2): q_d, q̇_d, q̈_d at each step; ``stage_reference`` (K, S, 12) and
-    ``table`` (B, K, S, 3, 2) (K = 1: unused): ``two_link.rk4``'s per step; ``noise`` (B, K, 4) standard normal
+    ``reference`` (K, 3, 2): q_d, q̇_d, q̈_d at each step; ``two_link.rk4``'s u by ``u_kind``
+    from ``constant``, ``error_gain``, ``velocity_error_gain`` and, per step, ``stage_reference``
+    (K, S, 3, 2, 2) or ``table`` (K, S, 3, B, 2) (either K = 1 when unused); ``noise`` (B, K, 4) standard normal
     draws, ``sigma`` (B, 2) = (σ_q, σ_q̇), ``noisy`` (B,) bool; records (K, B, ·); diverged_step
     (B,) −1 while fine. Returns the number of steps run."""
     size = q.shape[0]
     adaptive = law_kind == law_terms.KNOWN_BOUND or law_kind == law_terms.UNKNOWN_BOUND
     measured_q, measured_qd = np.empty((size, 2)), np.empty((size, 2))
     q_next, qd_next = np.empty((size, 2)), np.empty((size, 2))
+    velocities, slopes = np.empty((4, size, 2)), np.empty((4, size, 2))
+    point, velocity, net_torque = np.empty((size, 2)), np.empty((size, 2)), np.empty((size, 2))
     tau = np.empty((size, 2))
     width = record_internals.shape[2]
     internals = np.empty((size, width))
@@ -111,8 +115,9 @@ def closed_loop(first_step, q, qd, law_kind, integral, with_truth, law_model, tr
                 and stop:
             return k
         record_q[k], record_qd[k], record_tau[k], record_internals[k] = q, qd, tau, internals
-        two_link.rk4(plant_model, q, qd, tau, steps, stage_reference[k], disturbance_kind,
-                     table[:, min(k, table.shape[1] - 1)], affine, q_next, qd_next)
+        two_link.rk4(plant_model, q, qd, tau, steps, u_kind, constant, error_gain, velocity_error_gain,
+                     stage_reference[k % len(stage_reference)], table[k % len(table)], velocities,
+                     slopes, point, velocity, net_torque, q_next, qd_next)
         q[:], qd[:] = q_next, qd_next
         if mark_state(first_step + k, q, qd, state_limit, diverged_step, diverged_kind) and stop:
             return k + 1
@@ -134,8 +139,8 @@ def warm_up():
         for integral in (True, False):
             closed_loop(0, np.zeros((1, 2)), np.zeros((1, 2)), kind, integral, kind == law_terms.UNKNOWN_BOUND,
                         constants, constants, gains, np.zeros((1, law_terms.state_size(n, m))), np.zeros((1, m + 1)),
-                        1e-3, 1e-3, np.zeros((1, 3, 2)), np.zeros((1, 1, 12)), constants,
-                        np.array([[1e-3, 5e-4, 1e-3 / 6.0]]), two_link.AFFINE, np.zeros((1, 1, 1, 3, 2)),
-                        np.zeros((1, 4)), np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 4)), np.zeros((1, 2)),
+                        1e-3, 1e-3, np.zeros((1, 3, 2)), constants, np.array([[1e-3, 5e-4, 1e-3 / 6.0]]),
+                        AFFINE_U, np.zeros((1, 2)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1, 3, 2, 2)),
+                        np.zeros((1, 1, 3, 1, 2)), np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 4)), np.zeros((1, 2)),
                         np.zeros((0, 2)), np.zeros((0, 2)), 1e6, True, np.empty((1, 1, 2)), np.empty((1, 1, 2)),
                         np.empty((1, 1, 2)), np.empty((1, 1, width)), np.full(1, -1), np.zeros(1, dtype=np.int64))

@@ -1,4 +1,5 @@
-"""The paper's 2-link planar arm, eqs. (40)–(44), and RK4 of eq. (1) on it, as kernels.
+"""The paper's 2-link planar arm, eqs. (40)–(44), and RK4 of eq. (1) on it (``kernels.rk4``'s
+stages), as kernels.
 
 A model is a row of ``CONSTANTS`` (``constants_of``); a batch of models is a (B, K) array.
 G₁ and ψ₁₁ carry cos q₁ (the paper prints cos q₂: a misprint, NOTES.md). The scalar functions
@@ -11,6 +12,7 @@ import math
 import numpy as np
 
 from robust_pid_control.core.kernels import njit, njit_inline
+from robust_pid_control.core.kernels.rk4 import AFFINE_U, GIVEN_U, combine, stage_point
 
 # p1, p2, p3 of (44); g; (m1 + m2) r1 and m2 r2 of G (41); g / r1 of Ψ (44); m2 r1 r2 of C (40).
 CONSTANTS = ("p1", "p2", "p3", "g", "g1", "g2", "g_over_r1", "h")
@@ -103,54 +105,25 @@ def acceleration_batch(constants, q, qd, net_torque, out):
 
 
 # -- RK4 of eq. (1) with τ held over one period ------------------------------------------------
-TABULATED, AFFINE = 0, 1     # how the kernel gets u: given at the stage times, or u = c + k_e e + k_ė ė
-
-
-@njit_inline
-def _disturbance(kind, table, affine, b, s, stage, e1, e2, de1, de2):
-    """u (u1, u2) of scenario b at stage time ``stage`` (0: t0, 1: t0 + h/2, 2: t0 + h) of sub-step s."""
-    if kind == AFFINE:
-        k_e, k_de = affine[b, 2], affine[b, 3]
-        return affine[b, 0] + k_e * e1 + k_de * de1, affine[b, 1] + k_e * e2 + k_de * de2
-    return table[b, s, stage, 0], table[b, s, stage, 1]
-
-
-@njit_inline
-def _slope(c, kind, table, affine, b, s, stage, r, at, q1, q2, v1, v2, tau1, tau2):
-    """q̈ of eq. (1) at one RK4 stage: u there (the errors against the reference r[at:at + 4]),
-    then M⁻¹(τ − u − C q̇ − G)."""
-    u1, u2 = _disturbance(kind, table, affine, b, s, stage, q1 - r[at], q2 - r[at + 1], v1 - r[at + 2],
-                          v2 - r[at + 3])
-    return acceleration(c, q1, q2, v1, v2, tau1 - u1, tau2 - u2)
-
-
 @njit
-def rk4(constants, q, qd, tau, steps, reference, kind, table, affine, q_out, qd_out):
-    """(q, q̇) (B, 2) one control period later: eq. (1) by RK4 sub-steps with τ held.
-
-    ``steps`` (S, 3): h, h/2, h/6 (s) of each sub-step; ``reference`` (S, 12): (q_d1, q_d2, q̇_d1,
-    q̇_d2) at the stage times t0, t0 + h/2, t0 + h (the errors of an affine u; zeros when unused); u by
-    ``kind``: AFFINE from ``affine`` (B, 4) = (c1, c2, k_e, k_ė), else TABULATED ``table``
-    (B, S, 3, 2). dq/dt = q̇, so the position stages are the velocity stages of the previous slope."""
-    for b in range(q.shape[0]):
-        c = constants[b]
-        q1, q2, v1, v2 = q[b, 0], q[b, 1], qd[b, 0], qd[b, 1]
-        tau1, tau2 = tau[b, 0], tau[b, 1]
-        for s in range(steps.shape[0]):
-            h, half, sixth = steps[s, 0], steps[s, 1], steps[s, 2]
-            r = reference[s]
-            a1, b1 = _slope(c, kind, table, affine, b, s, 0, r, 0, q1, q2, v1, v2, tau1, tau2)
-            v21, v22 = v1 + half * a1, v2 + half * b1
-            a2, b2 = _slope(c, kind, table, affine, b, s, 1, r, 4, q1 + half * v1, q2 + half * v2, v21, v22, tau1,
-                            tau2)
-            v31, v32 = v1 + half * a2, v2 + half * b2
-            a3, b3 = _slope(c, kind, table, affine, b, s, 1, r, 4, q1 + half * v21, q2 + half * v22, v31, v32, tau1,
-                            tau2)
-            v41, v42 = v1 + h * a3, v2 + h * b3
-            a4, b4 = _slope(c, kind, table, affine, b, s, 2, r, 8, q1 + h * v31, q2 + h * v32, v41, v42, tau1, tau2)
-            q1, q2 = q1 + sixth * (v1 + 2.0 * (v21 + v31) + v41), q2 + sixth * (v2 + 2.0 * (v22 + v32) + v42)
-            v1, v2 = v1 + sixth * (a1 + 2.0 * (a2 + a3) + a4), v2 + sixth * (b1 + 2.0 * (b2 + b3) + b4)
-        q_out[b, 0], q_out[b, 1], qd_out[b, 0], qd_out[b, 1] = q1, q2, v1, v2
+def rk4(constants, q, qd, tau, steps, u_kind, constant, error_gain, velocity_error_gain, reference, given,
+        velocities, slopes, point, velocity, net_torque, q_out, qd_out):
+    """(q, q̇) (B, 2) one control period later into ``q_out``, ``qd_out``: ``kernels.rk4``'s stages
+    with q̈ of eq. (1) by ``acceleration``. ``steps`` (S, 3): h, h/2, h/6 (s) of each sub-step; u
+    by ``u_kind`` from ``constant``, ``error_gain``, ``velocity_error_gain`` and ``reference``, or
+    ``given`` (as ``rk4.stage_point``); ``velocities``, ``slopes`` (4, B, 2), ``point``,
+    ``velocity``, ``net_torque`` (B, 2): scratch."""
+    for s in range(steps.shape[0]):
+        h, half, sixth = steps[s, 0], steps[s, 1], steps[s, 2]
+        start_q, start_qd = (q, qd) if s == 0 else (q_out, qd_out)
+        for stage in range(4):
+            stage_point(stage, s, h, half, start_q, start_qd, velocities, slopes, tau, u_kind, constant, error_gain,
+                        velocity_error_gain, reference, given, point, velocity, net_torque)
+            for b in range(q.shape[0]):
+                slopes[stage, b, 0], slopes[stage, b, 1] = acceleration(
+                    constants[b], point[b, 0], point[b, 1], velocity[b, 0], velocity[b, 1], net_torque[b, 0],
+                    net_torque[b, 1])
+        combine(sixth, start_q, start_qd, velocities, slopes, q_out, qd_out)
 
 
 def warm_up():
@@ -160,7 +133,8 @@ def warm_up():
     regressor_batch(c, two, two, two, two, np.empty((1, 2, 3)))
     terms_batch(c, two, two, np.empty((1, 2, 2)), np.empty((1, 2, 2)), np.empty((1, 2)))
     acceleration_batch(c, two, two, two, np.empty((1, 2)))
-    steps = np.array([[1e-3, 5e-4, 1e-3 / 6.0]])
-    for kind in (TABULATED, AFFINE):
-        rk4(c, two, two, two, steps, np.zeros((1, 12)), kind, np.zeros((1, 1, 3, 2)), np.zeros((1, 4)),
-            np.empty((1, 2)), np.empty((1, 2)))
+    steps, column, stages = np.array([[1e-3, 5e-4, 1e-3 / 6.0]]), np.zeros((1, 1)), np.empty((4, 1, 2))
+    for u_kind in (AFFINE_U, GIVEN_U):
+        rk4(c, two, two, two, steps, u_kind, two, column, column, np.zeros((1, 3, 2, 2)), np.zeros((1, 3, 1, 2)),
+            stages, np.empty((4, 1, 2)), np.empty((1, 2)), np.empty((1, 2)), np.empty((1, 2)), np.empty((1, 2)),
+            np.empty((1, 2)))
