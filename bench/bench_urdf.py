@@ -85,7 +85,7 @@ def bare_python_step(robot="ur5", steps=2000):
                                                          arguments.velocity_error_gain)
     velocities, slopes, point, velocity, net = (arguments.velocities, arguments.slopes, arguments.point,
                                                 arguments.velocity, arguments.net_torque)
-    stage_reference, table = (array[0] for array in kernel.inputs(plant.trajectory, 0))
+    stage_reference, table = kernel.period_inputs(plant.trajectory, 0)
     q_out, qd_out = np.empty((1, n)), np.empty((1, n))
     start = time.process_time()
     for _ in range(steps):

@@ -465,13 +465,42 @@ def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, t
 
 
 class LoopRun:
-    """What ``run_loop`` returns: records (N, B, ·) of q, q̇, τ, internals (``internals``: a
-    single run's), the references (N, n), ``steps_run``, the first divergence per scenario
-    (``diverged_step`` (B,), −1 while fine; ``diverged_kind`` ``kernels.loop``'s), the final
-    state and the law state before the last step (``last``, as ``LawBatch.state_columns``)."""
+    """What ``run_loop`` and ``core.model_loop.run_model_loop`` set up alike for B loops of n
+    joints, and return: the state (``final_q``, ``final_qd``, stepped in place), records
+    (N, B, ·) of q, q̇, τ, internals (``internals``: a single run's), the references (N, n), the
+    sensor noise and effort limits (none: (0, n)), the first divergence per scenario
+    (``diverged_step`` (B,), −1 while fine; ``diverged_kind`` ``kernels.loop``'s), and once run
+    ``steps_run`` and the law state before the last step (``last``, as ``LawBatch.state_columns``)."""
 
-    def __init__(self, **arrays):
-        self.__dict__.update(arrays)
+    def __init__(self, law, q0, qd0, steps, noises, controller_limit, plant_limit, internals):
+        size, n = law.size, law.n
+        self.final_q, self.final_qd = (np.array(v, dtype=float).reshape(size, n) for v in (q0, qd0))
+        self.q, self.qd, self.tau = (np.empty((steps, size, n)) for _ in range(3))
+        self.internals = np.empty((steps if internals else 1, size, law.width))
+        self.q_d, self.qd_d, self.qdd_d = (np.empty((steps, n)) for _ in range(3))
+        self.noises = noises
+        self.noisy = np.array([noise is not None for noise in noises], dtype=np.bool_)
+        self.sigma = np.array([(0.0, 0.0) if noise is None else (noise.position_sigma, noise.velocity_sigma)
+                               for noise in noises], dtype=float).reshape(size, 2)
+        no_limit = np.zeros((0, n))
+        self.controller_limit, self.plant_limit = (no_limit if limit is None else np.array(limit, dtype=float)
+                                                   for limit in (controller_limit, plant_limit))
+        self.diverged_step, self.diverged_kind = np.full(size, -1, dtype=np.int64), np.zeros(size, dtype=np.int64)
+        self.steps_run, self.last = 0, (law.state_columns() if steps == 0 else None)    # no step: the state as is
+
+    def segment(self, trajectory, period_ns, start, end):
+        """Steps ``start`` .. ``end`` − 1: their times (K,) ns, references (K, 3, n) (recorded) and
+        sensor noise draws (B, K, 2n) (a (B, 1, 2n) of zeros when no scenario is noisy)."""
+        t_ns = np.arange(start, end, dtype=np.int64) * period_ns
+        reference = np.ascontiguousarray(np.stack(trajectory.sample_many_ns(t_ns), axis=1))
+        self.q_d[start:end], self.qd_d[start:end], self.qdd_d[start:end] = reference.transpose(1, 0, 2)
+        width = 2 * self.q.shape[2]
+        if not self.noisy.any():
+            return t_ns, reference, np.zeros((len(self.noisy), 1, width))
+        block = start // BLOCK
+        return t_ns, reference, np.stack([np.zeros((end - start, width)) if item is None else
+                                          item.block(block)[start - block * BLOCK:end - block * BLOCK]
+                                          for item in self.noises])
 
 
 SEGMENT = BLOCK      # steps per kernel call: one block of sensor noise draws
@@ -491,57 +520,33 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
     per call (``loop_kernel_runs`` must hold). ``noises``: a ``SensorNoise`` or None per scenario;
     limits (B, 2) or None; ``dt_first``: the law's first dt (default the period); ``stop``: end at
     the first divergence; ``internals``: record them (else only the last step's)."""
-    size = len(q0)
-    q, qd = np.array(q0, dtype=float).reshape(size, 2), np.array(qd0, dtype=float).reshape(size, 2)
+    run = LoopRun(law, q0, qd0, steps, noises, controller_limit, plant_limit, internals)
+    size, q, qd, width = law.size, run.final_q, run.final_qd, law.width
     dt = period_ns * 1e-9
     dt_first = dt if dt_first is None else dt_first
-    record = {name: np.empty((steps, size, 2)) for name in ("q", "qd", "tau")}
-    width = law.width
-    record_internals = np.empty((steps if internals else 1, size, width))
-    references = [np.empty((steps, 2)) for _ in range(3)]
-    noisy = np.array([noise is not None for noise in noises], dtype=np.bool_)
-    sigma = np.array([(0.0, 0.0) if noise is None else (noise.position_sigma, noise.velocity_sigma)
-                      for noise in noises], dtype=float).reshape(size, 2)
-    no_limit = np.zeros((0, 2))
-    controller_limit = no_limit if controller_limit is None else np.array(controller_limit, dtype=float)
-    plant_limit = no_limit if plant_limit is None else np.array(plant_limit, dtype=float)
-    diverged_step, diverged_kind = np.full(size, -1, dtype=np.int64), np.zeros(size, dtype=np.int64)
     plan = plant_kernel
     u_kind, _, constant, error_gain, velocity_error_gain = plan.stage_arguments(size, 2,
                                                                                 plan.with_errors(trajectory))[:5]
     bounds = [(start, min(start + SEGMENT, steps)) for start in range(0, steps, SEGMENT)]
-    if steps > 1:       # the last step alone: the law's state before it is BatchRun.last
+    if steps > 1:       # the last step alone: the law's state before it is LoopRun.last
         bounds[-1:] = [(bounds[-1][0], steps - 1), (steps - 1, steps)] if bounds[-1][1] - bounds[-1][0] > 1 \
             else bounds[-1:]
-    last, steps_run = (law.state_columns() if steps == 0 else None), 0      # no step: the state as it is
     for start, end in (bound for bound in bounds if bound[1] > bound[0]):
         if end == steps:
-            last = law.state_columns()
-        t_ns = np.arange(start, end, dtype=np.int64) * period_ns
-        reference = np.ascontiguousarray(np.stack(trajectory.sample_many_ns(t_ns), axis=1))   # (K, 3, 2)
-        for i in range(3):
-            references[i][start:end] = reference[:, i]
+            run.last = law.state_columns()
+        t_ns, reference, noise = run.segment(trajectory, period_ns, start, end)
         stage_reference, table = plan.inputs(trajectory, t_ns)
-        if noisy.any():
-            block = start // BLOCK
-            noise = np.stack([np.zeros((end - start, 4)) if item is None else
-                              item.block(block)[start - block * BLOCK:end - block * BLOCK] for item in noises])
-        else:
-            noise = np.zeros((size, 1, 4))
         rows = slice(start, end) if internals else slice(0, 1)
-        scratch = record_internals[rows] if internals else np.empty((end - start, size, width))
+        scratch = run.internals[rows] if internals else np.empty((end - start, size, width))
         ran = loop.closed_loop(start, q, qd, law.kind, law.integral, law.with_truth, law.model.constants,
                                law.true_model.constants, law.gains, law.state, law.truth, dt_first, dt,
                                reference, plan.model.constants, plan.steps, u_kind, constant, error_gain,
-                               velocity_error_gain, stage_reference, table, noisy, noise, sigma, controller_limit,
-                               plant_limit, state_limit, stop,
-                               record["q"][start:end], record["qd"][start:end], record["tau"][start:end],
-                               scratch, diverged_step, diverged_kind)
+                               velocity_error_gain, stage_reference, table, run.noisy, noise, run.sigma,
+                               run.controller_limit, run.plant_limit, state_limit, stop, run.q[start:end],
+                               run.qd[start:end], run.tau[start:end], scratch, run.diverged_step, run.diverged_kind)
         if not internals and ran:
-            record_internals[0] = scratch[ran - 1]
-        steps_run = start + ran
+            run.internals[0] = scratch[ran - 1]
+        run.steps_run = start + ran
         if ran < end - start:
             break
-    return LoopRun(steps_run=steps_run, diverged_step=diverged_step, diverged_kind=diverged_kind, final_q=q,
-                   final_qd=qd, last=last, internals=record_internals, q_d=references[0], qd_d=references[1],
-                   qdd_d=references[2], **record)
+    return run

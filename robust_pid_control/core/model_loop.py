@@ -14,7 +14,6 @@ import numpy as np
 
 from robust_pid_control.core.batch import SEGMENT, LoopRun
 from robust_pid_control.core.kernels import loop
-from robust_pid_control.core.noise import BLOCK
 
 
 def model_loop_runs(law, plant_kernel, trajectory):
@@ -27,58 +26,35 @@ def run_model_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noi
                    plant_limit=None, state_limit=1e6, dt_first=None, stop=False, internals=False):
     """``run_loop`` (same arguments and result) for any model: ``plant_kernel.model``'s own
     methods give q̈ at each RK4 stage, the law's model Ψ (``model_loop_runs`` must hold)."""
-    size, n = law.size, law.n
-    q, qd = np.array(q0, dtype=float).reshape(size, n), np.array(qd0, dtype=float).reshape(size, n)
+    run = LoopRun(law, q0, qd0, steps, noises, controller_limit, plant_limit, internals)
+    size, n, q, qd = law.size, law.n, run.final_q, run.final_qd
     dt = period_ns * 1e-9
     dt_first = dt if dt_first is None else dt_first
-    record = {name: np.empty((steps, size, n)) for name in ("q", "qd", "tau")}
-    record_q, record_qd, record_tau = record["q"], record["qd"], record["tau"]
-    record_internals = np.empty((steps if internals else 1, size, law.width))
-    references = [np.empty((steps, n)) for _ in range(3)]
-    noisy = np.array([noise is not None for noise in noises], dtype=np.bool_)
-    sigma = np.array([(0.0, 0.0) if noise is None else (noise.position_sigma, noise.velocity_sigma)
-                      for noise in noises], dtype=float).reshape(size, 2)
-    no_limit = np.zeros((0, n))
-    controller_limit = no_limit if controller_limit is None else np.array(controller_limit, dtype=float)
-    plant_limit = no_limit if plant_limit is None else np.array(plant_limit, dtype=float)
-    diverged_step, diverged_kind = np.full(size, -1, dtype=np.int64), np.zeros(size, dtype=np.int64)
+    noisy, sigma, controller_limit, plant_limit = run.noisy, run.sigma, run.controller_limit, run.plant_limit
+    diverged_step, diverged_kind = run.diverged_step, run.diverged_kind
     tau, measured_q, measured_qd = np.empty((size, n)), np.empty((size, n)), np.empty((size, n))
     noisy_any = bool(noisy.any())
-    last, steps_run, halted = (law.state_columns() if steps == 0 else None), 0, False     # as run_loop
     for start in range(0, steps, SEGMENT):
         end = min(start + SEGMENT, steps)
-        t_ns = np.arange(start, end, dtype=np.int64) * period_ns
-        reference = np.ascontiguousarray(np.stack(trajectory.sample_many_ns(t_ns), axis=1))   # (K, 3, n)
-        for i in range(3):
-            references[i][start:end] = reference[:, i]
+        t_ns, reference, noise = run.segment(trajectory, period_ns, start, end)
         reference_rows = reference[:, :, None]      # (K, 3, 1, n): each step's q_d, q̇_d, q̈_d as (1, n) rows
         stage_reference, table = plant_kernel.inputs(trajectory, t_ns)      # (K, S, 3, ·) or (1, S, 3, ·) unused
-        if noisy_any:
-            block = start // BLOCK
-            noise = np.stack([np.zeros((end - start, 2 * n)) if item is None else
-                              item.block(block)[start - block * BLOCK:end - block * BLOCK] for item in noises])
         for k in range(end - start):
             step = start + k
             if step == steps - 1:       # the law's state before its last update: LoopRun.last
-                last = law.state_columns()
+                run.last = law.state_columns()
             if noisy_any:
                 loop.measure(k, q, qd, noisy, noise, sigma, measured_q, measured_qd)
                 row = law.step(measured_q, measured_qd, *reference_rows[k], dt_first if step == 0 else dt)
             else:
                 row = law.step(q, qd, *reference_rows[k], dt_first if step == 0 else dt)
             if loop.take_torque(step, row, controller_limit, plant_limit, tau, diverged_step, diverged_kind) and stop:
-                halted = True
-                break
-            record_q[step], record_qd[step], record_tau[step] = q, qd, tau
-            record_internals[step if internals else 0] = row
+                return run
+            run.q[step], run.qd[step], run.tau[step] = q, qd, tau
+            run.internals[step if internals else 0] = row
             q, qd = plant_kernel.step(step * period_ns, trajectory, q, qd, tau,
                                       (stage_reference[k % len(stage_reference)], table[k % len(table)]))
-            steps_run = step + 1
+            run.final_q, run.final_qd, run.steps_run = q, qd, step + 1
             if loop.mark_state(step, q, qd, state_limit, diverged_step, diverged_kind) and stop:
-                halted = True
-                break
-        if halted:
-            break
-    return LoopRun(steps_run=steps_run, diverged_step=diverged_step, diverged_kind=diverged_kind, final_q=q,
-                   final_qd=qd, last=last, internals=record_internals, q_d=references[0], qd_d=references[1],
-                   qdd_d=references[2], **record)
+                return run
+    return run
