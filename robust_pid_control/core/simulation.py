@@ -38,45 +38,16 @@ class DivergenceError(RuntimeError):
         self.t_s = t_s
 
 
-def clamp_effort(tau, effort_limit):
-    """τ clipped to ±effort_limit (N·m, per joint); τ itself when no entry exceeds its limit."""
-    if all(map(_within, tau.tolist(), effort_limit.tolist())):
+def clamp_effort(tau, effort_limit, tau_values=None):
+    """τ clipped to ±effort_limit (N·m, per joint); τ itself when no entry exceeds its limit (a NaN
+    does). ``tau_values``: ``tau.tolist()`` if the caller has it."""
+    if all(map(_within, tau.tolist() if tau_values is None else tau_values, effort_limit.tolist())):
         return tau
     return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
 
 
 def _within(value, limit):
     return -limit <= value <= limit
-
-
-class _EffortLimit:
-    """``clamp_effort`` against a limit array that may be replaced at run time (the controller
-    node sets ``effort_limit``): its float list is kept until the array changes."""
-
-    __slots__ = ("array", "pair", "values")
-
-    def __init__(self):
-        self.array = self.values = self.pair = None
-
-    def clamp(self, tau, effort_limit, tau_values=None):
-        """``clamp_effort(tau, effort_limit)``; ``tau_values``: ``tau.tolist()`` if the caller has it."""
-        if self.array is not effort_limit:
-            self.array, self.values = effort_limit, effort_limit.tolist()
-            values = self.values
-            # (−l1, l1, −l2, l2) for two joints: the bounds _within compares against.
-            self.pair = (-values[0], values[0], -values[1], values[1]) if len(values) == 2 else None
-        values = tau.tolist() if tau_values is None else tau_values
-        bounds = self.pair
-        if bounds is not None and len(values) == 2:
-            low1, high1, low2, high2 = bounds
-            value1, value2 = values
-            if low1 <= value1 <= high1 and low2 <= value2 <= high2:     # NaN fails, as below
-                return tau
-            return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
-        for value, limit in zip(values, self.values, strict=False):    # as map(_within, ...)
-            if not -limit <= value <= limit:        # NaN included, as in clamp_effort
-                return np.minimum(np.maximum(tau, -effort_limit), effort_limit)
-        return tau
 
 
 class CommandPipeline:
@@ -124,7 +95,6 @@ class ArmPlant:
         self.command_delay_periods = int(command_delay_periods)
         # ``SensorNoise`` on what is measured (None or inactive: the true state).
         self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
-        self._limit = _EffortLimit()
         self.engine = engine          # None: eq. (1) by RK4; else e.g. core.mujoco_plant's MujocoEngine
         self._kernel = (None,) * 7    # (model, disturbance, substeps, period, their batch forms, PlantKernel)
         warm_up()                     # compiled now, not in the first step
@@ -136,7 +106,7 @@ class ArmPlant:
 
     def applied_torque(self, tau):
         """The torque the actuators deliver for command τ (saturated at the effort limit)."""
-        return tau if self.effort_limit is None else self._limit.clamp(tau, self.effort_limit)
+        return tau if self.effort_limit is None else clamp_effort(tau, self.effort_limit)
 
     def kernel(self, period_ns):
         """(model, disturbance, substeps, period, their batch forms, PlantKernel): the plant as a
@@ -208,7 +178,6 @@ class ControllerStep:
         self.default_period_ns = int(default_period_ns)
         self.last_t_ns = None
         self._reference = None      # what the last command sampled: sample_ns arrays
-        self._limit = _EffortLimit()
 
     @property
     def last_reference(self):
@@ -236,7 +205,7 @@ class ControllerStep:
             raise DivergenceError(f"law {law.name} produced a non-finite torque at t = {t_ns * 1e-9:.4f} s",
                                   t_ns * 1e-9)
         effort_limit = self.effort_limit
-        return tau if effort_limit is None else self._limit.clamp(tau, effort_limit, values)
+        return tau if effort_limit is None else clamp_effort(tau, effort_limit, values)
 
 
 @dataclass
