@@ -8,7 +8,8 @@ Also printed: the cost of one model call of each kind on the UR5, to show where 
 and each URDF robot's step against the Pinocchio calls it needs — 4 ABA (one per RK4 stage) and the
 regressor's two evaluations — timed in the same run (goal, issue 21: ≤ 2× that floor), and a bare
 Python loop of nothing but a UR5 step's kernel and Pinocchio calls: the least any Python-driven
-step can cost.
+step can cost. A URDF run is one compiled loop with the Pinocchio shim (``core.pinocchio_shim``),
+else the Python model loop: the first line says which ran.
 Run: ``.venv/bin/python bench/bench_urdf.py [--duration S] [--repeat N] [--laws ...]``.
 """
 
@@ -20,6 +21,7 @@ import timeit
 import numpy as np
 import pinocchio as pin
 
+from robust_pid_control.core import pinocchio_shim
 from robust_pid_control.core.laws import PAPER_LAWS
 from robust_pid_control.core.offline import experiment_parameters, run_offline
 from robust_pid_control.core.robots import load_arm
@@ -111,6 +113,9 @@ def main(argv=None):
     p.add_argument("--repeat", type=int, default=3, help="runs per robot and law; the median (default 3)")
     p.add_argument("--laws", nargs="+", default=list(PAPER_LAWS), help="laws (default: the paper's four)")
     args = p.parse_args(argv)
+    reason = pinocchio_shim.unavailable()
+    print("URDF runs: " + ("one compiled loop (core.pinocchio_shim)" if reason is None else
+                           f"the Python model loop (no Pinocchio shim: {reason})"))
     names = ["paper (built-in)" if robot is None else robot for robot in ROBOTS]
     print(f"CPU µs per control step at 2 kHz, median of {args.repeat} runs of {args.duration:g} s; "
           "(×) = ratio to the built-in paper arm in this run")

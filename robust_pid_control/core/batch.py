@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from robust_pid_control.core import pinocchio_shim
 from robust_pid_control.core.base_parameters import estimate_coordinates
 from robust_pid_control.core.consistency import consistent_step
 from robust_pid_control.core.disturbance import AffineDisturbance, NoDisturbance, SinusoidalDisturbance
@@ -20,6 +21,7 @@ from robust_pid_control.core.kernels import law_terms, loop, rk4, two_link
 from robust_pid_control.core.model import TwoLinkPlanarArm
 from robust_pid_control.core.noise import BLOCK
 from robust_pid_control.core.reference import NS_PER_S
+from robust_pid_control.core.urdf_model import UrdfArm
 
 
 def as_row(values):
@@ -369,10 +371,10 @@ class PlantKernel:
         self.no_reference, self.no_table = np.zeros((1, count, 3, 2, n)), np.zeros((1, count, 3, size, n))
         self._stage_arguments = {}
 
-    def in_kernel(self, trajectory):
-        """Whether a period runs in one kernel (``two_link.rk4``) with ``trajectory``."""
-        return self.compiled and not self.stage_arguments(len(self.model.models), self.model.n_joints,
-                                                          self.with_errors(trajectory)).mixed
+    def mixed(self, trajectory):
+        """Whether u is each disturbance's own u of the errors at the stage points (a batch of
+        several kinds with ``trajectory``): not evaluated inside a kernel."""
+        return self.stage_arguments(len(self.model.models), self.model.n_joints, self.with_errors(trajectory)).mixed
 
     def with_errors(self, trajectory):
         return trajectory is not None and self.disturbance.uses_errors
@@ -506,12 +508,33 @@ class LoopRun:
 SEGMENT = BLOCK      # steps per kernel call: one block of sensor noise draws
 
 
+def loop_kernel(law, plant_kernel, trajectory):
+    """The kernel that runs a LawBatch ``law`` with a PlantKernel ``plant_kernel`` over many steps
+    and its model arguments (the law's, the true arms', the plant's), or None: the paper arms'
+    ``loop.closed_loop`` (their constant rows), or for URDF arms with the Pinocchio shim
+    ``pinocchio_loop.closed_loop`` (its handles: an adaptive law with gradient adaptation, arms
+    without continuous joints); a trajectory with ``sample_many_ns`` and a disturbance the kernels
+    evaluate in either case."""
+    if not hasattr(trajectory, "sample_many_ns") or plant_kernel.mixed(trajectory):
+        return None
+    if law.two_link and law.n == 2 and plant_kernel.compiled:
+        return loop.closed_loop, (law.model.constants, law.true_model.constants, plant_kernel.model.constants)
+    arms = [law.model.models, law.true_model.models, plant_kernel.model.models]
+    if not (law.adaptive and not law.consistent and law.n == plant_kernel.model.n_joints
+            and all(type(arm) is UrdfArm and not arm._continuous for group in arms for arm in group)):
+        return None
+    handles = [[pinocchio_shim.handle(arm, arm.model) for arm in group] for group in arms]
+    if any(value is None for group in handles for value in group):
+        return None
+    # Imported once the shim is loaded: its external functions resolve then.
+    from robust_pid_control.core.kernels import pinocchio_loop
+    return pinocchio_loop.closed_loop, tuple(np.array(group, dtype=np.int64) for group in handles)
+
+
 def loop_kernel_runs(law, plant_kernel, trajectory):
-    """Whether ``run_loop`` can run a LawBatch ``law`` with a PlantKernel ``plant_kernel``:
-    paper arms on both sides, a disturbance the kernels evaluate, a trajectory with
-    ``sample_many_ns``."""
-    return (law.two_link and law.n == 2 and hasattr(trajectory, "sample_many_ns")
-            and plant_kernel.in_kernel(trajectory))
+    """Whether ``run_loop`` can run a LawBatch ``law`` with a PlantKernel ``plant_kernel``
+    (``loop_kernel``)."""
+    return loop_kernel(law, plant_kernel, trajectory) is not None
 
 
 def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, controller_limit=None,
@@ -525,7 +548,8 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
     dt = period_ns * 1e-9
     dt_first = dt if dt_first is None else dt_first
     plan = plant_kernel
-    u_kind, _, constant, error_gain, velocity_error_gain = plan.stage_arguments(size, 2,
+    kernel, (law_model, true_model, plant_model) = loop_kernel(law, plant_kernel, trajectory)
+    u_kind, _, constant, error_gain, velocity_error_gain = plan.stage_arguments(size, law.n,
                                                                                 plan.with_errors(trajectory))[:5]
     bounds = [(start, min(start + SEGMENT, steps)) for start in range(0, steps, SEGMENT)]
     if steps > 1:       # the last step alone: the law's state before it is LoopRun.last
@@ -538,12 +562,11 @@ def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, c
         stage_reference, table = plan.inputs(trajectory, t_ns)
         rows = slice(start, end) if internals else slice(0, 1)
         scratch = run.internals[rows] if internals else np.empty((end - start, size, width))
-        ran = loop.closed_loop(start, q, qd, law.kind, law.integral, law.with_truth, law.model.constants,
-                               law.true_model.constants, law.gains, law.state, law.truth, dt_first, dt,
-                               reference, plan.model.constants, plan.steps, u_kind, constant, error_gain,
-                               velocity_error_gain, stage_reference, table, run.noisy, noise, run.sigma,
-                               run.controller_limit, run.plant_limit, state_limit, stop, run.q[start:end],
-                               run.qd[start:end], run.tau[start:end], scratch, run.diverged_step, run.diverged_kind)
+        ran = kernel(start, q, qd, law.kind, law.integral, law.with_truth, law_model, true_model, law.gains, law.state,
+                     law.truth, dt_first, dt, reference, plant_model, plan.steps, u_kind, constant, error_gain,
+                     velocity_error_gain, stage_reference, table, run.noisy, noise, run.sigma, run.controller_limit,
+                     run.plant_limit, state_limit, stop, run.q[start:end], run.qd[start:end], run.tau[start:end],
+                     scratch, run.diverged_step, run.diverged_kind)
         if not internals and ran:
             run.internals[0] = scratch[ran - 1]
         run.steps_run = start + ran
