@@ -29,6 +29,7 @@ COLCON = Path(sys.executable).with_name("colcon")
 KNOWN_IMPORTS = {
     "numpy": ("python3-numpy", "numpy"),
     "numba": ("python3-numba", "numba"),
+    "llvmlite": ("python3-numba", "numba"),     # numba's own dependency (the Pinocchio shim loads with it)
     "yaml": ("python3-yaml", "pyyaml"),
     "matplotlib": ("python3-matplotlib", "matplotlib"),
     "mcap": ("python3-mcap-pip", "mcap"),

@@ -18,8 +18,6 @@ from robust_pid_control.core.model_loop import run_model_loop
 from robust_pid_control.core.offline import build_loop, experiment_parameters
 from robust_pid_control.core.robots import load_arm
 
-pytestmark = pytest.mark.core
-
 
 @pytest.fixture(scope="module")
 def shim():
@@ -30,6 +28,7 @@ def shim():
     return pinocchio_loop
 
 
+@pytest.mark.core
 @pytest.mark.parametrize("robot", ["ur5", "panda"])
 def test_the_shims_aba_regressor_and_crba_are_pinocchios_python_calls_to_the_bit(shim, robot):
     from numba import njit
@@ -79,6 +78,7 @@ FIELDS = ("q", "qd", "tau", "internals", "q_d", "qd_d", "qdd_d", "final_q", "fin
           "diverged_kind")
 
 
+@pytest.mark.core
 @pytest.mark.parametrize(("law", "changes", "rate_hz"), [
     # A batch: noise of two seeds, an effort limit, a payload (its own true arm); no disturbance and
     # two RK4 sub-steps; the unknown-bound law with a u of time alone; one that diverges at 50 Hz.
@@ -105,6 +105,7 @@ def test_the_compiled_loop_is_the_python_model_loop_to_the_bit(shim, law, change
     assert (compiled.diverged_step >= 0).tolist() == ([False, True] if rate_hz else [False] * len(changes))
 
 
+@pytest.mark.core
 @pytest.mark.parametrize(("robot", "law", "controller"), [
     ("ur5", "computed_torque", {}),                          # a classic law: M, C, G
     ("ur5", "robust_adaptive_pid_known", {"adaptation": "bregman"}),     # the consistent step

@@ -1,18 +1,20 @@
-"""Pinocchio called from compiled code: a C shim around its ABA, joint-torque regressor and CRBA,
-so that a URDF arm's whole run is one numba loop (``kernels.pinocchio_loop``) instead of a Python
-loop around Pinocchio's Python calls (``core.model_loop``), whose orchestration costs ~2× the
-Pinocchio calls themselves (docs/results.md, "A URDF step with Pinocchio called from compiled code").
+"""Pinocchio called from compiled code: a C++ shim around its ABA, joint-torque regressor and
+CRBA with a C ABI, so that a URDF arm's whole run is one numba loop (``kernels.pinocchio_loop``)
+instead of a Python loop around Pinocchio's Python calls (``core.model_loop``), whose
+orchestration costs about twice the Pinocchio calls themselves (docs/results.md, "Pinocchio from
+compiled code").
 
-The shim is compiled once per machine at first use by g++ against the headers of the installed
-Pinocchio (the ``pin`` wheel's, or ros-jazzy-pinocchio's), Eigen (``cmeel-eigen`` or
-libeigen3-dev) and Boost.Serialization (the wheel's ``cmeel-boost`` or libboost-serialization-dev),
-≈ 30 s, and cached beside numba's kernels (``$XDG_CACHE_HOME/robust_pid_control/pinocchio_shim/
-<digest>``). It calls the library's explicit template instantiations — the code Pinocchio's Python
-bindings call — so its numbers are Pinocchio's to the bit (``test_pinocchio_loop.py`` checks
-them against the Python calls and the compiled loop against ``core.model_loop``). The model reaches
-it exactly through Pinocchio's binary serialization. Where the shim cannot be built (no compiler,
-no headers: ``unavailable()`` says why) the Python loop runs the same numbers, slower.
-``ROBUST_PID_PINOCCHIO_SHIM=0`` turns the shim off.
+The shim is compiled once per machine at first use (a line on stderr says so), ≈ 30 s, by g++
+against the headers of the installed Pinocchio (the ``pin`` wheel's, or ros-jazzy-pinocchio's),
+Eigen (``cmeel-eigen``, or libeigen3-dev) and Boost.Serialization (the wheel's ``cmeel-boost``,
+or libboost-serialization-dev), and cached beside numba's kernels
+(``$XDG_CACHE_HOME/robust_pid_control/pinocchio_shim/<digest>``). It calls the library's explicit
+template instantiations — the code Pinocchio's Python bindings call — so its numbers are
+Pinocchio's to the bit (``test_pinocchio_loop.py`` checks them against the Python calls, and the
+compiled loop against ``core.model_loop``). The model reaches it exactly, through Pinocchio's
+binary serialization. Where the shim cannot be built (no compiler, no headers: ``unavailable()``
+says why) the Python loop gives the same numbers, slower; ``ROBUST_PID_PINOCCHIO_SHIM=0`` turns
+the shim off.
 """
 
 import ctypes
@@ -149,7 +151,12 @@ def library():
         with open(directory / "build.lock", "w") as lock:        # one process builds, the others wait
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not path.exists():
+                print(f"robust_pid_control: building the Pinocchio shim once (about 30 s) into {directory}",
+                      file=sys.stderr, flush=True)
                 reason = _build(compiler, prefix, eigen, path)
+                if reason is not None:
+                    print(f"robust_pid_control: the Pinocchio shim did not build ({reason}); URDF runs use the "
+                          "Python loop (the same numbers, slower)", file=sys.stderr, flush=True)
         if reason is None:
             _state["library"] = _load(path)
             return _state["library"]
