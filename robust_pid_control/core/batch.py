@@ -539,9 +539,9 @@ def loop_kernel_runs(law, plant_kernel, trajectory):
 
 def run_loop(law, plant_kernel, trajectory, q0, qd0, period_ns, steps, noises, controller_limit=None,
                 plant_limit=None, state_limit=1e6, dt_first=None, stop=False, internals=False):
-    """``steps`` control periods of B closed loops in ``kernels.loop.closed_loop``, SEGMENT steps
-    per call (``loop_kernel_runs`` must hold). ``noises``: a ``SensorNoise`` or None per scenario;
-    limits (B, 2) or None; ``dt_first``: the law's first dt (default the period); ``stop``: end at
+    """``steps`` control periods of B closed loops in ``loop_kernel``'s kernel, SEGMENT steps per
+    call (``loop_kernel_runs`` must hold). ``noises``: a ``SensorNoise`` or None per scenario;
+    limits (B, n) or None; ``dt_first``: the law's first dt (default the period); ``stop``: end at
     the first divergence; ``internals``: record them (else only the last step's)."""
     run = LoopRun(law, q0, qd0, steps, noises, controller_limit, plant_limit, internals)
     size, q, qd, width = law.size, run.final_q, run.final_qd, law.width

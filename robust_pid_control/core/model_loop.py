@@ -1,13 +1,15 @@
-"""The closed loop of B arms whose Ψ and q̈ come from their own model (a URDF arm: Pinocchio
-cannot run inside a kernel), over many steps: what ``core.batch.run_loop`` runs in one kernel for
-the paper arms, here a Python loop around the same pieces in the same order — the measured state
-(``kernels.loop.measure``), the law (``LawBatch.step``), the torque check and effort limits
-(``loop.take_torque``), RK4 (``batch.PlantKernel.step``), the state check (``loop.mark_state``).
+"""The closed loop of B arms whose Ψ and q̈ come from their own model's Python methods, over many
+steps: what ``core.batch.run_loop`` runs in one kernel (the paper arms', and URDF arms' with the
+Pinocchio shim: ``batch.loop_kernel``), here a Python loop around the same pieces in the same order
+— the measured state (``kernels.loop.measure``), the law (``LawBatch.step``), the torque check and
+effort limits (``loop.take_torque``), RK4 (``batch.PlantKernel.step``), the state check
+(``loop.mark_state``). It runs what the kernels do not: the classic laws and the consistent
+adaptations on URDF arms, base parameters, a user's ``ManipulatorModel``, a batch mixing
+disturbance kinds, and every URDF run where the shim cannot be built.
 
 Against the per-step path (``ControllerStep.command`` and ``ArmPlant.step`` every step) it saves the
 objects' bookkeeping and samples the reference of a segment of steps and of their RK4 stages at
-once (``sample_many_ns``: the same bits as ``sample_ns``), so that a step costs little more than
-its Pinocchio calls; the numbers are the same bits.
+once (``sample_many_ns``: the same bits as ``sample_ns``); the numbers are the same bits.
 """
 
 import numpy as np

@@ -289,9 +289,9 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
 
 
 def _whole_run(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step):
-    """``simulate_loop`` over the whole run at once, B = 1: the paper arm in one kernel
-    (``core.batch.run_loop``), other models in ``core.model_loop`` — the steps the per-step path
-    runs, the same kernels in the same order —, or None when neither can run it. The
+    """``simulate_loop`` over the whole run at once, B = 1: in one kernel (``core.batch.run_loop``:
+    the paper arm, a URDF arm with the Pinocchio shim), else in ``core.model_loop`` — the steps
+    the per-step path runs, the same kernels in the same order —, or None when neither can run it. The
     observer ``on_step`` sees every step afterwards, in order, before a divergence is reported
     (unless its ``quiet(q, q̇, τ, q_d)`` says, from the whole run's arrays, that no call would act)."""
     law, trajectory = controller.law, controller.trajectory
@@ -365,11 +365,12 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
     sharing sub-steps and state limit) per scenario, one sampled ``trajectory``, q(0), q̇(0) (B, n).
 
     Per step k, as ``ControllerStep.command`` and ``ArmPlant.step``: the reference at t_k, τ_k from
-    the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms
-    run together in the loop kernel (``core.batch.run_loop``), other models (URDF arms) and mixed
-    disturbance kinds in ``core.model_loop`` (Pinocchio scenario by scenario between the kernels
-    over the batch): a scenario that diverges is marked and carried on (its values are then
-    meaningless). The loops step copies of the laws' state (the law objects are left as given)."""
+    the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms,
+    and URDF arms with the Pinocchio shim, run together in one kernel (``core.batch.run_loop``),
+    the rest (``batch.loop_kernel``) and mixed disturbance kinds in ``core.model_loop``
+    (Pinocchio's Python calls scenario by scenario between the kernels over the batch): a scenario
+    that diverges is marked and carried on (its values are then meaningless). The loops step
+    copies of the laws' state (the law objects are left as given)."""
     size = len(laws)
     law = LawBatch(laws)
     model = model_batch(plant.model for plant in plants)

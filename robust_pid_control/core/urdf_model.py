@@ -287,7 +287,7 @@ class UrdfArm(ManipulatorModel):
         configuration = self.configuration(q)
         qd, qd_k, qdd_k = np.asarray(qd, dtype=float), np.asarray(qd_k, dtype=float), np.asarray(qdd_k, dtype=float)
         model, data = self.model, self.data
-        psi = 2.0 * pin.computeJointTorqueRegressor(model, data, configuration, (qd + qd_k) * _POLAR, 0.5 * qdd_k)
+        psi = 2.0 * pin.computeJointTorqueRegressor(model, data, configuration, (qd + qd_k) * POLAR, 0.5 * qdd_k)
         psi -= pin.computeJointTorqueRegressor(model, data, configuration, 0.5 * (qd - qd_k), self._zero)
         return psi
 
@@ -306,7 +306,7 @@ class UrdfArm(ManipulatorModel):
         out[:] = pin.aba(self.model, self.data, self.configuration(q) if self._continuous else q, qd, net_torque)
 
 
-_POLAR = 1.0 / (2.0 * math.sqrt(2.0))
+POLAR = 1.0 / (2.0 * math.sqrt(2.0))      # 1/(2√2) of the polarisation (module docstring)
 
 
 def _rebuild(xml, source, locked, payload, scale):

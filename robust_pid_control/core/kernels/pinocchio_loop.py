@@ -12,26 +12,26 @@ adaptive law with gradient adaptation on arms without continuous joints comes he
 by name, so the kernel caches on disk like the others).
 """
 
-import math
-
 import numpy as np
 from numba import types
 
 from robust_pid_control.core.kernels import law_terms, njit
 from robust_pid_control.core.kernels.loop import mark_state, measure, take_torque
 from robust_pid_control.core.kernels.rk4 import combine, stage_point
+from robust_pid_control.core.urdf_model import POLAR
 
 _FOUR_POINTERS = types.void(types.voidptr, types.voidptr, types.voidptr, types.voidptr, types.voidptr)
 aba = types.ExternalFunction("rpc_shim_aba", _FOUR_POINTERS)
 regressor = types.ExternalFunction("rpc_shim_regressor", _FOUR_POINTERS)
 crba = types.ExternalFunction("rpc_shim_crba", types.void(types.voidptr, types.voidptr, types.voidptr))
 
-POLAR = 1.0 / (2.0 * math.sqrt(2.0))        # urdf_model._POLAR
 
 
 @njit
 def _psi(handles, q, qd, errors, first, second, velocity, acceleration, zero, psi):
-    """Ψ (B, n, m) of each scenario's arm at (q, q̇) and the errors' q̇k, q̈k (``UrdfArm.regressor``)."""
+    """Ψ (B, n, m) of each scenario's arm at (q, q̇) and the errors' q̇k, q̈k: ``UrdfArm.regressor``'s
+    operations in its order (the nodes' per-step path runs that one; test_pinocchio_loop.py holds
+    the two to the bit)."""
     size, n = q.shape
     for b in range(size):
         for i in range(n):
