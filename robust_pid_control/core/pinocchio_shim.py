@@ -29,11 +29,21 @@ import weakref
 from pathlib import Path
 
 SOURCE = r"""
+// Pinocchio 4's module headers, or Pinocchio 3's (ros-jazzy-pinocchio) per-class ones.
+#if __has_include(<pinocchio/multibody/model.hpp>)
+#include <pinocchio/multibody/model.hpp>
+#include <pinocchio/multibody/data.hpp>
+#else
 #include <pinocchio/multibody.hpp>
+#endif
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
+#if __has_include(<pinocchio/serialization/model.hpp>)
+#include <pinocchio/serialization/model.hpp>
+#else
 #include <pinocchio/serialization.hpp>
+#endif
 #include <cstring>
 #include <exception>
 using Vector = Eigen::VectorXd;
