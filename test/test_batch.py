@@ -1,4 +1,4 @@
-"""Batches (core/batch.py): a single run is a batch of one through the same kernels, so a law's
+"""Batches (core/batch.py, core/plant_batch.py): a single run is a batch of one through the same kernels, so a law's
 ``update`` and a LawBatch holding copies of it, the plant's ``step`` and a batch of plants, and
 batches of many different scenarios agree to the bit on the paper's arm; any ``ManipulatorModel``
 (n joints, no batched methods) runs through the same code scenario by scenario."""
@@ -7,15 +7,7 @@ import numpy as np
 import pytest
 from test_core_edges import ArrayOnlyArm
 
-from robust_pid_control.core.batch import (
-    DisturbanceBatch,
-    LawBatch,
-    ModelBatch,
-    SingleModelBatch,
-    TwoLinkBatch,
-    model_batch,
-    rk4_step,
-)
+from robust_pid_control.core.batch import LawBatch, ModelBatch, SingleModelBatch, TwoLinkBatch, model_batch
 from robust_pid_control.core.disturbance import (
     AffineDisturbance,
     NoDisturbance,
@@ -25,6 +17,7 @@ from robust_pid_control.core.disturbance import (
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS, make_law
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
+from robust_pid_control.core.plant_batch import DisturbanceBatch, rk4_step
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_batch, simulate_loop
 

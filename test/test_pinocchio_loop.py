@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 
 from robust_pid_control.core import pinocchio_shim
-from robust_pid_control.core.batch import DisturbanceBatch, LawBatch, PlantKernel, loop_kernel, model_batch, run_loop
+from robust_pid_control.core.batch import LawBatch, model_batch
 from robust_pid_control.core.model_loop import run_model_loop
 from robust_pid_control.core.offline import build_loop, experiment_parameters
+from robust_pid_control.core.plant_batch import DisturbanceBatch, PlantKernel
 from robust_pid_control.core.robots import load_arm
+from robust_pid_control.core.whole_run import loop_kernel, run_loop
 
 
 @pytest.fixture(scope="module")

@@ -1,8 +1,8 @@
 """The closed loop of B arms whose Ψ and q̈ come from their own model's Python methods, over many
-steps: what ``core.batch.run_loop`` runs in one kernel (the paper arms', and URDF arms' with the
-Pinocchio shim: ``batch.loop_kernel``), here a Python loop around the same pieces in the same order
+steps: what ``core.whole_run.run_loop`` runs in one kernel (the paper arms', and URDF arms' with the
+Pinocchio shim: ``whole_run.loop_kernel``), here a Python loop around the same pieces in the same order
 — the measured state (``kernels.loop.measure``), the law (``LawBatch.step``), the torque check and
-effort limits (``loop.take_torque``), RK4 (``batch.PlantKernel.step``), the state check
+effort limits (``loop.take_torque``), RK4 (``plant_batch.PlantKernel.step``), the state check
 (``loop.mark_state``). It runs what the kernels do not: the classic laws and the consistent
 adaptations on URDF arms, base parameters, a user's ``ManipulatorModel``, a batch mixing
 disturbance kinds, and every URDF run where the shim cannot be built.
@@ -14,8 +14,8 @@ once (``sample_many_ns``: the same bits as ``sample_ns``); the numbers are the s
 
 import numpy as np
 
-from robust_pid_control.core.batch import SEGMENT, LoopRun
 from robust_pid_control.core.kernels import loop
+from robust_pid_control.core.whole_run import SEGMENT, LoopRun
 
 
 def model_loop_runs(law, plant_kernel, trajectory):

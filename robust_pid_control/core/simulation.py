@@ -14,19 +14,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from robust_pid_control.core.base_parameters import estimate_coordinates
-from robust_pid_control.core.batch import (
-    DisturbanceBatch,
-    LawBatch,
-    PlantKernel,
-    as_row,
-    loop_kernel_runs,
-    model_batch,
-    run_loop,
-)
+from robust_pid_control.core.batch import LawBatch, as_row, model_batch
 from robust_pid_control.core.kernels import warm_up
 from robust_pid_control.core.kernels.loop import BAD_STATE, BAD_TORQUE
 from robust_pid_control.core.model_loop import model_loop_runs, run_model_loop
+from robust_pid_control.core.plant_batch import DisturbanceBatch, PlantKernel
 from robust_pid_control.core.reference import NS_PER_S
+from robust_pid_control.core.whole_run import loop_kernel_runs, run_loop
 
 
 class DivergenceError(RuntimeError):
@@ -136,7 +130,7 @@ class ArmPlant:
 
     def step(self, t_ns, period_ns, q, qd, tau):
         """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held: the
-        plant as a batch of one (``core.batch.PlantKernel.step``, the code a sweep's batches run), or the
+        plant as a batch of one (``core.plant_batch.PlantKernel.step``, the code a sweep's batches run), or the
         MuJoCo engine's step."""
         if self.engine is not None:
             q, qd = self.engine.step(t_ns, period_ns, q, qd, tau, self.disturbance_at, self.substeps)
@@ -289,7 +283,7 @@ def simulate_loop(plant, controller, q0, qd0, period_ns, duration_ns, joint_name
 
 
 def _whole_run(plant, controller, q0, qd0, period_ns, steps, joint_names, on_step):
-    """``simulate_loop`` over the whole run at once, B = 1: in one kernel (``core.batch.run_loop``:
+    """``simulate_loop`` over the whole run at once, B = 1: in one kernel (``core.whole_run.run_loop``:
     the paper arm, a URDF arm with the Pinocchio shim), else in ``core.model_loop`` — the steps
     the per-step path runs, the same kernels in the same order —, or None when neither can run it. The
     observer ``on_step`` sees every step afterwards, in order, before a divergence is reported
@@ -366,8 +360,8 @@ def simulate_batch(laws, plants, trajectory, q0, qd0, period_ns, steps):
 
     Per step k, as ``ControllerStep.command`` and ``ArmPlant.step``: the reference at t_k, τ_k from
     the measured state, saturation at each plant's effort limit, RK4 over the period. Paper arms,
-    and URDF arms with the Pinocchio shim, run together in one kernel (``core.batch.run_loop``),
-    the rest (``batch.loop_kernel``) and mixed disturbance kinds in ``core.model_loop``
+    and URDF arms with the Pinocchio shim, run together in one kernel (``core.whole_run.run_loop``),
+    the rest (``whole_run.loop_kernel``) and mixed disturbance kinds in ``core.model_loop``
     (Pinocchio's Python calls scenario by scenario between the kernels over the batch): a scenario
     that diverges is marked and carried on (its values are then meaningless). The loops step
     copies of the laws' state (the law objects are left as given)."""

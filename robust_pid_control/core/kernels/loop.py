@@ -125,7 +125,7 @@ def closed_loop(first_step, q, qd, law_kind, integral, with_truth, law_model, tr
 
 
 def warm_up():
-    """Compile for the argument types ``core.batch.run_loop`` and ``core.model_loop`` pass."""
+    """Compile for the argument types ``core.whole_run.run_loop`` and ``core.model_loop`` pass."""
     rows, never = np.zeros((1, 2)), np.full(1, -1)
     measure(0, rows, rows, np.zeros(1, dtype=np.bool_), np.zeros((1, 1, 4)), rows, np.empty((1, 2)), np.empty((1, 2)))
     take_torque(0, np.zeros((1, 10)), np.zeros((0, 2)), np.zeros((0, 2)), np.empty((1, 2)), never,

@@ -6,7 +6,7 @@ and τ − u there (``stage_point``), the model's q̈ at that point (the stage's
 combination (``combine``). dq/dt = q̇, so the position stages are the velocity stages of the
 previous slope. The paper arm's q̈ is a kernel (``two_link.rk4`` runs a whole period inside one
 call); a model whose q̈ comes from outside a kernel (Pinocchio for a URDF arm) runs the same
-stages between its calls (``core.batch.PlantKernel``).
+stages between its calls (``core.plant_batch.PlantKernel``).
 
 Stage 0 is at the sub-step's start, stages 1 and 2 at its middle, stage 3 at its end:
 ``stage_time(stage)`` indexes the per-time inputs, (S, 3, ·) for S sub-steps. u at a stage is
@@ -69,7 +69,7 @@ def combine(sixth, q, qd, velocities, slopes, q_out, qd_out):
 
 
 def warm_up():
-    """Compile for the argument types ``core.batch.PlantKernel`` passes."""
+    """Compile for the argument types ``core.plant_batch.PlantKernel`` passes."""
     rows, column, stages = np.zeros((1, 2)), np.zeros((1, 1)), np.zeros((4, 1, 2))
     for u_kind in (AFFINE_U, GIVEN_U):
         stage_point(0, 0, 1e-3, 5e-4, rows, rows, stages, stages, rows, u_kind, rows, column, column,
