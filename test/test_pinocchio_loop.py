@@ -131,11 +131,12 @@ def _simulate(environment, robot="ur5"):
 
 def test_without_the_shim_simulate_prints_the_same_numbers(shim, tmp_path):
     """Turned off, or with a compiler that fails (a cache of its own, so that it builds), the
-    Python loop runs: the same JSON to the digit; ``unavailable()`` says why."""
+    Python loop runs: the same JSON to the digit; ``unavailable()`` says why, and a failed build
+    is remembered (the next process does not compile again)."""
     with_shim = _simulate({})
     assert with_shim == _simulate({"ROBUST_PID_PINOCCHIO_SHIM": "0"})
     assert with_shim == _simulate({"CXX": "false", "XDG_CACHE_HOME": str(tmp_path)})
     reason = subprocess.run([sys.executable, "-c", "from robust_pid_control.core import pinocchio_shim as s; "
                              "print(s.unavailable())"], capture_output=True, text=True, timeout=120,
                             env={**os.environ, "CXX": "false", "XDG_CACHE_HOME": str(tmp_path)}).stdout.strip()
-    assert reason.startswith("g++ failed"), reason
+    assert reason.startswith("g++ failed") and "an earlier build" in reason, reason     # not built again

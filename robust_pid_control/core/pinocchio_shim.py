@@ -93,7 +93,7 @@ DEFINES = ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", "BOOST_MPL_LIMIT_LIST_SIZE
            "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS", "BOOST_FUSION_INVOKE_MAX_ARITY=12")
 SYMBOLS = ("rpc_shim_aba", "rpc_shim_regressor", "rpc_shim_crba")
 
-_state = {}     # "library": the loaded ctypes.CDLL, or "reason": why there is none
+_state = {}     # "library": the loaded ctypes.CDLL or None, "reason": why it is None
 
 
 def _pinocchio_prefix():
@@ -137,41 +137,59 @@ def _build(compiler, prefix, eigen, library):
 
 def library():
     """The shim, built (once per machine, under a lock) and loaded; None when it cannot be
-    (``unavailable()`` says why)."""
-    if _state:
-        return _state.get("library")
-    reason = None
+    (``unavailable()`` says why). A build that failed is not tried again until its cache
+    directory is removed."""
+    if not _state:
+        try:
+            _state["library"], _state["reason"] = _find(), None
+        except _Unavailable as reason:
+            _state["library"], _state["reason"] = None, str(reason)
+    return _state["library"]
+
+
+class _Unavailable(Exception):
+    """Why the shim cannot run here."""
+
+
+def _find():
     if os.environ.get("ROBUST_PID_PINOCCHIO_SHIM", "1") == "0":
-        reason = "turned off by ROBUST_PID_PINOCCHIO_SHIM=0"
+        raise _Unavailable("turned off by ROBUST_PID_PINOCCHIO_SHIM=0")
     compiler = shutil.which(os.environ.get("CXX", "g++")) or shutil.which("c++")
-    if reason is None and compiler is None:
-        reason = "no C++ compiler (g++) on PATH"
-    if reason is None:
+    if compiler is None:
+        raise _Unavailable("no C++ compiler (g++) on PATH")
+    try:
         prefix, version = _pinocchio_prefix()
-        eigen = _eigen(prefix)
-        if not (prefix / "include" / "pinocchio").is_dir():
-            reason = f"no Pinocchio headers under {prefix / 'include'}"
-        elif eigen is None:
-            reason = "no Eigen headers (pip install cmeel-eigen, or apt install libeigen3-dev)"
-    if reason is None:
-        digest = hashlib.sha256("\0".join((SOURCE, version, str(prefix), compiler)).encode()).hexdigest()[:16]
-        directory = _cache_directory(digest)
+    except ImportError as error:
+        raise _Unavailable(f"Pinocchio cannot be imported ({error})") from None
+    eigen = _eigen(prefix)
+    if not (prefix / "include" / "pinocchio").is_dir():
+        raise _Unavailable(f"no Pinocchio headers under {prefix / 'include'}")
+    if eigen is None:
+        raise _Unavailable("no Eigen headers (pip install cmeel-eigen, or apt install libeigen3-dev)")
+    digest = hashlib.sha256("\0".join((SOURCE, version, str(prefix), compiler)).encode()).hexdigest()[:16]
+    directory = _cache_directory(digest)
+    path, failed = directory / "librobust_pid_pinocchio_shim.so", directory / "build-failed.txt"
+    try:
         directory.mkdir(parents=True, exist_ok=True)
-        path = directory / "librobust_pid_pinocchio_shim.so"
         with open(directory / "build.lock", "w") as lock:        # one process builds, the others wait
             fcntl.flock(lock, fcntl.LOCK_EX)
+            if failed.exists():
+                raise _Unavailable(f"{failed.read_text().strip()} (an earlier build; remove {directory} to retry)")
             if not path.exists():
                 print(f"robust_pid_control: building the Pinocchio shim once (about 30 s) into {directory}",
                       file=sys.stderr, flush=True)
                 reason = _build(compiler, prefix, eigen, path)
                 if reason is not None:
+                    failed.write_text(reason + "\n")
                     print(f"robust_pid_control: the Pinocchio shim did not build ({reason}); URDF runs use the "
                           "Python loop (the same numbers, slower)", file=sys.stderr, flush=True)
-        if reason is None:
-            _state["library"] = _load(path)
-            return _state["library"]
-    _state["reason"] = reason
-    return None
+                    raise _Unavailable(reason)
+    except OSError as error:
+        raise _Unavailable(f"the shim's cache {directory}: {error.strerror or error}") from None
+    try:
+        return _load(path)
+    except OSError as error:
+        raise _Unavailable(f"{path} does not load ({error}); remove {directory} to rebuild it") from None
 
 
 def _load(path):
@@ -187,7 +205,7 @@ def _load(path):
 def unavailable():
     """Why the shim cannot run here (None when it can)."""
     library()
-    return _state.get("reason")
+    return _state["reason"]
 
 
 def handle(model, data_model):
