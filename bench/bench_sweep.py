@@ -12,7 +12,7 @@ batched sweep >= 20x the scenario-steps/s of single runs.
 
 ``--crossover``: CPU time per scenario of one chunk of B scenarios by each engine (single: one
 ``simulate`` loop after the other; batched), B = 1 ... 64, in one process: where batching starts
-to pay (``batched.MIN_BATCH``).
+to pay (since the kernels, at B = 1: every group with a batched form runs batched).
 """
 
 import argparse

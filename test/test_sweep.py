@@ -288,9 +288,9 @@ def test_the_batched_engine_gives_the_rows_of_simulates_own_code(tmp_path):
     assert any(r["diverged"] for r in single) and not all(r["diverged"] for r in single)
 
 
-def test_auto_batches_groups_of_min_batch_scenarios_or_more(monkeypatch):
-    # Below MIN_BATCH the scalar loop is faster per scenario (bench_sweep.py --crossover); the
-    # rows are the same either way (the test above). A chunk's groups: one per law here.
+def test_auto_batches_every_group_with_a_batched_form_even_of_one_scenario(monkeypatch):
+    # A batch of one costs less than a single run (bench_sweep.py --crossover), and the rows are
+    # the same either way (the test above). A chunk's groups: one per law here.
     from collections import Counter
 
     from robust_pid_control.sweep import batched, runner
@@ -304,12 +304,12 @@ def test_auto_batches_groups_of_min_batch_scenarios_or_more(monkeypatch):
     monkeypatch.setattr(batched, "_run_group", counted)
     spec = normalize({**SMALL, "samples": 12, "chunk_size": 64})
     laws = Counter(scenario(spec, i).law for i in range(spec["samples"] * 2 * len(SMALL["laws"])))
-    assert min(laws.values()) > batched.MIN_BATCH    # ids 0 .. MIN_BATCH: one law, one group
+    assert min(laws.values()) > 9    # ids 0 .. 9: one law, one group
     same = lambda v: None if isinstance(v, float) and math.isnan(v) else v   # noqa: E731
-    for size, batches in ((batched.MIN_BATCH - 1, []), (batched.MIN_BATCH, [batched.MIN_BATCH])):
+    for size in (1, 2, 9):
         batch_sizes.clear()
         auto = runner.run_chunk(spec, range(size))
-        assert batch_sizes == batches, size           # a group under MIN_BATCH runs one by one
+        assert batch_sizes == [size], size            # one batch of the group, whatever its size
         single = runner.run_chunk(spec, range(size), engine="single")
         assert {k: [same(v) for v in values] for k, values in auto.items()} == \
             {k: [same(v) for v in values] for k, values in single.items()}
@@ -319,14 +319,13 @@ def test_a_ros2_control_configuration_is_swept_with_its_command_delay_by_simulat
     # command_type float64_multi_array: one period of delay (the batched form has none, so auto
     # runs such chunks one by one and an explicit batched engine refuses).
     from robust_pid_control.sweep import runner
-    from robust_pid_control.sweep.batched import MIN_BATCH
     from robust_pid_control.sweep.rows import run_single
 
     params = tmp_path / "ros2_control.yaml"
     params.write_text("/**/controller:\n  ros__parameters:\n    command_type: float64_multi_array\n")
     spec = normalize({**SMALL, "laws": ["adaptive_pd_known"], "samples": 8, "chunk_size": 16, "config": [str(params)]})
-    got = runner.run_chunk(spec, range(MIN_BATCH))
-    expected = [run_single(spec, scenario(spec, i)) for i in range(MIN_BATCH)]
+    got = runner.run_chunk(spec, range(10))
+    expected = [run_single(spec, scenario(spec, i)) for i in range(10)]
     assert got["rms_error/joint1"] == [row["rms_error/joint1"] for row in expected]
     undelayed = runner.run_chunk(normalize({**SMALL, "laws": ["adaptive_pd_known"], "samples": 4}), range(1))
     assert got["rms_error/joint1"][0] != undelayed["rms_error/joint1"][0]

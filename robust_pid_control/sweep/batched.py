@@ -18,11 +18,10 @@ from robust_pid_control.sweep.robots import robot_from
 from robust_pid_control.sweep.rows import envelope_breach, make_row, run_single
 from robust_pid_control.sweep.scenarios import scenario_parameters, settings
 
-# A batch step costs about one numpy call per term whatever B: per scenario, batching beats
-# simulate's scalar path from ~10 scenarios on (CPU per scenario, batched / single, paper arm:
-# B = 1: 8.5, 4: 2.2, 8: 1.26, 16: 0.65, 64: 0.20; bench/bench_sweep.py --crossover --duration 0.5).
-# Both give the same rows to the bit (test_sweep.py): smaller groups run one by one.
-MIN_BATCH = 10
+# Every group that has a batched form runs batched, however small: with the kernels a batch of one
+# costs less than simulate's run of it (CPU per scenario, batched / single, paper arm: B = 1: 0.65,
+# 2: 0.42, 8: 0.22, 64: 0.15; bench/bench_sweep.py --crossover --duration 0.5, 2026-12-21), and
+# both give the same rows to the bit (test_sweep.py).
 # What one batch may record (its scenarios' q, q̇, τ at every step): a bound per worker process.
 MEMORY_BYTES = 256 * 2**20
 
@@ -44,8 +43,7 @@ def run_batched(spec, items, auto=False):
     """{scenario id: row} of ``items`` (scenarios of a robot with a batched model), batch by batch.
 
     A group of scenarios with command delay (ros2_control's command_type) or a MuJoCo plant has no
-    batched form: refused, or with ``auto`` run one by one by simulate's code, as is a group under
-    ``MIN_BATCH``."""
+    batched form: refused, or with ``auto`` run one by one by simulate's code."""
     if not robot_from(spec["robot"]).batched:
         raise ValueError(f"robot {spec['robot']} has no batched model; use --engine single")
     groups, trajectories = {}, {}
@@ -57,7 +55,7 @@ def run_batched(spec, items, auto=False):
         if unbatchable and not auto:
             raise ValueError("command_type float64_multi_array (one period of command delay) and plant.engine mujoco "
                              "have no batched form; use --engine single")
-        if unbatchable or (auto and len(members) < MIN_BATCH):
+        if unbatchable:
             rows.update((member[0].scenario_id, run_single(spec, member[0])) for member in members)
             continue
         steps = int(duration_ns // period_ns)
