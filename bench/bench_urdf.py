@@ -81,7 +81,7 @@ def bare_python_step(robot="ur5", steps=2000):
     reference, errors, internals = np.zeros((3, 1, n)), np.empty((1, 5, n)), np.empty((1, law.width))
     psi, mass, no_limit = np.empty((1, n, law.m)), np.empty((1, n, n)), np.zeros((0, n))
     diverged_step, diverged_kind, zero = np.full(1, -1), np.zeros(1, dtype=np.int64), np.zeros(n)
-    kernel = plant.kernel(arm.period_ns)[6]
+    kernel = plant.kernel(arm.period_ns)
     arguments = kernel.stage_arguments(1, n, True)
     u_kind, constant, error_gain, velocity_error_gain = (arguments.u_kind, arguments.constant, arguments.error_gain,
                                                          arguments.velocity_error_gain)

@@ -17,7 +17,7 @@ from robust_pid_control.core.disturbance import (
 from robust_pid_control.core.laws import LAWS, PAPER_LAWS, make_law
 from robust_pid_control.core.model import ManipulatorModel, TwoLinkPlanarArm
 from robust_pid_control.core.noise import SensorNoise
-from robust_pid_control.core.plant_batch import DisturbanceBatch, rk4_step
+from robust_pid_control.core.plant_batch import DisturbanceBatch, PlantKernel
 from robust_pid_control.core.reference import CosineReference, SampledTrajectory
 from robust_pid_control.core.simulation import ArmPlant, ControllerStep, DivergenceError, simulate_batch, simulate_loop
 
@@ -87,10 +87,8 @@ def test_batched_rk4_equals_each_plant_and_the_array_form(disturbance, substeps)
     rng = np.random.default_rng(2)
     q, qd, tau = rng.uniform(-1, 1, (3, 2)), rng.uniform(-2, 2, (3, 2)), rng.uniform(-20, 20, (3, 2))
     for t_ns in (0, 123_500_000, 999_000_000):
-        batched = rk4_step(TwoLinkBatch(ARMS), DisturbanceBatch([disturbance] * 3, 2), TRAJECTORY, substeps, t_ns,
-                           500_000, q, qd, tau)
-        array_form = rk4_step(ModelBatch(ARMS), DisturbanceBatch([disturbance] * 3, 2), TRAJECTORY, substeps, t_ns,
-                              500_000, q, qd, tau)
+        batched, array_form = (PlantKernel(models, DisturbanceBatch([disturbance] * 3, 2), substeps, 500_000).step(
+            t_ns, TRAJECTORY, q, qd, tau) for models in (TwoLinkBatch(ARMS), ModelBatch(ARMS)))
         for i, plant in enumerate(plants):
             single = plant.step(t_ns, 500_000, q[i], qd[i], tau[i])
             for a, b, c in zip(single, (batched[0][i], batched[1][i]), (array_form[0][i], array_form[1][i]),

@@ -118,7 +118,7 @@ def test_what_the_compiled_loop_does_not_run_goes_to_the_python_model_loop(robot
     parameters["controller"].update(controller)
     plant, step, arm = build_loop(parameters, warn=lambda message: None)
     batch = step.law.batch()
-    assert loop_kernel(batch, plant.kernel(arm.period_ns)[6], step.trajectory) is None
+    assert loop_kernel(batch, plant.kernel(arm.period_ns), step.trajectory) is None
 
 
 def _simulate(environment, robot="ur5"):

@@ -54,7 +54,7 @@ def test_rk4_error_falls_sixteenfold_per_halving_of_the_step():
 
 class InterfaceArm(ManipulatorModel):
     """The paper's arm through the model interface alone (M, C, G, Ψ, q̈ as arrays): its plant runs
-    the array form of RK4 (core.plant_batch.rk4_step) and a law on it the kernels' n-joint route, as a
+    the array form of RK4 (core.plant_batch.PlantKernel) and a law on it the kernels' n-joint route, as a
     URDF arm's do (test_laws uses it too)."""
 
     n_joints, n_parameters = 2, 3

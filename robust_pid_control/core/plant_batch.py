@@ -199,13 +199,3 @@ class PlantKernel:
                     stage_accelerations[stage]()    # forward_dynamics(point, velocity, net_torque, slope_rows[stage])
             rk4.combine(sixth, start_q, start_qd, velocities, slopes, q_out, qd_out)
         return q_out, qd_out
-
-
-def rk4_step(model, disturbance, trajectory, substeps, t_ns, period_ns, q, qd, tau, kernel=None):
-    """The state (q, q̇) (B, n) one period after ``t_ns`` with τ held: eq. (1) by RK4 with
-    ``substeps`` sub-steps (``ArmPlant.step``); u at each stage time with the reference there.
-    ``kernel``: a PlantKernel built for these arguments (else built here)."""
-    kernel = kernel or PlantKernel(model, disturbance, substeps, period_ns)
-    q, qd, tau = (a if a.flags.c_contiguous and a.flags.writeable and a.dtype == np.float64
-                  else np.array(a, dtype=float) for a in (q, qd, tau))      # the types kernels.warm_up compiled for
-    return kernel.step(t_ns, trajectory, q, qd, tau)

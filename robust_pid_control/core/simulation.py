@@ -90,7 +90,7 @@ class ArmPlant:
         # ``SensorNoise`` on what is measured (None or inactive: the true state).
         self.sensor_noise = sensor_noise if sensor_noise is not None and sensor_noise.active else None
         self.engine = engine          # None: eq. (1) by RK4; else e.g. core.mujoco_plant's MujocoEngine
-        self._kernel = (None,) * 7    # (model, disturbance, substeps, period, their batch forms, PlantKernel)
+        self._kernel = (None,) * 5    # (model, disturbance, substeps, period, their PlantKernel)
         warm_up()                     # compiled now, not in the first step
 
     def measure(self, k, q, qd):
@@ -103,16 +103,15 @@ class ArmPlant:
         return tau if self.effort_limit is None else clamp_effort(tau, self.effort_limit)
 
     def kernel(self, period_ns):
-        """(model, disturbance, substeps, period, their batch forms, PlantKernel): the plant as a
-        batch of one, built again when the model, disturbance, sub-steps or period change."""
+        """The plant as a batch of one (a ``PlantKernel``), built again when the model,
+        disturbance, sub-steps or period change."""
         cached = self._kernel
         if (cached[0] is not self.model or cached[1] is not self.disturbance or cached[2] != self.substeps
                 or cached[3] != period_ns):
-            model = model_batch([self.model])
-            disturbance = DisturbanceBatch([self.disturbance], self.model.n_joints)
-            cached = self._kernel = (self.model, self.disturbance, self.substeps, period_ns, model, disturbance,
-                                     PlantKernel(model, disturbance, self.substeps, period_ns))
-        return cached
+            kernel = PlantKernel(model_batch([self.model]), DisturbanceBatch([self.disturbance], self.model.n_joints),
+                                 self.substeps, period_ns)
+            cached = self._kernel = (self.model, self.disturbance, self.substeps, period_ns, kernel)
+        return cached[4]
 
     def disturbance_at(self, t_ns, q, qd):
         """u(t, e, ė) at state (q, q̇) and time ``t_ns``, the reference sampled there (a float list)."""
@@ -130,18 +129,17 @@ class ArmPlant:
 
     def step(self, t_ns, period_ns, q, qd, tau):
         """State at t + period from state (q, q̇) at ``t_ns`` with applied torque τ held: the
-        plant as a batch of one (``core.plant_batch.PlantKernel.step``, the code a sweep's batches run), or the
-        MuJoCo engine's step."""
+        plant as a batch of one (``core.plant_batch.PlantKernel.step``, the code a sweep's batches
+        run), or the MuJoCo engine's step."""
         if self.engine is not None:
             q, qd = self.engine.step(t_ns, period_ns, q, qd, tau, self.disturbance_at, self.substeps)
             self.check_state(t_ns + period_ns, q, qd)
             return q, qd
         cached = self._kernel
-        if (cached[0] is not self.model or cached[1] is not self.disturbance or cached[2] != self.substeps
-                or cached[3] != period_ns):
-            cached = self.kernel(period_ns)
+        kernel = cached[4] if (cached[0] is self.model and cached[1] is self.disturbance and cached[2] == self.substeps
+                               and cached[3] == period_ns) else self.kernel(period_ns)
         try:
-            q, qd = cached[6].step(t_ns, self.trajectory, as_row(q), as_row(qd), as_row(tau))
+            q, qd = kernel.step(t_ns, self.trajectory, as_row(q), as_row(qd), as_row(tau))
         except (ValueError, OverflowError):     # math.cos(inf) without JIT: report it like any divergence
             q = qd = np.full((1, self.model.n_joints), np.nan)
         q, qd = q[0], qd[0]
@@ -290,7 +288,7 @@ def _whole_run(plant, controller, q0, qd0, period_ns, steps, joint_names, on_ste
     (unless its ``quiet(q, q̇, τ, q_d)`` says, from the whole run's arrays, that no call would act)."""
     law, trajectory = controller.law, controller.trajectory
     law_batch = law.batch()
-    plant_kernel = plant.kernel(period_ns)[6]
+    plant_kernel = plant.kernel(period_ns)
     if trajectory is not plant.trajectory:
         return None
     if loop_kernel_runs(law_batch, plant_kernel, trajectory):
